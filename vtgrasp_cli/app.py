@@ -11,7 +11,7 @@ import sys
 import typer
 
 from stages.errors import InputError
-from vtgrasp_cli import collect_cmd, robot_cmd, scene_cmd
+from vtgrasp_cli import collect_cmd, robot_cmd, scene_cmd, train_cmd
 
 app = typer.Typer(
     name="vtgrasp",
@@ -23,6 +23,8 @@ app = typer.Typer(
 app.add_typer(robot_cmd.app, name="robot")
 app.command("scene")(scene_cmd.scene_command)
 app.command("collect")(collect_cmd.collect_command)
+app.command("train-autoencoder")(train_cmd.train_autoencoder_command)
+app.command("train-classifiers")(train_cmd.train_classifiers_command)
 
 
 @app.callback()

@@ -60,9 +60,8 @@ def load_checkpoint(path: str | Path, kind: str) -> dict[str, Any]:
         raise InputError(f"checkpoint not found: {path}")
     try:
         record = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, OSError) as err:
-        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise InputError(f"{path}: not a vtgrasp checkpoint ({first})") from None
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, OSError):
+        raise InputError(f"{path}: not a vtgrasp checkpoint (not a readable torch file)") from None
     if not isinstance(record, dict) or record.get("schema") != CHECKPOINT_SCHEMA:
         schema = record.get("schema") if isinstance(record, dict) else type(record).__name__
         raise InputError(

@@ -74,6 +74,11 @@ class World:
         if robot is not None:
             self._load_robot(robot, T_world_palm, tactile, seed)
 
+    @staticmethod
+    def default_table_top() -> float:
+        """m; world height of the table top of the default :class:`SimConfig`."""
+        return SimConfig().table.top_z
+
     # ----------------------------------------------------------------------------- building
 
     def _make_table(self) -> int:

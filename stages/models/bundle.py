@@ -1,0 +1,137 @@
+"""The trained models a planner or controller needs, loaded from one folder and checked together.
+
+A models folder (``--models DIR``; default: the checkpoints shipped in ``data/checkpoints/``)
+holds ``autoencoder.pt``, ``classifiers.pt`` and ``pointsdf.pt`` as the ``train-*`` commands
+write them. ``classifiers.pt`` records the sha256 of the autoencoder it was trained on; a folder
+whose two files do not belong together is refused with one line, since the classifiers are only
+meaningful on the latents of their own encoder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stages.errors import InputError
+from stages.io.checkpoint import load_checkpoint, require_complete, require_input
+from stages.io.manifest import sha256_file
+from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
+from stages.models.mdn import MixtureDensityNetwork
+from stages.models.voxel_autoencoder import VoxelAutoencoder
+
+AUTOENCODER_FILE = "autoencoder.pt"
+CLASSIFIERS_FILE = "classifiers.pt"
+POINTSDF_FILE = "pointsdf.pt"
+
+
+def default_models_dir() -> Path:
+    """The shipped checkpoints (``data/checkpoints``)."""
+    from stages.resources import data_path
+
+    return data_path("checkpoints")
+
+
+def _frozen(model: torch.nn.Module) -> torch.nn.Module:
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model
+
+
+@dataclass
+class PlanningModels:
+    """Frozen encoder, classifiers h_p / h_c, MDN priors g / g_pos and (optionally) PointSDF.
+
+    Attributes:
+        folder: where they were loaded from.
+        encoder: voxel autoencoder (its ``encode`` maps (B, 1, 32, 32, 32) -> (B, 100)).
+        h_p, h_c: grasp classifiers over 8 / 16 joints.
+        g, g_pos: MDNs over the 14-number preshape (all grasps / successful grasps).
+        lower, upper: (14,) box of the training preshapes (m, rad): the optimiser's bounds.
+        pointsdf: the PointSDF network, or None when not loaded.
+        checksums: file name -> sha256 of every loaded checkpoint (for manifests).
+    """
+
+    folder: Path
+    encoder: VoxelAutoencoder
+    h_p: GraspClassifier
+    h_c: GraspClassifier
+    g: MixtureDensityNetwork
+    g_pos: MixtureDensityNetwork
+    lower: np.ndarray
+    upper: np.ndarray
+    pointsdf: torch.nn.Module | None
+    checksums: dict[str, str]
+
+    @torch.no_grad()
+    def encode(self, voxels: np.ndarray) -> torch.Tensor:
+        """(1, 100) latent of one (32, 32, 32) partial-view occupancy grid (object frame)."""
+        grid = np.asarray(voxels)
+        if grid.shape != (32, 32, 32):
+            raise InputError(f"voxel grid must be (32, 32, 32), got {grid.shape}")
+        return self.encoder.encode(torch.as_tensor(grid, dtype=torch.float32)[None, None])
+
+    @torch.no_grad()
+    def hc_probability(self, voxels: np.ndarray, size: np.ndarray, palm_pose: np.ndarray,
+                       q_hand: np.ndarray) -> float:  # fmt: skip
+        """h_c's success probability for a closed hand.
+
+        Args:
+            voxels: (32, 32, 32) partial-view grid; size: (3,) m, perceived object size.
+            palm_pose: (6,) palm pose in the perceived object frame, xyz m + URDF rpy rad.
+            q_hand: (16,) measured hand joints after the squeeze, rad.
+        """
+        t = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32))[None]  # noqa: E731
+        return float(self.h_c.probability(self.encode(voxels), t(size), t(palm_pose), t(q_hand)))
+
+    def pointsdf_field(self, cloud_world: np.ndarray, seed: int = 0):
+        """The world-frame SignedDistance (m) of PointSDF for one observed cloud (N, 3) m."""
+        from stages.models.pointsdf import PointSDFField
+
+        if self.pointsdf is None:
+            raise InputError(f"{self.folder} has no {POINTSDF_FILE} loaded")
+        return PointSDFField(self.pointsdf, cloud_world, seed=seed)
+
+
+def load_planning_models(folder: str | Path, pointsdf: bool = False) -> PlanningModels:
+    """Load ``autoencoder.pt`` + ``classifiers.pt`` (+ ``pointsdf.pt``) from ``folder``.
+
+    InputError (one line) when a file is missing, unfinished, of another kind, or when the
+    classifiers were trained on another autoencoder than the folder's.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"models folder not found: {folder}")
+    ae_path, clf_path = folder / AUTOENCODER_FILE, folder / CLASSIFIERS_FILE
+    ae = load_checkpoint(ae_path, "autoencoder")
+    require_complete(ae, ae_path)
+    clf = load_checkpoint(clf_path, "classifiers")
+    require_complete(clf, clf_path)
+    ae_sha = sha256_file(ae_path)
+    require_input(clf, "autoencoder", ae_sha, clf_path, ae_path)
+    encoder = VoxelAutoencoder(**ae["model_config"]["autoencoder"])
+    encoder.load_state_dict(ae["models"]["autoencoder"])
+    latent_dim = int(clf["model_config"]["latent_dim"])
+    nets = {
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim),
+        "g": MixtureDensityNetwork(latent_dim),
+        "g_pos": MixtureDensityNetwork(latent_dim),
+    }
+    for name, net in nets.items():
+        net.load_state_dict(clf["models"][name])
+        _frozen(net)
+    bounds = clf["model_config"]["bounds"]
+    checksums = {AUTOENCODER_FILE: ae_sha, CLASSIFIERS_FILE: sha256_file(clf_path)}
+    sdf_model = None
+    if pointsdf:
+        from stages.models.pointsdf import load_pointsdf
+
+        sdf_model = _frozen(load_pointsdf(folder / POINTSDF_FILE))
+        checksums[POINTSDF_FILE] = sha256_file(folder / POINTSDF_FILE)
+    return PlanningModels(folder=folder, encoder=_frozen(encoder), **nets,
+                          lower=np.asarray(bounds["lower"]), upper=np.asarray(bounds["upper"]),
+                          pointsdf=sdf_model, checksums=checksums)  # fmt: skip

@@ -1,0 +1,208 @@
+"""``vtgrasp plan-preshape``: a grasp preshape from the learned models, and an arm path to it.
+
+Paper §IV-A: from the run folder's perceived scene only (``voxels.npy``, the perceived object
+frame and size in ``scene.json``; never the true mesh or pose), draw preshapes from the MDN prior
+g, maximise ``log h_p + 0.5 log g`` over the 14-number preshape with bound-constrained L-BFGS-B
+(:mod:`stages.planning.preshape_optimiser`), and rank the results. The best candidate that is
+free of self-collision, reachable by the arm (batched IK) and clear of the obstacles gets a
+collision-free arm path from ``ARM_HOME`` by RRT-Connect (:mod:`stages.planning.arm_path`;
+table and perceived bounding box as obstacles). Methods:
+
+- ``ours`` (default): as above, with vtgrasp's table-aware objective term and the table among
+  the candidate checks; ``paper_faithful`` drops both (the paper's objective), and a chosen
+  preshape whose robot then touches the table is recorded as ``table_collision``: the paper's
+  "could not be executed";
+- ``b3`` (baseline B3): samples of the positives-only MDN g_pos, in draw order, no optimisation.
+
+Expected failures are statuses in ``preshape.json`` (exit 0): ``no_preshape`` (no candidate
+passed), ``no_path`` (no arm path to any passing candidate), ``table_collision``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stages.errors import InputError
+from stages.io.grasp_dataset import palm_pose_vector
+from stages.io.manifest import write_manifest
+from stages.io.run_files import (
+    PRESHAPE_FILE,
+    PRESHAPE_SCHEMA,
+    read_scene,
+    read_voxels,
+    write_json_file,
+)
+
+log = logging.getLogger(__name__)
+
+METHODS = ("ours", "b3")
+
+
+@dataclass
+class PlanPreshapeConfig:
+    """One preshape plan."""
+
+    run: Path
+    """Run folder with ``scene.json`` and ``voxels.npy``."""
+    models: Path | None = None
+    """Folder with ``autoencoder.pt`` and ``classifiers.pt``; None: the shipped checkpoints."""
+    method: str = "ours"
+    seed: int = 0
+    samples: int = 16
+    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``)."""
+    max_iterations: int = 60
+    """L-BFGS-B iterations (all starts together)."""
+    prior_weight: float = 0.5
+    paper_faithful: bool = False
+    """Drop the table-aware term and check (the paper's objective)."""
+    candidates: int = 8
+    """Best-ranked preshapes tried for IK, collisions and an arm path."""
+    clearance: float = 0.004
+    """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
+    path_timeout: float = 2.0
+    """s of RRT-Connect per candidate."""
+
+
+def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        T = np.asarray(scene["perception"]["T_world_object"], dtype=float)
+        size = np.asarray(scene["perception"]["size"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{run}/scene.json: no perceived object frame and size") from None
+    if T.shape != (4, 4) or size.shape != (3,) or not (np.isfinite(T).all() and
+                                                       np.isfinite(size).all()):  # fmt: skip
+        raise InputError(f"{run}/scene.json: perceived object frame or size is malformed")
+    return T, size
+
+
+def run(config: PlanPreshapeConfig) -> dict:
+    """Plan and write ``preshape.json`` into the run folder; returns its record."""
+    from stages.models.bundle import default_models_dir, load_planning_models
+    from stages.planning import preshape_optimiser as po
+    from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
+    from stages.robot.arm_ik import ArmIK
+    from stages.robot.joints import ARM_HOME
+    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.self_collision import HandSelfCollision
+    from stages.sim.world import World
+
+    if config.method not in METHODS:
+        raise InputError(f"--method must be one of {', '.join(METHODS)}, got {config.method!r}")
+    if config.samples < 1 or config.candidates < 1:
+        raise InputError("--samples and --candidates must be at least 1")
+    run_dir = Path(config.run)
+    t0 = time.perf_counter()
+    timing: dict[str, float] = {}
+    scene = read_scene(run_dir)
+    voxels = read_voxels(run_dir)
+    T_world_object, size = _check_scene(scene, run_dir)
+    models_dir = Path(config.models) if config.models is not None else default_models_dir()
+    models = load_planning_models(models_dir)
+    timing["load"] = time.perf_counter() - t0
+
+    # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
+    t1 = time.perf_counter()
+    latent = models.encode(voxels)
+    size_t = torch.as_tensor(size, dtype=torch.float32)[None]
+    lower, upper = models.lower, models.upper
+    prior = models.g if config.method == "ours" else models.g_pos
+    generator = torch.Generator().manual_seed(config.seed)
+    x0 = prior.sample(latent, size_t, config.samples, generator=generator,
+                      lower=torch.as_tensor(lower, dtype=torch.float32),
+                      upper=torch.as_tensor(upper, dtype=torch.float32))[0].double().numpy()
+    kin = RobotKinematics()
+    table_z = World.default_table_top()
+    weights = po.ObjectiveWeights(prior=config.prior_weight,
+                                  table_aware=not config.paper_faithful)  # fmt: skip
+    objective = po.PreshapeObjective(
+        models.h_p, models.g, kin.hand, po.ObjectContext(latent, size_t, T_world_object, table_z),
+        weights,
+    )
+    if config.method == "ours":
+        result = po.optimise(objective, x0, lower, upper, config.max_iterations)
+        x, total, terms = result.x, result.total, result.terms
+        order = np.argsort(-total, kind="stable")
+        optimiser = {"iterations": result.iterations, "evaluations": result.evaluations,
+                     "message": result.message, "total_start": result.total0.tolist()}  # fmt: skip
+    else:  # B3: the draws as they come, no optimisation
+        x, terms = x0, po.evaluate(objective, x0)
+        total = terms["total"]
+        order = np.arange(len(x))
+        optimiser = None
+    timing["optimise"] = time.perf_counter() - t1
+
+    # 2. the first candidate that is collision-free, reachable and has an arm path
+    t2 = time.perf_counter()
+    order = order[: config.candidates]
+    T_object_palm = po.pose_matrix(torch.as_tensor(x[order, :6])).numpy()
+    T_world_palm = T_world_object @ T_object_palm
+    q_hands = po.hand_joints(torch.as_tensor(x[order, 6:])).numpy()
+    ik = ArmIK(kin, restarts=12).solve(T_world_palm, seed=config.seed, q_preferred=np.zeros(7))
+    record: dict = {"status": "no_preshape", "method": config.method,
+                    "paper_faithful": config.paper_faithful, "seed": config.seed,
+                    "models": str(models_dir), "candidates": []}  # fmt: skip
+    chosen = None
+    with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
+        for rank, k in enumerate(order):
+            entry = {"rank": rank, "sample": int(k), "total": float(total[k]),
+                     "log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
+                     "table_penalty": float(terms["table"][k])}  # fmt: skip
+            record["candidates"].append(entry)
+            if not self_collision.check(q_hands[rank]).free:
+                entry["rejected"] = "self_collision"
+                continue
+            if not ik.reachable[rank]:
+                entry["rejected"] = "unreachable"
+                continue
+            planner = ArmPathPlanner(world, T_world_object, size, q_hands[rank],
+                                     ArmPathOptions(timeout=config.path_timeout,
+                                                    clearance=config.clearance))  # fmt: skip
+            table_hit = not planner.clear_of_table(ik.q_arm[rank])
+            if table_hit and not config.paper_faithful:
+                entry["rejected"] = "table"
+                planner.close()
+                continue
+            path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
+            planner.close()
+            entry["path_status"] = path.status
+            if path.status != "ok":
+                entry["rejected"] = path.status
+                continue
+            chosen = (rank, k, path, table_hit)
+            break
+    timing["arm"] = time.perf_counter() - t2
+    if chosen is not None:
+        rank, k, path, table_hit = chosen
+        status = "table_collision" if table_hit else "ok"
+        record.update(
+            status=status,
+            T_world_palm=T_world_palm[rank].tolist(),
+            T_object_palm=T_object_palm[rank].tolist(),
+            palm_pose=palm_pose_vector(T_object_palm[rank]).tolist(),
+            preshape_joints=x[k, 6:].tolist(),
+            q_hand=q_hands[rank].tolist(),
+            q_arm=ik.q_arm[rank].tolist(),
+            arm_path=path.q.tolist(),
+            path_length=path.length,
+            objective={"log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
+                       "table_penalty": float(terms["table"][k]), "total": float(total[k]),
+                       "h_p": math.exp(float(terms["log_hp"][k]))},  # fmt: skip
+        )
+    elif any(c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")
+             for c in record["candidates"]):  # fmt: skip
+        record["status"] = "no_path"
+    record["optimiser"] = optimiser
+    timing["total"] = time.perf_counter() - t0
+    record["timing"] = timing
+    path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
+    inputs = {"scene": run_dir / "scene.json", "voxels": run_dir / "voxels.npy",
+              **{name: models_dir / name for name in models.checksums}}  # fmt: skip
+    write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
+    return record

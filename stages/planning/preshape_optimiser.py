@@ -1,0 +1,182 @@
+"""Grasp-preshape inference (paper §IV-A; Lu et al. RAM 2020): maximise log h_p + w·log g.
+
+The variable is the 14-number preshape ``x = [palm xyz (m), palm rpy (rad, URDF convention),
+joints 0 and 1 of each finger (rad)]`` in the perceived object frame. The objective, for a fixed
+object (latent, size), is
+
+    J(x) = log h_p(x) + prior_weight · log g(x) − table_weight · Σ_k relu(z_min − z_k(x))²
+
+where ``z_k`` are world heights of the hand's link origins and fingertip points at the preshape
+and ``z_min`` the table top plus a margin. The last term is vtgrasp's *table-aware* addition
+(off with ``table_aware=False``, the paper's objective): the paper could not execute 72 of 150
+low-profile attempts because the preshape hit the table, which h_p never learned about (data
+collection discards such preshapes before they are labelled).
+
+All starting points (MDN samples) are optimised together by one bound-constrained L-BFGS-B
+(SciPy) on the sum of their objectives; the terms are independent, so the sum's gradient is the
+stack of each sample's gradient, computed by torch autograd.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy.optimize import minimize
+
+PRESHAPE_DIM = 14
+DISTAL_JOINTS = 0.15
+"""rad; joints 2 and 3 of every finger at a preshape (the middle of the data's 0.05-0.25)."""
+
+
+def rpy_matrix(rpy: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotation of URDF roll-pitch-yaw (B, 3): R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy.unbind(-1)
+    cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
+    return torch.stack([
+        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+        torch.stack([-sp, cp * sr, cp * cr], -1),
+    ], dim=-2)  # fmt: skip
+
+
+def pose_matrix(palm_pose: torch.Tensor) -> torch.Tensor:
+    """(B, 4, 4) transform of (B, 6) xyz + rpy."""
+    T = torch.zeros(palm_pose.shape[0], 4, 4, dtype=palm_pose.dtype)
+    T[:, :3, :3] = rpy_matrix(palm_pose[:, 3:])
+    T[:, :3, 3] = palm_pose[:, :3]
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def hand_joints(preshape_joints: torch.Tensor, distal: float = DISTAL_JOINTS) -> torch.Tensor:
+    """(B, 16) hand joints from (B, 8) preshape joints (0 and 1 of each finger), distal fixed."""
+    b = preshape_joints.shape[0]
+    q = torch.full((b, 4, 4), distal, dtype=preshape_joints.dtype)
+    q[:, :, :2] = preshape_joints.view(b, 4, 2)
+    return q.view(b, 16)
+
+
+@dataclass
+class ObjectContext:
+    """What the objective knows about the object (all perceived; never the true mesh).
+
+    Attributes:
+        latent: (1, 100) voxel-encoder latent of the partial view.
+        size: (1, 3) m, perceived extents.
+        T_world_object: (4, 4) perceived object frame, world.
+        table_z: m, world height of the table top.
+    """
+
+    latent: torch.Tensor
+    size: torch.Tensor
+    T_world_object: np.ndarray
+    table_z: float
+
+
+@dataclass(frozen=True)
+class ObjectiveWeights:
+    """Weights of :class:`PreshapeObjective`."""
+
+    prior: float = 0.5
+    """w on log g (paper: 0.5)."""
+    table_aware: bool = True
+    table: float = 1e5
+    """per m² of height violation (1 cm under the margin costs 10, as much as e^-10 in h_p)."""
+    table_margin: float = 0.025
+    """m above the table every hand link origin and fingertip point must stay (link radii)."""
+
+
+class PreshapeObjective:
+    """J(x) for a batch of preshapes, with its parts.
+
+    Args:
+        h_p: preshape classifier; g: MDN prior; hand_kinematics: HandKinematics (float64);
+        context: the object; weights: the objective's weights.
+    """
+
+    def __init__(self, h_p, g, hand_kinematics, context: ObjectContext,
+                 weights: ObjectiveWeights | None = None):  # fmt: skip
+        self.h_p, self.g, self.kin = h_p, g, hand_kinematics
+        self.ctx = context
+        self.w = weights or ObjectiveWeights()
+        self._T_wo = torch.as_tensor(context.T_world_object, dtype=torch.float64)
+
+    def hand_heights(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, L) world z (m) of hand link origins and fingertip points at preshapes (B, 14)."""
+        q = hand_joints(x[:, 6:].to(torch.float64))
+        T_wp = self._T_wo @ pose_matrix(x[:, :6].to(torch.float64))
+        origins = torch.stack([T[:, :3, 3] for T in self.kin.link_poses(q).values()], dim=1)
+        tips = self.kin.fingertips(q).points
+        points = torch.cat([origins, tips], dim=1)  # palm frame
+        return (points @ T_wp[:, :3, :3].transpose(1, 2) + T_wp[:, None, :3, 3])[..., 2]
+
+    def terms(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """(B,) ``log_hp``, ``log_g``, ``table`` (penalty, >= 0) and ``total`` for x (B, 14)."""
+        b = x.shape[0]
+        latent = self.ctx.latent.expand(b, -1)
+        size = self.ctx.size.expand(b, -1)
+        xf = x.to(torch.float32)
+        log_hp = self.h_p.log_probability(latent, size, xf[:, :6], xf[:, 6:]).to(x.dtype)
+        log_g = self.g.log_prob(latent, size, xf).to(x.dtype)
+        total = log_hp + self.w.prior * log_g
+        table = torch.zeros_like(total)
+        if self.w.table_aware:
+            low = torch.relu(self.ctx.table_z + self.w.table_margin - self.hand_heights(x))
+            table = self.w.table * (low**2).sum(dim=1).to(x.dtype)
+            total = total - table
+        return {"log_hp": log_hp, "log_g": log_g, "table": table, "total": total}
+
+
+@dataclass
+class OptimisationResult:
+    """Optimised preshapes and their objective.
+
+    Attributes:
+        x0, x: (B, 14) starts and results (within the bounds).
+        total0, total: (B,) objective J at the starts and results.
+        terms: name -> (B,) parts of J at the results.
+        iterations: L-BFGS-B iterations; evaluations: objective evaluations.
+        message: SciPy's termination message.
+    """
+
+    x0: np.ndarray
+    x: np.ndarray
+    total0: np.ndarray
+    total: np.ndarray
+    terms: dict[str, np.ndarray]
+    iterations: int
+    evaluations: int
+    message: str
+
+
+def evaluate(objective: PreshapeObjective, x: np.ndarray) -> dict[str, np.ndarray]:
+    with torch.no_grad():
+        t = objective.terms(torch.as_tensor(x, dtype=torch.float64))
+    return {k: v.numpy() for k, v in t.items()}
+
+
+def optimise(objective: PreshapeObjective, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             max_iterations: int = 60) -> OptimisationResult:  # fmt: skip
+    """Maximise J from each row of ``x0`` (B, 14) within ``[lower, upper]`` (14,) by L-BFGS-B."""
+    x0 = np.clip(np.asarray(x0, dtype=np.float64), lower, upper)
+    b = x0.shape[0]
+    evaluations = 0
+
+    def f_and_grad(flat: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal evaluations
+        evaluations += 1
+        x = torch.as_tensor(flat.reshape(b, PRESHAPE_DIM)).requires_grad_(True)
+        loss = -objective.terms(x)["total"].sum()
+        (grad,) = torch.autograd.grad(loss, x)
+        return float(loss), grad.numpy().ravel()
+
+    bounds = list(zip(np.tile(lower, b), np.tile(upper, b), strict=True))
+    res = minimize(f_and_grad, x0.ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
+                   options={"maxiter": max_iterations})  # fmt: skip
+    x = np.clip(res.x.reshape(b, PRESHAPE_DIM), lower, upper)
+    terms = evaluate(objective, x)
+    return OptimisationResult(x0=x0, x=x, total0=evaluate(objective, x0)["total"],
+                              total=terms["total"], terms=terms, iterations=int(res.nit),
+                              evaluations=evaluations, message=str(res.message))  # fmt: skip

@@ -1,0 +1,293 @@
+"""``vtgrasp train-classifiers``: h_p, h_c and the MDN priors on the frozen voxel encoder.
+
+From ``grasps.h5`` and a finished ``autoencoder.pt`` (its encoder is frozen; latents are
+computed once), four models are trained together, epoch by epoch, in one resumable run:
+
+- ``h_p`` preshape classifier: latent + size + palm pose (object frame) + the preshape's 8
+  joints -> success logit (paper §IV-A; Lu et al.);
+- ``h_c`` in-contact classifier: the same with all 16 hand joints measured after the squeeze
+  (``q_final``), the configuration the lift gate sees (paper §IV-C);
+- ``g`` MDN prior over the 14-number preshape (palm pose + 8 joints), 2 components, on all
+  grasps;
+- ``g_pos`` the same MDN on successful grasps only, the preshape sampler of baseline B3.
+
+Rows whose lift was out of the arm's reach (``status`` ``lift_unreachable``) are left out of the
+classifiers' data: their label 0 says nothing about the grasp. Validation is split by object
+(:mod:`stages.io.splits`, same seed as the autoencoder's by default), so the metrics measure
+unseen objects. Training follows Lu's code: Adam, batch 128 (classifiers) / 64 (MDNs), lr 1e-3
+dropped x0.1 at 1/3 and 2/3 of the epochs.
+
+Output: ``classifiers.pt`` (kind ``classifiers``; ``models`` h_p, h_c, g, g_pos; the
+autoencoder's sha256 under ``inputs``; ``model_config["bounds"]``: the box of the training
+preshapes, used as the L-BFGS-B bounds by ``plan-preshape``), with ``classifiers.metrics.json``
+(accuracy at 0.5, ROC-AUC, average precision, precision and recall for h_p and h_c; validation
+NLL of the MDNs) and ``classifiers.curves.png``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from sklearn.metrics import (
+    average_precision_score,
+    precision_recall_curve,
+    precision_score,
+    recall_score,
+    roc_auc_score,
+)
+
+from stages.errors import InputError
+from stages.io.checkpoint import load_checkpoint, require_complete
+from stages.io.grasp_dataset import open_grasps
+from stages.io.splits import split_by_object
+from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
+from stages.models.mdn import MixtureDensityNetwork
+from stages.models.training import Schedule, TrainingRun, set_lr
+from stages.models.voxel_autoencoder import VoxelAutoencoder
+
+log = logging.getLogger(__name__)
+
+CLASSIFIERS = ("h_p", "h_c")
+MDNS = ("g", "g_pos")
+
+
+@dataclass
+class TrainClassifiersConfig:
+    """One classifier + MDN training run."""
+
+    data: Path
+    """``grasps.h5``."""
+    autoencoder: Path
+    """A finished ``autoencoder.pt``; its encoder gives the latents."""
+    out: Path
+    """Checkpoint to write (``classifiers.pt``)."""
+    epochs: int = 90
+    classifier_batch: int = 128
+    mdn_batch: int = 64
+    lr: float = 1e-3
+    val_fraction: float = 0.1
+    seed: int = 0
+    restart: bool = False
+
+    def resolved(self) -> dict:
+        return {"epochs": self.epochs, "classifier_batch": self.classifier_batch,
+                "mdn_batch": self.mdn_batch, "lr": self.lr,
+                "val_fraction": self.val_fraction}  # fmt: skip
+
+
+@dataclass
+class GraspTable:
+    """The dataset columns the classifiers use, one row per executed grasp (N rows)."""
+
+    names: np.ndarray  # (N,) object names
+    voxels: np.ndarray  # (N, 32, 32, 32) uint8 partial-view grids, object frame
+    size: np.ndarray  # (N, 3) m
+    palm_pose: np.ndarray  # (N, 6) xyz m + rpy rad, object frame
+    preshape_joints: np.ndarray  # (N, 8) rad
+    q_final: np.ndarray  # (N, 16) rad
+    label: np.ndarray  # (N,) {0, 1}
+    reachable: np.ndarray  # (N,) bool: the lift was within the arm's reach
+
+    @property
+    def preshape(self) -> np.ndarray:
+        """(N, 14) palm pose + 8 joints, the MDN's variable."""
+        return np.concatenate([self.palm_pose, self.preshape_joints], axis=1)
+
+
+def load_table(path: Path) -> GraspTable:
+    with open_grasps(path) as f:
+        n = int(f.attrs["committed"])
+        if n == 0:
+            raise InputError(f"{path}: the dataset holds no grasps")
+        return GraspTable(
+            names=np.asarray(f["object_name"].asstr()[:n]),
+            voxels=f["voxels"][:n],
+            size=f["size"][:n].astype(np.float32),
+            palm_pose=f["palm_pose"][:n].astype(np.float32),
+            preshape_joints=f["preshape_joints"][:n].astype(np.float32),
+            q_final=f["q_final"][:n].astype(np.float32),
+            label=f["label"][:n].astype(np.int64),
+            reachable=np.asarray(f["status"].asstr()[:n]) != "lift_unreachable",
+        )
+
+
+def load_encoder(path: Path) -> tuple[VoxelAutoencoder, dict]:
+    """The frozen autoencoder of a finished checkpoint, and the checkpoint record."""
+    record = load_checkpoint(path, "autoencoder")
+    require_complete(record, path)
+    model = VoxelAutoencoder(**record["model_config"]["autoencoder"])
+    model.load_state_dict(record["models"]["autoencoder"])
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model, record
+
+
+@torch.no_grad()
+def encode_all(model: VoxelAutoencoder, voxels: np.ndarray, batch: int = 256) -> torch.Tensor:
+    """(N, 100) latents of (N, 32, 32, 32) grids."""
+    out = [model.encode(torch.as_tensor(voxels[s : s + batch], dtype=torch.float32)[:, None])
+           for s in range(0, len(voxels), batch)]  # fmt: skip
+    return torch.cat(out)
+
+
+def classification_metrics(probability: np.ndarray, label: np.ndarray) -> dict:
+    """Accuracy at 0.5, ROC-AUC, average precision, precision, recall, base rate, PR curve."""
+    predicted = probability >= 0.5
+    both = len(np.unique(label)) == 2
+    precision, recall, _ = precision_recall_curve(label, probability) if both else ([], [], [])
+    return {
+        "n": int(len(label)),
+        "positive_rate": float(label.mean()),
+        "accuracy": float((predicted == label).mean()),
+        "majority_accuracy": float(max(label.mean(), 1 - label.mean())),
+        "roc_auc": float(roc_auc_score(label, probability)) if both else None,
+        "average_precision": float(average_precision_score(label, probability)) if both else None,
+        "precision": float(precision_score(label, predicted, zero_division=0)),
+        "recall": float(recall_score(label, predicted, zero_division=0)),
+        "pr_curve": {"precision": np.round(precision, 4).tolist(),
+                     "recall": np.round(recall, 4).tolist()},  # fmt: skip
+    }
+
+
+class _Inputs:
+    """Tensors of one subset of rows (latent, size, palm pose, joints, label, preshape)."""
+
+    def __init__(self, table: GraspTable, latents: torch.Tensor, rows: np.ndarray):
+        self.rows = rows
+        t = torch.as_tensor
+        self.latent = latents[rows]
+        self.size = t(table.size[rows])
+        self.palm = t(table.palm_pose[rows])
+        self.joints = {"h_p": t(table.preshape_joints[rows]), "h_c": t(table.q_final[rows])}
+        self.label = t(table.label[rows])
+        self.preshape = t(table.preshape[rows])
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def take(self, idx: np.ndarray, name: str) -> tuple[torch.Tensor, ...]:
+        return self.latent[idx], self.size[idx], self.palm[idx], self.joints[name][idx]
+
+
+@torch.no_grad()
+def _probabilities(model: GraspClassifier, data: _Inputs, name: str) -> np.ndarray:
+    model.eval()
+    idx = np.arange(len(data))
+    return model.probability(*data.take(idx, name)).numpy()
+
+
+@torch.no_grad()
+def _nll(model: MixtureDensityNetwork, data: _Inputs) -> float:
+    model.eval()
+    return float(model.nll_loss(data.latent, data.size, data.preshape)) if len(data) else np.nan
+
+
+def build_models(latent_dim: int) -> dict[str, torch.nn.Module]:
+    return {
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim),
+        "g": MixtureDensityNetwork(latent_dim),
+        "g_pos": MixtureDensityNetwork(latent_dim),
+    }
+
+
+def run(config: TrainClassifiersConfig,
+        progress: Callable[[int, int, dict], None] | None = None) -> Path:  # fmt: skip
+    """Train (or resume) h_p, h_c, g and g_pos; returns the checkpoint path."""
+    table = load_table(Path(config.data))
+    encoder, ae_record = load_encoder(Path(config.autoencoder))
+    latent_dim = encoder.latent_dim
+    train_all, val_all = split_by_object(table.names, config.val_fraction, config.seed)
+    keep = table.reachable
+    subsets = {
+        "classifier": (train_all[keep[train_all]], val_all[keep[val_all]]),
+        "g": (train_all, val_all),
+        "g_pos": (train_all[table.label[train_all] == 1], val_all[table.label[val_all] == 1]),
+    }
+    if len(subsets["g_pos"][0]) < 2:
+        raise InputError(f"{config.data}: fewer than 2 successful grasps to train the B3 prior")
+    split = {"seed": config.seed, "fraction": config.val_fraction,
+             "train_objects": len(set(table.names[train_all])),
+             "val_objects": len(set(table.names[val_all])),
+             **{f"{k}_rows": [len(a), len(b)] for k, (a, b) in subsets.items()}}  # fmt: skip
+    training = TrainingRun(config.out, "classifiers", config.resolved(),
+                           {"data": config.data, "autoencoder": config.autoencoder},
+                           config.seed, config.restart)  # fmt: skip
+    torch.manual_seed(config.seed)
+    latents = encode_all(encoder, table.voxels)
+    data = {k: (_Inputs(table, latents, a), _Inputs(table, latents, b))
+            for k, (a, b) in subsets.items()}  # fmt: skip
+    models = build_models(latent_dim)
+    clf_train = data["classifier"][0]
+    for name in CLASSIFIERS:
+        idx = np.arange(len(clf_train))
+        _, size, palm, joints = clf_train.take(idx, name)
+        models[name].fit_normaliser(torch.cat([palm, joints], dim=1), size)
+    for name in MDNS:
+        models[name].fit_normaliser(data[name][0].preshape, data[name][0].size)
+    preshape = data["g"][0].preshape.numpy()
+    model_config = {
+        "latent_dim": latent_dim,
+        "bounds": {"lower": preshape.min(axis=0).tolist(), "upper": preshape.max(axis=0).tolist()},
+        "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],
+    }
+    optimisers = {n: torch.optim.Adam(m.parameters(), lr=config.lr) for n, m in models.items()}
+    training.restore(models, optimisers)
+    if training.complete:
+        log.info("%s is already trained (%d epochs)", config.out, training.start_epoch)
+        return Path(config.out)
+    schedule = Schedule.scaled(config.epochs, config.lr)
+    for epoch in range(training.start_epoch, config.epochs):
+        rng = training.epoch_rng(epoch)
+        row = {"lr": schedule.lr_at(epoch)}
+        for name, model in models.items():
+            set_lr(optimisers[name], schedule.lr_at(epoch))
+            model.train()
+            subset = data["classifier" if name in CLASSIFIERS else name][0]
+            batch = config.classifier_batch if name in CLASSIFIERS else config.mdn_batch
+            order = rng.permutation(len(subset))
+            total = 0.0
+            for start in range(0, len(order), batch):
+                idx = order[start : start + batch]
+                if name in CLASSIFIERS:
+                    loss = model.loss(*subset.take(idx, name), subset.label[idx])
+                else:
+                    loss = model.nll_loss(subset.latent[idx], subset.size[idx],
+                                          subset.preshape[idx])  # fmt: skip
+                optimisers[name].zero_grad()
+                loss.backward()
+                optimisers[name].step()
+                total += loss.item() * len(idx)
+            row[f"{name}_train_loss"] = total / len(order)
+        val = data["classifier"][1]
+        for name in CLASSIFIERS:
+            p = _probabilities(models[name], val, name)
+            row[f"{name}_val_accuracy"] = float(((p >= 0.5) == val.label.numpy()).mean())
+        for name in MDNS:
+            row[f"{name}_val_nll"] = _nll(models[name], data[name][1])
+        training.end_epoch(row, models, model_config, optimisers, split)
+        if progress is not None:
+            progress(epoch + 1, config.epochs, row)
+    metrics: dict = {}
+    for name in CLASSIFIERS:
+        val, train = data["classifier"][1], data["classifier"][0]
+        metrics[name] = classification_metrics(
+            _probabilities(models[name], val, name), val.label.numpy()
+        )
+        metrics[name]["train_accuracy"] = float(
+            ((_probabilities(models[name], train, name) >= 0.5) == train.label.numpy()).mean()
+        )
+    for name in MDNS:
+        metrics[name] = {"val_nll": _nll(models[name], data[name][1]),
+                         "train_nll": _nll(models[name], data[name][0])}  # fmt: skip
+    metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
+    curves = {"classifier loss": ["h_p_train_loss", "h_c_train_loss"],
+              "validation accuracy": ["h_p_val_accuracy", "h_c_val_accuracy"],
+              "MDN NLL": ["g_train_loss", "g_val_nll", "g_pos_train_loss", "g_pos_val_nll"]}
+    return training.finish(metrics, models, model_config, split, curves)

@@ -1,0 +1,70 @@
+"""``vtgrasp train-autoencoder`` and ``vtgrasp train-classifiers``: option -> config, progress."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+
+def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progress, Callable]:
+    """A rich bar over epochs that shows the latest values of ``keys`` from each epoch's row."""
+    columns = (
+        TextColumn(f"[bold]{title}"),
+        BarColumn(),
+        TextColumn("epoch {task.completed}/{task.total}"),
+        TextColumn("{task.fields[status]}"),
+        TimeElapsedColumn(),
+    )
+    bar = Progress(*columns)
+    task = bar.add_task(title, total=total, status="")
+
+    def report(epoch: int, epochs: int, row: dict) -> None:
+        status = "  ".join(f"{k} {row[k]:.3f}" for k in keys if k in row)
+        bar.update(task, completed=epoch, total=epochs, status=status)
+
+    return bar, report
+
+
+def train_autoencoder_command(
+    data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
+    out: Path = typer.Option(..., "--out", help="autoencoder.pt to write."),
+    epochs: int = typer.Option(30, "--epochs", min=1, help="Training epochs."),
+    batch_size: int = typer.Option(64, "--batch-size", min=1),
+    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
+) -> None:
+    """Pretrain the voxel autoencoder on 3D reconstruction (Lu et al.); resumes by default."""
+    from stages import train_autoencoder as stage
+
+    config = stage.TrainAutoencoderConfig(data=data, out=out, epochs=epochs,
+                                          batch_size=batch_size, val_fraction=val_fraction,
+                                          seed=seed, restart=restart)  # fmt: skip
+    bar, report = epoch_progress("autoencoder", epochs, ("train_loss", "val_iou"))
+    with bar:
+        path = stage.run(config, progress=report)
+    typer.echo(f"wrote {path}")
+
+
+def train_classifiers_command(
+    data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
+    autoencoder: Path = typer.Option(..., "--autoencoder", help="Trained autoencoder.pt."),
+    out: Path = typer.Option(..., "--out", help="classifiers.pt to write."),
+    epochs: int = typer.Option(90, "--epochs", min=1, help="Training epochs (Lu: 90)."),
+    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
+) -> None:
+    """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""
+    from stages import train_classifiers as stage
+
+    config = stage.TrainClassifiersConfig(data=data, autoencoder=autoencoder, out=out,
+                                          epochs=epochs, val_fraction=val_fraction, seed=seed,
+                                          restart=restart)  # fmt: skip
+    bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))
+    with bar:
+        path = stage.run(config, progress=report)
+    typer.echo(f"wrote {path}")
