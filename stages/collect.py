@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stages.errors import InputError
+from stages.errors import InputError, VtgraspError
 from stages.io.grasp_dataset import GraspWriter
 from stages.io.manifest import write_manifest
 
@@ -75,7 +75,11 @@ def run_spec(spec: TrialSpec) -> dict:
     # one thread per worker: the small batched linear algebra here is 10-70x slower when torch
     # threads compete with the other workers (measured: IK of 24 poses 0.65 s vs 48 s)
     torch.set_num_threads(1)
-    record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed)
+    try:
+        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed)
+    except VtgraspError as err:  # e.g. a broken mesh in the set: counted, collection goes on
+        record = {"status": "error", "object_name": spec.object_name, "message": str(err),
+                  "label": 0}  # fmt: skip
     record["trial_index"] = spec.index
     return record
 
@@ -154,6 +158,8 @@ def run(config: CollectConfig,
                     break
                 kept.append(record)
                 grasps += "q_contact" in record
+                if record["status"] == "error":
+                    log.warning("trial skipped: %s", record["message"])
             writer.append(kept)
             if progress is not None:
                 progress(writer.n_grasps, writer.n_successes(), writer.trials_done)

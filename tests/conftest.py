@@ -13,9 +13,83 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_YCB = REPO.parent / "shared" / "ycb"
 
 
+torch.set_num_threads(1)  # as the CLI: small problems on 2 cores only lose to thread contention
+
+
 @pytest.fixture(autouse=True)
 def _seed_everything():
     random.seed(0)
     np.random.seed(0)  # noqa: NPY002 - legacy global RNG seeded for any library that uses it
     torch.manual_seed(0)
     yield
+
+
+def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6, seed: int = 0):
+    """A small ``grasps.h5`` of synthetic boxes with a separable label, for trainer tests.
+
+    Each object is a box of random size; its partial grid is the camera-facing half of the
+    box, the full grid the whole box. Palm poses are top or side grasps around it; the label is
+    1 for top grasps on boxes lower than 12 cm and for side grasps on taller ones (a rule the
+    classifiers can learn from size + palm pose alone).
+    """
+    from stages.io.grasp_dataset import GraspWriter
+
+    rng = np.random.default_rng(seed)
+    writer = GraspWriter(path, "synthetic", seed, {"synthetic": True}, resume=False)
+    records, index = [], 0
+    for o in range(n_objects):
+        size = rng.uniform([0.04, 0.04, 0.04], [0.10, 0.10, 0.22])
+        full = np.zeros((32, 32, 32), np.uint8)
+        half = np.round(size / size.max() * 13).astype(int)
+        lo, hi = 16 - half, 16 + half
+        full[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = 1
+        partial = full.copy()
+        partial[16:] = 0
+        T_wo = np.eye(4)
+        T_wo[:3, 3] = [0.62, 0.0, size[2] / 2]
+        for _ in range(per_object):
+            top = rng.random() < 0.5
+            T_op = np.eye(4)
+            if top:
+                T_op[:3, :3] = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0.0]])  # palm faces down
+                T_op[:3, 3] = [0.0, 0.0, size[2] / 2 + 0.06 + rng.normal(0, 0.01)]
+            else:
+                T_op[:3, 3] = [-(size[0] / 2 + 0.03 + rng.normal(0, 0.01)), 0.0, 0.0]
+            label = int(top == (size[2] < 0.12))
+            q = rng.uniform(0.0, 0.5, 16)
+            records.append({
+                "trial_index": index, "object_name": f"box_{o:03d}", "yaw": 0.0,
+                "T_world_object_true": T_wo, "T_world_object": T_wo, "size": size,
+                "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
+                "voxels": partial, "voxels_full": full, "T_object_palm": T_op,
+                "q_preshape": q, "q_contact": q + 0.3, "q_final": q + 0.4 * label,
+                "q_arm": np.zeros(7), "label": label, "solver_status": "converged",
+                "status": "ok", "lifted_height": 0.1 * label, "solver_iterations": 3,
+                "timing": {"total": 1.0},
+            })  # fmt: skip
+            index += 1
+    writer.append(records)
+    writer.close()
+    return path
+
+
+@pytest.fixture(scope="session")
+def synthetic_grasps(tmp_path_factory) -> Path:
+    """Path of a synthetic ``grasps.h5`` (60 grasps on 10 boxes)."""
+    return write_synthetic_grasps(tmp_path_factory.mktemp("grasps") / "grasps.h5")
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tmp_path_factory, synthetic_grasps) -> Path:
+    """A models folder with an autoencoder (2 epochs) and classifiers (40 epochs) trained on
+    the synthetic grasps: enough for the planners' plumbing, not for good grasps."""
+    from stages import train_autoencoder, train_classifiers
+
+    folder = tmp_path_factory.mktemp("models")
+    train_autoencoder.run(train_autoencoder.TrainAutoencoderConfig(
+        data=synthetic_grasps, out=folder / "autoencoder.pt", epochs=2, val_fraction=0.25))
+    train_classifiers.run(train_classifiers.TrainClassifiersConfig(
+        data=synthetic_grasps, autoencoder=folder / "autoencoder.pt",
+        out=folder / "classifiers.pt", epochs=40, classifier_batch=16, mdn_batch=16,
+        val_fraction=0.25))  # fmt: skip
+    return folder

@@ -11,7 +11,15 @@ import sys
 import typer
 
 from stages.errors import InputError
-from vtgrasp_cli import collect_cmd, robot_cmd, scene_cmd, train_cmd
+from vtgrasp_cli import (
+    collect_cmd,
+    execute_cmd,
+    plan_cmd,
+    robot_cmd,
+    scene_cmd,
+    train_cmd,
+    train_sdf_cmd,
+)
 
 app = typer.Typer(
     name="vtgrasp",
@@ -25,6 +33,10 @@ app.command("scene")(scene_cmd.scene_command)
 app.command("collect")(collect_cmd.collect_command)
 app.command("train-autoencoder")(train_cmd.train_autoencoder_command)
 app.command("train-classifiers")(train_cmd.train_classifiers_command)
+app.command("train-sdf")(train_sdf_cmd.train_sdf_command)
+app.command("plan-preshape")(plan_cmd.plan_preshape_command)
+app.command("plan-contact")(plan_cmd.plan_contact_command)
+app.command("execute")(execute_cmd.execute_command)
 
 
 @app.callback()

@@ -30,7 +30,8 @@ attributes, not stored). Arrays, all along axis 0 = grasp:
 
 Attributes: ``schema``, ``object_set``, ``seed``, ``config`` (JSON), ``trials_done`` (trials
 processed, executed or not), ``no_preshape`` (trials without a usable preshape), ``no_object``
-(trials whose depth image showed no object), ``committed``
+(trials whose depth image showed no object), ``errors`` (trials whose object could not be
+built, e.g. a broken mesh; their messages are logged), ``committed``
 (rows that are complete; rows beyond it are discarded on resume).
 """
 
@@ -184,9 +185,11 @@ class GraspWriter:
         self.file.attrs["no_preshape"] = int(self.file.attrs["no_preshape"]) + sum(
             r["status"] == "no_preshape" for r in records
         )
-        self.file.attrs["no_object"] = int(self.file.attrs.get("no_object", 0)) + sum(
-            r["status"] == "no_object" for r in records
-        )
+        for status in ("no_object", "error"):
+            key = "no_object" if status == "no_object" else "errors"
+            self.file.attrs[key] = int(self.file.attrs.get(key, 0)) + sum(
+                r["status"] == status for r in records
+            )
         self.file.attrs["committed"] = n1
         self.file.flush()
 

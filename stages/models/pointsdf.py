@@ -198,3 +198,24 @@ class PointSDFField:
             values[start:stop] = d.detach().cpu().numpy()
             gradients[start:stop] = grad.cpu().numpy()
         return DistanceQuery(values, gradients)
+
+
+def load_pointsdf(path) -> PointSDF:
+    """The trained :class:`PointSDF` of a complete ``pointsdf.pt`` (``vtgrasp train-sdf``).
+
+    Returns the model in eval mode, float32, on the CPU. Raises :class:`InputError` (one line
+    naming the file) when the file is missing, not a checkpoint, of another kind, unfinished,
+    or its weights do not fit its recorded network sizes.
+    """
+    from stages.io.checkpoint import load_checkpoint, require_complete
+
+    record = load_checkpoint(path, "pointsdf")
+    require_complete(record, path)
+    try:
+        config = PointSDFConfig.from_dict(record["model_config"]["pointsdf"])
+        model = PointSDF(config)
+        model.load_state_dict(record["models"]["pointsdf"])
+    except (KeyError, TypeError, RuntimeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise InputError(f"{path}: not a usable PointSDF checkpoint ({first})") from None
+    return model.eval()

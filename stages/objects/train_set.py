@@ -130,6 +130,11 @@ def _blob(
 ) -> ObjectModel:
     scale = (BLOB_SCALE, BLOB_SCALE, BLOB_SCALE)
     part = Part("mesh", file=path, scale=scale)
+    from stages.objects.parts import obj_object_vertices
+
+    if not all(np.isfinite(v).all() for v in obj_object_vertices(path)):
+        # pybullet_data's random_urdfs/168 has "v nan nan nan" lines
+        raise InputError(f"train object {name}: {path} has non-finite vertices")
     pieces = part.hulls()  # the decomposition's pieces touch but barely overlap: volumes add
     hull_volume = float(sum(piece.volume for piece in pieces))
     density = rng.uniform(*config.density)

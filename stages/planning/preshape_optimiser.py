@@ -170,7 +170,7 @@ def optimise(objective: PreshapeObjective, x0: np.ndarray, lower: np.ndarray, up
         x = torch.as_tensor(flat.reshape(b, PRESHAPE_DIM)).requires_grad_(True)
         loss = -objective.terms(x)["total"].sum()
         (grad,) = torch.autograd.grad(loss, x)
-        return float(loss), grad.numpy().ravel()
+        return loss.item(), grad.numpy().ravel()
 
     bounds = list(zip(np.tile(lower, b), np.tile(upper, b), strict=True))
     res = minimize(f_and_grad, x0.ravel(), jac=True, method="L-BFGS-B", bounds=bounds,

@@ -1,0 +1,102 @@
+"""``vtgrasp plan-contact``: fingertip contacts on the estimated object surface (paper §IV-B).
+
+From ``preshape.json`` (palm pose and hand joints) Eq. 5 is solved by Gauss-Newton
+(:mod:`stages.planning.contact`; alpha = 1/j², line search projected out of self-collision)
+against a signed distance SDF^ of the object:
+
+- ``pointsdf`` (default): PointSDF's estimate of the *whole* object from the one partial view
+  (``cloud.ply``), from ``pointsdf.pt`` in the models folder;
+- ``visible-mesh`` (baseline B4): a mesh of the visible surface only
+  (:mod:`stages.planning.visible_mesh`, marching cubes over the partial view);
+- ``true-mesh``: the true mesh at its true pose (an oracle, for analysis only; the only
+  option that reads ``scene.json``'s ``truth``).
+
+Writes ``contact.json`` (:mod:`stages.io.run_files`). A preshape whose status is not usable
+gives a ``contact.json`` with status ``no_preshape`` (exit 0); a solver failure is its status.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stages.errors import InputError
+from stages.io.manifest import write_manifest
+from stages.io.run_files import (
+    CONTACT_FILE,
+    CONTACT_SCHEMA,
+    read_preshape,
+    read_scene,
+    write_json_file,
+)
+from stages.planning.sdf_sources import SDF_SOURCES, build_sdf
+
+log = logging.getLogger(__name__)
+
+EXECUTABLE_PRESHAPES = ("ok", "table_collision")
+"""Preshape statuses the contact planner plans from (a table collision is found at execution,
+as on the paper's robot)."""
+
+
+@dataclass
+class PlanContactConfig:
+    """One contact plan."""
+
+    run: Path
+    sdf: str = "pointsdf"
+    models: Path | None = None
+    """Folder with ``pointsdf.pt``; None: the shipped checkpoints."""
+    alpha: str = "inverse_square"
+    """Eq. 5's angle weight: ``inverse_square`` (1/j², the paper) or ``zero``."""
+    seed: int = 0
+    """Seeds PointSDF's resampling of the cloud to 1000 points."""
+
+
+def run(config: PlanContactConfig) -> dict:
+    """Plan and write ``contact.json``; returns its record."""
+    from stages.planning.contact import ContactOptions, solve_contact
+    from stages.robot.self_collision import HandSelfCollision
+
+    if config.sdf not in SDF_SOURCES:
+        raise InputError(f"--sdf must be one of {', '.join(SDF_SOURCES)}, got {config.sdf!r}")
+    run_dir = Path(config.run)
+    t0 = time.perf_counter()
+    scene = read_scene(run_dir)
+    preshape = read_preshape(run_dir)
+    record: dict = {"sdf": config.sdf, "alpha": config.alpha, "preshape_status": preshape["status"]}
+    inputs = {"scene": run_dir / "scene.json", "preshape": run_dir / "preshape.json"}
+    if preshape["status"] not in EXECUTABLE_PRESHAPES:
+        record.update(status="no_preshape", timing={"total": time.perf_counter() - t0})
+    else:
+        q0 = np.asarray(preshape["q_hand"], dtype=float)
+        T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
+        if q0.shape != (16,) or T_world_palm.shape != (4, 4):
+            raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
+        sdf, sdf_inputs = build_sdf(config.sdf, scene, run_dir, config.models, config.seed)
+        inputs.update(sdf_inputs)
+        t1 = time.perf_counter()
+        with HandSelfCollision() as self_collision:
+            result = solve_contact(q0, T_world_palm, sdf, ContactOptions(alpha=config.alpha),
+                                   self_collision=self_collision)  # fmt: skip
+        solve_time = time.perf_counter() - t1
+        record.update(
+            status=str(result.status),
+            message=result.message,
+            q_preshape=q0.tolist(),
+            q_target=result.q.tolist(),
+            contact_points=result.points.tolist(),
+            fingertip_points=result.fingertip_points.tolist(),
+            fingertip_normals=result.fingertip_normals.tolist(),
+            sdf_at_fingertips=result.sdf_at_fingertips.tolist(),
+            residual=float(result.residual),
+            iterations=int(result.iterations),
+            timing={"build_sdf": t1 - t0, "solve": solve_time,
+                    "total": time.perf_counter() - t0},  # fmt: skip
+        )
+    path = write_json_file(run_dir / CONTACT_FILE, CONTACT_SCHEMA, record)
+    write_manifest(path, "plan-contact", config, inputs, config.seed)
+    return record

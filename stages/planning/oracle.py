@@ -1,0 +1,147 @@
+"""An oracle plan for a scene: the data-collection planner (paper §V-A) on the TRUE object.
+
+Heuristic bounding-box preshape (:mod:`stages.planning.heuristic_preshape`) on the true object
+box, arm IK, a robot-clearance check in a world holding the object, and Eq. 5 on the true mesh
+(:mod:`stages.planning.contact`). The result is a ``preshape.json`` / ``contact.json`` pair in the
+run-folder schema (:mod:`stages.io.run_files`), so that ``execute`` can run without the learned
+planners: test fixtures, the controller experiments, and upper bounds in ``evaluate``.
+
+The arm path is two waypoints: the arm configuration of the palm ``retreat`` m back along its
+approach axis, then the preshape (a straight joint-space approach; not an RRT-Connect plan).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
+from stages.robot.description import ARM_BASE_LINK
+
+
+@dataclass(frozen=True)
+class OracleConfig:
+    """Settings of the oracle planner."""
+
+    attempts: int = 64
+    """Heuristic preshapes drawn; the first that passes every check is used."""
+    ik_batch: int = 16
+    clearance: float = 0.004
+    """m the robot must keep from the table and the object at the preshape."""
+    retreat: float = 0.08
+    """m the first arm waypoint backs the palm off along its approach (palm -x)."""
+    approach: str | None = None
+    """``"top"`` or ``"side"`` to keep only that approach; None for both."""
+    heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
+
+
+def _robot_clear(world, bodies, clearance: float) -> bool:
+    links = [i for name, i in world.link_index.items()
+             if name not in (ARM_BASE_LINK, "lbr4_0_link") and i >= 0]  # fmt: skip
+    return not any(
+        p.getClosestPoints(world.robot, body, clearance, linkIndexA=link,
+                           physicsClientId=world.client)  # fmt: skip
+        for body in bodies
+        for link in links
+    )
+
+
+def _lowest_point(hand_kin, T_world_palm: np.ndarray, q_hand: np.ndarray) -> float:
+    import torch
+
+    poses = hand_kin.link_poses(torch.as_tensor(q_hand))
+    origins = np.stack([T[0, :3, 3].numpy() for T in poses.values()])
+    return float((origins @ T_world_palm[:3, :3].T + T_world_palm[:3, 3])[:, 2].min())
+
+
+def plan_oracle(
+    world, spawned, model, seed: int, config: OracleConfig | None = None
+) -> tuple[dict, dict]:
+    """Plan a grasp of ``spawned`` (a settled :class:`SpawnedObject` of ``model`` in ``world``,
+    a full-robot :class:`stages.sim.world.World`).
+
+    Returns ``(preshape_record, contact_record)`` without their ``schema`` key (write them with
+    :func:`stages.io.run_files.write_json_file`). ``preshape_record["status"]`` is ``ok`` or
+    ``no_preshape``; the contact record's status is the solver's (or ``no_preshape``). The
+    world's robot is left where it was (joints restored).
+    """
+    from stages.planning.contact import ContactOptions, solve_contact
+    from stages.planning.sdf import MeshSDF
+    from stages.robot.arm_ik import ArmIK
+    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.self_collision import HandSelfCollision
+
+    cfg = config or OracleConfig()
+    rng = np.random.default_rng(seed)
+    T_world_obj = spawned.pose_world_obj()
+    lo, hi = model.bounds
+    T_world_box = T_world_obj.copy()
+    T_world_box[:3, 3] = T_world_obj[:3, :3] @ ((lo + hi) / 2) + T_world_obj[:3, 3]
+    kin = RobotKinematics()
+    ik = ArmIK(kin, restarts=12)
+    # the robot base frame stands at (0, 0, table top) (World loads it there); the base's
+    # link_pose is its inertial frame, not the URDF frame (probe pitfall 5)
+    T_world_base = np.eye(4)
+    T_world_base[2, 3] = world.config.table.top_z
+    table_z = world.config.table.top_z
+    q_hand0, q_arm0 = world.hand_joint_positions(), world.arm_joint_positions()
+    with HandSelfCollision() as self_collision:
+        candidates = []
+        for _ in range(cfg.attempts):
+            c = sample_preshape(T_world_box, model.extents, rng, cfg.heuristic)
+            if cfg.approach is not None and c.approach != cfg.approach:
+                continue
+            if _lowest_point(kin.hand, c.T_world_palm, c.q_hand) < table_z + cfg.clearance:
+                continue
+            if self_collision.check(c.q_hand).free:
+                candidates.append(c)
+            if len(candidates) >= cfg.ik_batch:
+                break
+        chosen = q_arm = None
+        if candidates:
+            T_base = np.linalg.inv(T_world_base) @ np.stack([c.T_world_palm for c in candidates])
+            solutions = ik.solve(T_base, seed=int(rng.integers(1 << 31)), q_preferred=np.zeros(7))
+            for k, c in enumerate(candidates):
+                if not solutions.reachable[k]:
+                    continue
+                world.reset_joints(c.q_hand, solutions.q_arm[k])
+                if _robot_clear(world, [world.table, *spawned.body_ids], cfg.clearance):
+                    chosen, q_arm = c, solutions.q_arm[k]
+                    break
+        world.reset_joints(q_hand0, q_arm0)
+        if chosen is None:
+            return {"status": "no_preshape", "method": "oracle"}, {"status": "no_preshape",
+                                                                    "sdf": "true-mesh"}
+        T_back = chosen.T_world_palm.copy()
+        T_back[:3, 3] -= cfg.retreat * chosen.T_world_palm[:3, 0]
+        back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)
+        arm_path = [back.q_arm[0], q_arm] if back.reachable[0] else [q_arm]
+        contact = solve_contact(chosen.q_hand, chosen.T_world_palm,
+                                MeshSDF(model.surface_mesh(), T_world_obj),
+                                ContactOptions(), self_collision=self_collision)  # fmt: skip
+    T_object_palm = np.linalg.inv(T_world_obj) @ chosen.T_world_palm
+    preshape = {
+        "status": "ok",
+        "method": "oracle",
+        "approach": chosen.approach,
+        "T_world_palm": chosen.T_world_palm.tolist(),
+        "T_object_palm": T_object_palm.tolist(),
+        "preshape_joints": chosen.q_hand[[0, 1, 4, 5, 8, 9, 12, 13]].tolist(),
+        "q_hand": chosen.q_hand.tolist(),
+        "q_arm": np.asarray(q_arm).tolist(),
+        "arm_path": np.asarray(arm_path).tolist(),
+    }
+    contact_record = {
+        "status": str(contact.status),
+        "sdf": "true-mesh",
+        "q_preshape": chosen.q_hand.tolist(),
+        "q_target": contact.q.tolist(),
+        "contact_points": contact.points.tolist(),
+        "fingertip_points": contact.fingertip_points.tolist(),
+        "sdf_at_fingertips": contact.sdf_at_fingertips.tolist(),
+        "iterations": int(contact.iterations),
+        "timing": {"solve": float(contact.solve_time)},
+    }
+    return preshape, contact_record

@@ -1,0 +1,168 @@
+"""``execute``: rebuild the scene, close with a controller, squeeze, gate, lift; files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from stages import execute
+from stages.errors import InputError
+from stages.io.episode import PHASES, read_episode
+from stages.io.run_files import (
+    CONTACT_SCHEMA,
+    PRESHAPE_SCHEMA,
+    SCENE_SCHEMA,
+    write_json_file,
+)
+from stages.robot.joints import HAND_OPEN
+
+OFFSET = (0.0, 0.01, 0.0)  # the object 1 cm from where the plan expects it
+
+
+def _minimal_run(tmp_path, preshape_status="ok", contact_status="converged"):
+    write_json_file(tmp_path / "scene.json", SCENE_SCHEMA,
+                    {"object": {"set": "ycb-like", "name": "spam"}})  # fmt: skip
+    write_json_file(tmp_path / "preshape.json", PRESHAPE_SCHEMA, {"status": preshape_status})
+    write_json_file(tmp_path / "contact.json", CONTACT_SCHEMA, {"status": contact_status,
+                    "q_target": HAND_OPEN.tolist()})  # fmt: skip
+    return tmp_path
+
+
+def test_unusable_plan_is_not_executed(tmp_path):
+    run = _minimal_run(tmp_path, preshape_status="unreachable")
+    outcome = execute.run(execute.ExecuteConfig(run=run))
+    assert outcome["status"] == "not_executed" and outcome["success"] is False
+    assert "unreachable" in outcome["reason"]
+    stored = json.loads((run / "outcome.json").read_text())
+    assert stored["schema"] == execute.OUTCOME_SCHEMA and stored["status"] == "not_executed"
+    assert not (run / "episode.h5").exists()
+    run2 = _minimal_run(tmp_path / "b", contact_status="infeasible")
+    assert execute.run(execute.ExecuteConfig(run=run2))["status"] == "not_executed"
+
+
+def test_missing_or_foreign_inputs_are_input_errors(tmp_path):
+    with pytest.raises(InputError, match="scene"):
+        execute.run(execute.ExecuteConfig(run=tmp_path))
+    run = _minimal_run(tmp_path)
+    (run / "contact.json").write_text(json.dumps({"schema": "other/1"}))
+    with pytest.raises(InputError, match="schema"):
+        execute.run(execute.ExecuteConfig(run=run))
+    with pytest.raises(InputError, match="controller"):
+        execute.run(execute.ExecuteConfig(run=run, controller="b9"))
+
+
+@pytest.fixture(scope="module")
+def planned_run(tmp_path_factory):
+    """A pringles scene with an oracle top grasp (heuristic preshape, IK, Eq. 5, true mesh)."""
+    from stages import scene
+    from stages.objects.registry import get_object
+    from stages.planning.oracle import OracleConfig, plan_oracle
+    from stages.sim.world import World
+
+    torch.set_num_threads(1)
+    run = tmp_path_factory.mktemp("pringles")
+    scene.run(scene.SceneConfig(object="pringles", run=run, noise=False))
+    model = get_object("ycb-like", "pringles")
+    with World(robot="full", seed=0) as world:
+        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
+        spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
+        world.settle(spawned.body_id)
+        preshape, contact = plan_oracle(world, spawned, model, seed=1,
+                                        config=OracleConfig(approach="top"))  # fmt: skip
+    assert preshape["status"] == "ok" and contact["status"] == "converged"
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
+    write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
+    return run
+
+
+def _sdf(run):
+    from stages.io.run_files import read_scene
+    from stages.planning.sdf_sources import build_sdf
+
+    return build_sdf("true-mesh", read_scene(run), run)[0]
+
+
+def _copy(run, tmp_path, name):
+    target = tmp_path / name
+    shutil.copytree(run, target)
+    return target
+
+
+@pytest.mark.slow
+def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_path):
+    outcomes = {}
+    for controller in ("ours", "b5"):
+        run = _copy(planned_run, tmp_path, controller)
+        outcomes[controller] = execute.run(execute.ExecuteConfig(
+            run=run, controller=controller, object_offset=OFFSET, sdf=_sdf(run),
+            sdf_name="true-mesh", hc_gate=lambda q: 0.9, hc_name="const"))  # fmt: skip
+        for name in ("episode.h5", "outcome.json", "grasp.png", "tactile.png"):
+            assert (run / name).is_file()
+    ours, b5 = outcomes["ours"], outcomes["b5"]
+    assert ours["scene_check"]["position_error_m"] < 1e-3
+    assert ours["status"] in ("lifted", "dropped") and ours["hc_probability"] == 0.9
+    # every finger the classifier flagged stopped there and held its joints afterwards
+    arrays, attrs = read_episode(tmp_path / "ours" / "episode.h5")
+    assert attrs["controller"] == "ours"
+    close = arrays["phase"] == PHASES.index("close")
+    commands = arrays["q_command"][close]
+    fired = ours["closing"]["contact_step"]
+    for f, k in enumerate(fired):
+        if k > 0:
+            assert ours["closing"]["finger_states"][f] == "contact"
+            held = commands[k:, 4 * f:4 * f + 4]  # commands from step k + 1 on
+            assert np.abs(held - held[0]).max() < 1e-12
+    assert ours["fingertips_in_contact"]["tactile"] == sum(k > 0 for k in fired)
+    # fingers that met nothing took the SDF^ gradient step (k_bar = 1)
+    missed = [f for f, k in enumerate(fired) if k < 0 or k > ours["closing"]["planned_steps"]]
+    if missed:
+        assert ours["closing"]["gradient_steps"][0]["fingers"] == missed
+    assert b5["closing"]["gradient_steps"] == []
+
+
+@pytest.mark.slow
+def test_tactile_stop_pushes_no_more_than_open_loop(planned_run, tmp_path):
+    # pi without SDF^ (the tactile stop alone) against B5. With the true-mesh gradient step the
+    # oracle plans here push MORE than B5 (the step drives fingers whose distal links, not
+    # their BioTacs, already touch further in): measured 9.8 vs 5.2 mm, see the report.
+    moved = {}
+    for controller in ("ours", "b5"):
+        run = _copy(planned_run, tmp_path, controller)
+        outcome = execute.run(execute.ExecuteConfig(run=run, controller=controller,
+                                                    object_offset=OFFSET, pictures=False))
+        moved[controller] = (outcome["object_displacement_m"], outcome["object_tilt_deg"])
+    assert moved["ours"][0] <= moved["b5"][0] + 2e-3
+    assert moved["ours"][1] <= moved["b5"][1] + 2.0
+
+
+@pytest.mark.slow
+def test_episodes_are_deterministic_and_reruns_skip(planned_run, tmp_path):
+    results = []
+    for name in ("a", "b"):
+        run = _copy(planned_run, tmp_path, name)
+        config = execute.ExecuteConfig(run=run, controller="b1", seed=3, pictures=False)
+        results.append((execute.run(config), read_episode(run / "episode.h5")[0]))
+    (o1, e1), (o2, e2) = results
+    for key in e1:
+        np.testing.assert_array_equal(e1[key], e2[key])
+    assert o1["fingertips_in_contact"] == o2["fingertips_in_contact"]
+    assert o1["status"] == o2["status"]
+    # same config again: the stored outcome comes back without running
+    stamp = (tmp_path / "a" / "episode.h5").stat().st_mtime_ns
+    again = execute.run(execute.ExecuteConfig(run=tmp_path / "a", controller="b1", seed=3,
+                                              pictures=False))  # fmt: skip
+    assert again["timing"] == o1["timing"]
+    assert (tmp_path / "a" / "episode.h5").stat().st_mtime_ns == stamp
+
+
+@pytest.mark.slow
+def test_the_gate_rejects(planned_run, tmp_path):
+    run = _copy(planned_run, tmp_path, "gate")
+    outcome = execute.run(execute.ExecuteConfig(run=run, controller="b2", hc_gate=lambda q: 0.1,
+                                                pictures=False))  # fmt: skip
+    assert outcome["status"] == "rejected" and outcome["hc_probability"] == 0.1
+    assert "lift" not in outcome

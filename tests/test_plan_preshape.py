@@ -1,0 +1,112 @@
+"""plan-preshape: the optimiser improves its objective within bounds; B3 never optimises;
+table-aware vs paper-faithful; bad input is refused; the file is written and deterministic."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from stages import plan_preshape
+from stages.errors import InputError
+from stages.models.bundle import load_planning_models
+from stages.planning import preshape_optimiser as po
+
+
+@pytest.fixture(scope="module")
+def scene_run(tmp_path_factory):
+    from stages.scene import SceneConfig
+    from stages.scene import run as scene
+
+    run = tmp_path_factory.mktemp("scene") / "cheezeit"
+    scene(SceneConfig(object="cheezeit", run=run))
+    return run
+
+
+def _objective(models, scene_run, table_aware=True):
+    from stages.io.run_files import read_scene, read_voxels
+    from stages.robot.kinematics import HandKinematics
+
+    scene = read_scene(scene_run)
+    latent = models.encode(read_voxels(scene_run))
+    size = torch.tensor([scene["perception"]["size"]], dtype=torch.float32)
+    ctx = po.ObjectContext(latent, size, np.array(scene["perception"]["T_world_object"]), 0.0)
+    weights = po.ObjectiveWeights(table_aware=table_aware)
+    return po.PreshapeObjective(models.h_p, models.g, HandKinematics(), ctx, weights)
+
+
+def test_optimiser_improves_every_start_and_respects_bounds(tiny_models, scene_run):
+    models = load_planning_models(tiny_models)
+    objective = _objective(models, scene_run)
+    rng = np.random.default_rng(0)
+    x0 = rng.uniform(models.lower, models.upper, (6, 14))
+    result = po.optimise(objective, x0, models.lower, models.upper, max_iterations=30)
+    assert result.total.sum() > result.total0.sum()
+    assert (result.total >= result.total0 - 1e-6).all()
+    assert (result.x >= models.lower - 1e-12).all() and (result.x <= models.upper + 1e-12).all()
+
+
+def test_table_term_penalises_a_hand_below_the_table(tiny_models, scene_run):
+    models = load_planning_models(tiny_models)
+    objective = _objective(models, scene_run)
+    x = torch.as_tensor(0.5 * (models.lower + models.upper))[None].clone()
+    T_wo = objective.ctx.T_world_object
+    high, low = x.clone(), x.clone()
+    # palm 30 cm above / 30 cm below the object's centre, in the object frame
+    high[0, :3] = torch.as_tensor(T_wo[:3, :3].T @ np.array([0, 0, 0.3]))
+    low[0, :3] = torch.as_tensor(T_wo[:3, :3].T @ np.array([0, 0, -0.3]))
+    assert float(objective.terms(high)["table"][0]) == 0.0
+    assert float(objective.terms(low)["table"][0]) > 10.0
+    faithful = _objective(models, scene_run, table_aware=False)
+    assert float(faithful.terms(low)["table"][0]) == 0.0
+
+
+def test_plan_writes_preshape_json_and_is_deterministic(tiny_models, scene_run, tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        run = tmp_path / name
+        shutil.copytree(scene_run, run)
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=tiny_models,
+                                                           samples=6, candidates=3))  # fmt: skip
+        runs.append(json.loads((run / "preshape.json").read_text()))
+    a, b = runs
+    assert a["schema"] == "vtgrasp.preshape/1"
+    assert a["status"] in ("ok", "no_preshape", "no_path")
+    assert a["candidates"] == b["candidates"] and a["status"] == b["status"]
+    if a["status"] == "ok":
+        assert np.asarray(a["arm_path"]).shape[1] == 7 and np.allclose(a["q_arm"], b["q_arm"])
+    assert a["optimiser"]["iterations"] >= 1
+
+
+def test_b3_samples_without_optimising(tiny_models, scene_run, tmp_path, monkeypatch):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("B3 must not optimise")
+
+    monkeypatch.setattr(po, "optimise", forbidden)
+    run = tmp_path / "b3"
+    shutil.copytree(scene_run, run)
+    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(
+        run=run, models=tiny_models, method="b3", samples=4, candidates=2))  # fmt: skip
+    assert record["method"] == "b3" and record["optimiser"] is None
+
+
+def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
+    with pytest.raises(InputError, match="scene"):
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=tmp_path / "none",
+                                                           models=tiny_models))  # fmt: skip
+    with pytest.raises(InputError, match="--method"):
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=scene_run, models=tiny_models,
+                                                           method="magic"))  # fmt: skip
+    with pytest.raises(InputError, match="models folder not found"):
+        missing = tmp_path / "nomodels"
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=scene_run, models=missing))
+    broken = tmp_path / "broken"
+    shutil.copytree(scene_run, broken)
+    scene = json.loads((broken / "scene.json").read_text())
+    scene["perception"]["size"] = [float("nan")] * 3
+    (broken / "scene.json").write_text(json.dumps(scene))
+    with pytest.raises(InputError, match="malformed"):
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=broken, models=tiny_models))

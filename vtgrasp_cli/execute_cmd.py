@@ -1,0 +1,89 @@
+"""``vtgrasp execute``: run a run folder's plan with one controller; episode.h5 + outcome.json."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from stages import execute
+from stages.errors import InputError
+
+SDF_CHOICES = ("plan", "pointsdf", "visible-mesh", "true-mesh", "none")
+
+
+def hc_gate(run: Path, models: Path | None):
+    """A callable ``q_hand (16,) -> h_c probability`` on the run's voxels, perceived size and
+    the planned palm pose (the object is assumed not to move while closing, paper §IV-C)."""
+    from stages.io.run_files import read_preshape, read_scene, read_voxels
+    from stages.models.bundle import default_models_dir, load_planning_models
+
+    bundle = load_planning_models(models if models is not None else default_models_dir())
+    voxels = read_voxels(run)
+    size = np.asarray(read_scene(run)["perception"]["size"], float)
+    palm_pose = np.asarray(read_preshape(run).get("palm_pose", []), float)
+    if palm_pose.shape != (6,):
+        raise InputError(f"{run / 'preshape.json'}: no (6,) palm_pose for the h_c gate")
+    return lambda q_hand: bundle.hc_probability(voxels, size, palm_pose, q_hand)
+
+
+def execute_command(
+    run: Path = typer.Option(..., "--run", help="Run folder with scene, preshape and contact."),
+    controller: str = typer.Option("ours", "--controller", help="ours, b1, b2 or b5."),
+    seed: int = typer.Option(0, "--seed", help="Random seed (BioTac noise, lift IK)."),
+    sdf: str = typer.Option(
+        "plan", "--sdf", help="SDF^ of ours' gradient step: plan (contact.json's), pointsdf, "
+        "visible-mesh, true-mesh or none."
+    ),
+    hc: bool = typer.Option(
+        None, "--hc/--no-hc", help="Gate the lift with h_c (default: on for ours, off for b*)."
+    ),
+    hc_threshold: float = typer.Option(0.5, "--hc-threshold", help="Lift if h_c >= this."),
+    models: Path = typer.Option(None, "--models", help="Learned models folder (pointsdf, h_c)."),
+    lift_height: float = typer.Option(0.15, "--lift-height", help="m, straight up."),
+    object_offset: str = typer.Option(
+        None, "--object-offset", help="x,y,z m: move the object before executing."
+    ),
+    no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
+    force: bool = typer.Option(False, "--force", help="Run even if outcome.json matches."),
+) -> None:
+    """Execute the plan: DIR/episode.h5, outcome.json, grasp.png, tactile.png."""
+    from stages.robot.joints import parse_joint_vector
+
+    if controller not in execute.CONTROLLERS:
+        raise InputError(f"--controller must be one of {', '.join(execute.CONTROLLERS)}")
+    if sdf not in SDF_CHOICES:
+        raise InputError(f"--sdf must be one of {', '.join(SDF_CHOICES)}")
+    offset = (0.0, 0.0, 0.0)
+    if object_offset:
+        values = parse_joint_vector(object_offset)
+        if values.size != 3:
+            raise InputError(f"--object-offset needs 3 numbers, got {values.size}")
+        offset = tuple(float(v) for v in values)
+    from stages.io.run_files import read_contact, read_scene
+    from stages.planning.sdf_sources import build_sdf
+
+    if sdf == "plan":
+        sdf = read_contact(run).get("sdf", "none")
+    field = None
+    if controller == "ours" and sdf != "none":
+        field, _ = build_sdf(sdf, read_scene(run), run, models, seed)
+    if hc is None:
+        hc = controller == "ours"
+    gate = hc_gate(run, models) if hc else None
+    config = execute.ExecuteConfig(
+        run=run, controller=controller, seed=seed, hc_threshold=hc_threshold,
+        lift_height=lift_height, object_offset=offset, sdf=field,
+        sdf_name=None if field is None else sdf, hc_gate=gate,
+        hc_name="h_c" if gate is not None else None, pictures=not no_pictures, force=force,
+    )  # fmt: skip
+    outcome = execute.run(config)
+    tips = outcome.get("fingertips_in_contact") or {}
+    line = f"{controller}: {outcome['status']}"
+    if tips:
+        line += (f", fingertips in contact {tips['tactile']} (tactile) / {tips['true']} (true)"
+                 f", tilt {outcome['object_tilt_deg']:.1f} deg")  # fmt: skip
+    if outcome.get("reason"):
+        line += f" ({outcome['reason']})"
+    typer.echo(f"{line} -> {run}")

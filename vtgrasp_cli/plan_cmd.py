@@ -1,0 +1,49 @@
+"""``vtgrasp plan-preshape`` and ``vtgrasp plan-contact``: option -> config, one summary line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def plan_preshape_command(
+    run: Path = typer.Option(..., "--run", help="Run folder written by vtgrasp scene."),
+    models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
+    method: str = typer.Option("ours", "--method", help="ours (MDN + L-BFGS-B) or b3."),
+    seed: int = typer.Option(0, "--seed", help="Random seed (MDN draws, IK, RRT-Connect)."),
+    samples: int = typer.Option(16, "--samples", min=1, help="MDN draws (optimiser starts)."),
+    paper_faithful: bool = typer.Option(
+        False, "--paper-faithful", help="The paper's objective: no table-aware term or check."
+    ),
+) -> None:
+    """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
+    from stages import plan_preshape as stage
+
+    config = stage.PlanPreshapeConfig(run=run, models=models, method=method, seed=seed,
+                                      samples=samples, paper_faithful=paper_faithful)  # fmt: skip
+    record = stage.run(config)
+    line = f"preshape: {record['status']}"
+    if "objective" in record:
+        o = record["objective"]
+        line += f"  h_p {o['h_p']:.2f}  log g {o['log_g']:.1f}"
+    typer.echo(f"{line}  ({record['timing']['total']:.2f} s) -> {run / 'preshape.json'}")
+
+
+def plan_contact_command(
+    run: Path = typer.Option(..., "--run", help="Run folder with preshape.json."),
+    sdf: str = typer.Option("pointsdf", "--sdf", help="pointsdf, visible-mesh or true-mesh."),
+    models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
+    alpha: str = typer.Option("inverse_square", "--alpha", help="inverse_square (1/j²) or zero."),
+    seed: int = typer.Option(0, "--seed", help="Random seed (cloud resampling)."),
+) -> None:
+    """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
+    from stages import plan_contact as stage
+
+    record = stage.run(stage.PlanContactConfig(run=run, sdf=sdf, models=models, alpha=alpha,
+                                               seed=seed))  # fmt: skip
+    line = f"contact: {record['status']}"
+    if "sdf_at_fingertips" in record:
+        worst = max(abs(v) for v in record["sdf_at_fingertips"]) * 1000
+        line += f"  worst |SDF^| at a tip {worst:.1f} mm  {record['iterations']} iterations"
+    typer.echo(f"{line}  ({record['timing']['total']:.2f} s) -> {run / 'contact.json'}")
