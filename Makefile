@@ -69,6 +69,27 @@ demo: $(STAMP) ## run what the pipeline has so far on the shipped defaults: robo
 	$(VTG) scene --object mustard --yaw 30 --run $(OUT)/demo/mustard
 	@echo "demo outputs in $(OUT)/demo (robot.png; mustard/: scene.json, rgb.png, depth.png, cloud.ply, voxels.npy)"
 
+# ---------------------------------------------------------------- data, checkpoints, experiments
+GRASPS  ?= 2000
+DATA    ?= $(OUT)/train/grasps.h5
+CKPT    ?= data/checkpoints
+WORKERS ?= 2
+AE_EPOCHS  ?= 12
+CLF_EPOCHS ?= 90
+SDF_EPOCHS ?= 40
+
+.PHONY: dataset
+dataset: $(STAMP) ## collect (or resume) GRASPS grasps on the train set -> $(DATA)
+	$(VTG) collect --objects train --grasps $(GRASPS) --seed 0 --workers $(WORKERS) \
+	  --out $(DATA) $$(test -f $(DATA) && echo --resume)
+
+.PHONY: checkpoints
+checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes)
+	$(VTG) train-autoencoder --data $(DATA) --out $(CKPT)/autoencoder.pt --epochs $(AE_EPOCHS)
+	$(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
+	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
+	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS)
+
 .PHONY: docs-pictures
 docs-pictures: $(STAMP) ## regenerate the pictures committed under docs/
 	$(VTG) robot show --out docs/robot.png && rm -f docs/robot.png.manifest.json

@@ -49,7 +49,9 @@ class TrainAutoencoderConfig:
     """Checkpoint to write (``autoencoder.pt``)."""
     epochs: int = 30
     """Lu trained 90 epochs on 13.8k grids; 30 fit a CPU budget (README)."""
-    batch_size: int = 64
+    batch_size: int = 16
+    """Small batches: with ~2k grids, 64 gave too few optimiser steps per CPU-minute (the
+    reconstruction stayed a mean blob, IoU 0.21, after 11 epochs; 16 reached 0.35 in 2)."""
     lr: float = 1e-3
     pos_weight: float = 10.0
     """Weight of occupied voxels in the BCE."""

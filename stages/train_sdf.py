@@ -5,9 +5,9 @@ in ``attrs["object_set"]`` and its settled true pose ``T_world_object_true`` (4,
 one fixed set of PointSDF labels from the true mesh (:func:`~stages.models.sdf_labels.
 make_sdf_labels`: 3072 queries in the view's normalised frame), drawn from a generator seeded by
 ``(seed, row)`` only, so a row's labels do not depend on the other rows. Building them costs
-about 0.1-1 s per row (meshing a blob dominates), so they are cached next to the checkpoint in
-``<stem>.labels.npz`` (keyed by the dataset's sha256, the seed and the row count) and reused by a
-resumed or repeated run.
+0.1-1 s per row (meshing a blob dominates; 0.25 s on average), so they are cached next to the
+checkpoint in ``<stem>.labels.npz`` (keyed by the dataset's sha256, the seed and the row count)
+and reused by a resumed or repeated run.
 
 Split. Validation rows are those of a share ``val_fraction`` of the *objects*
 (:func:`~stages.io.splits.split_by_object`), so validation measures unseen shapes.
@@ -106,7 +106,7 @@ class TrainSDFConfig:
     2000 views (1800 train / 200 validation) that is about 33 s per epoch, so 40 epochs (9000
     steps) take about 22 min. Small batches of 8 views (PointSDF: 32 x 64 queries) give 4x the
     optimiser steps for the same compute, which is what a run this short is limited by. The
-    one-off label build adds about 0.1 s per primitive and 0.9 s per blob row (cached).
+    one-off label build adds about 0.25 s per row (558 rows of the train set in 134 s; cached).
     """
 
     data: Path

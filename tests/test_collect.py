@@ -95,3 +95,17 @@ def test_a_trial_that_sees_no_object_is_recorded_not_raised(monkeypatch, tmp_pat
     record = run_trial("ycb-like", "mustard", 0.0, seed=1)
     assert record["status"] == "no_object" and record["label"] == 0
     assert "q_contact" not in record  # not a grasp: never stored as a row
+
+
+def test_a_trial_whose_object_cannot_be_built_is_counted_not_raised(tmp_path):
+    from stages.collect import TrialSpec, run_spec
+    from stages.io.grasp_dataset import GraspWriter
+
+    # pybullet_data's random_urdfs/168 has NaN vertices: its train object cannot be built
+    record = run_spec(TrialSpec(0, "train", "blob_168", 0.0, 1))
+    assert record["status"] == "error" and "non-finite" in record["message"]
+    writer = GraspWriter(tmp_path / "g.h5", "train", 0, {}, resume=False)
+    writer.append([record])
+    assert writer.n_grasps == 0 and writer.trials_done == 1
+    assert int(writer.file.attrs["errors"]) == 1
+    writer.close()

@@ -32,7 +32,7 @@ def train_autoencoder_command(
     data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
     out: Path = typer.Option(..., "--out", help="autoencoder.pt to write."),
     epochs: int = typer.Option(30, "--epochs", min=1, help="Training epochs."),
-    batch_size: int = typer.Option(64, "--batch-size", min=1),
+    batch_size: int = typer.Option(16, "--batch-size", min=1),
     val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
     restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),

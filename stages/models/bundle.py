@@ -135,3 +135,24 @@ def load_planning_models(folder: str | Path, pointsdf: bool = False) -> Planning
     return PlanningModels(folder=folder, encoder=_frozen(encoder), **nets,
                           lower=np.asarray(bounds["lower"]), upper=np.asarray(bounds["upper"]),
                           pointsdf=sdf_model, checksums=checksums)  # fmt: skip
+
+
+def hc_gate_for_run(run: str | Path, models: str | Path | None = None):
+    """The in-contact gate h_c of one run folder: a callable ``q_hand (16,) rad -> probability``.
+
+    It closes over the run's partial-view ``voxels.npy`` (32, 32, 32), the perceived object size
+    (3,) m from ``scene.json`` and the planned palm pose (6,) (xyz m + URDF rpy rad, object
+    frame) from ``preshape.json``: the object is assumed not to move while closing (paper
+    §IV-C). ``models`` defaults to the shipped checkpoints. InputError when a file is missing or
+    the preshape has no palm pose.
+    """
+    from stages.io.run_files import read_preshape, read_scene, read_voxels
+
+    run = Path(run)
+    bundle = load_planning_models(models if models is not None else default_models_dir())
+    voxels = read_voxels(run)
+    size = np.asarray(read_scene(run)["perception"]["size"], float)
+    palm_pose = np.asarray(read_preshape(run).get("palm_pose", []), float)
+    if palm_pose.shape != (6,):
+        raise InputError(f"{run / 'preshape.json'}: no (6,) palm_pose for the h_c gate")
+    return lambda q_hand: bundle.hc_probability(voxels, size, palm_pose, q_hand)

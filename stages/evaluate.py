@@ -1,0 +1,662 @@
+"""``vtgrasp evaluate``: the paper's experiments (§V-C, §V-D) with our method and B1-B5 (§V-B).
+
+An experiment is a list of scenes (object x yaw) and of methods. Every scene is one task for the
+process pool (or Ray): it builds the scene once, plans ours' preshape and contact plan once
+where methods share them, and runs every method's pipeline in its own run folder
+
+    OUT/runs/<object>/yaw<deg>/shared/     scene files; ours' preshape.json and contact.json
+    OUT/runs/<object>/yaw<deg>/<method>/   copies of what it shares + its own stage files
+
+Pipelines (:data:`PIPELINES`; ARCHITECTURE §5):
+
+| method | preshape | contact plan | controller | h_c |
+|---|---|---|---|---|
+| ``ours`` | ours (shared) | PointSDF (shared) | ours (pi, Eq. 6) | on |
+| ``b1`` | ours (shared) | PointSDF (shared) | constant velocity, stall stop | off |
+| ``b2`` | ours (shared) | PointSDF (shared) | constant velocity, tactile stop | off |
+| ``b3`` | positives-only MDN samples | PointSDF (own) | ours | on |
+| ``b4`` | ours (shared) | visible-surface mesh (own) | ours, on that SDF | on |
+| ``b5`` | ours (shared) | PointSDF (shared) | the plan open loop | off |
+
+B1 and B2 close every finger along the line from its preshape through its *planned contact
+target* (``contact.json``'s ``q_target``; :class:`stages.control.baselines.
+VelocityClosingController`) and beyond it: they share ours' contact plan, so they are not
+executed when that plan failed, like ours and B5. ``contact_sdf`` replaces PointSDF in every
+row of the table above but B4's (e.g. ``true-mesh``: an oracle, or a models folder without
+``pointsdf.pt``).
+
+h_c. By default (``hc_threshold = 0``) h_c is evaluated on every grasp of ours, B3 and B4 and
+recorded, but never stops a lift: the paper built its precision-recall curve that way ("we
+didn't filter out any grasps based on the estimated probability of success", §V-D). A positive
+threshold makes it a gate (rejected grasps: status ``rejected``).
+
+Seeds. Scene ``(object, yaw)`` gets ``scene_seed`` from ``(seed, crc32(object), yaw in
+millidegrees)``, so it does not depend on which other scenes are evaluated; all its stages and
+methods use it. OMPL can be seeded once per process, so each scene runs in a fresh worker
+(``max_tasks_per_child=1`` / Ray ``max_calls=1``); ``workers = 0`` runs in this process
+(debugging, tests: reproducible for the first scene only).
+
+Resume. Every stage file that exists is reused; a scene whose method folders all hold
+``outcome.json`` is not sent to a worker. ``OUT/evaluation.json`` records the settings that
+change the files (seed, models, object set, ``paper_faithful``, ``contact_sdf``,
+``hc_threshold``); another evaluation into the same folder must match them. Failures of the
+method are rows (``not_executed`` with the reason, ``rejected``, ``dropped``); an unexpected
+exception in one episode is logged, kept in the method folder's ``error.json`` and becomes a
+row with status ``error`` (retried by the next run).
+
+Outputs in OUT: ``results.csv`` (:mod:`stages.evaluation.results`, rewritten after every scene),
+``report.md`` and the plots (:mod:`stages.evaluation.report`), ``evaluation.json``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import logging
+import shutil
+import time
+import traceback
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stages.errors import InputError
+from stages.evaluation.report import write_report
+from stages.evaluation.results import write_results
+from stages.io.atomic import atomic_path, write_text
+
+log = logging.getLogger(__name__)
+
+EXPERIMENTS = ("grasping", "contact")
+METHODS = ("ours", "b1", "b2", "b3", "b4", "b5")
+DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
+DEFAULT_POSES = {"grasping": 3, "contact": 5}
+CONTACT_OBJECTS = ("pringles", "domino", "soft_scrub", "mustard", "wooden_block")
+"""Paper §V-C's making-contact objects (ycb-like slugs)."""
+EXECUTORS = ("local", "ray")
+RESULTS_FILE = "results.csv"
+REPORT_FILE = "report.md"
+SETTINGS_FILE = "evaluation.json"
+SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
+SHARED = "shared"
+ERROR_FILE = "error.json"
+TIMING_FILE = "evaluate_timing.json"
+SCENE_FILES = ("scene.json", "scene.json.manifest.json", "rgb.png", "depth.png", "cloud.ply",
+               "voxels.npy", "voxels_full.npy")  # fmt: skip
+LOW_PROFILE_HEIGHT = 0.10
+"""m; objects of a mesh folder (no category) lower than this are low profile (paper §V-D)."""
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    """One method as stages.
+
+    Attributes:
+        preshape: ``shared`` (ours', planned once per scene) or ``b3``.
+        contact: ``shared`` (ours' plan on the main SDF), ``main`` (own plan on the main SDF)
+            or an SDF source of its own (``visible-mesh``).
+        controller: execute's controller.
+        hc: evaluate h_c after the squeeze.
+    """
+
+    preshape: str
+    contact: str
+    controller: str
+    hc: bool
+
+
+PIPELINES = {
+    "ours": Pipeline("shared", "shared", "ours", True),
+    "b1": Pipeline("shared", "shared", "b1", False),
+    "b2": Pipeline("shared", "shared", "b2", False),
+    "b3": Pipeline("b3", "main", "ours", True),
+    "b4": Pipeline("shared", "visible-mesh", "ours", True),
+    "b5": Pipeline("shared", "shared", "b5", False),
+}
+
+
+@dataclass
+class EvaluateConfig:
+    """One evaluation."""
+
+    out: Path
+    """Evaluation folder (created): runs/, results.csv, report.md, plots."""
+    experiment: str = "grasping"
+    """``grasping`` (18 objects x 3 yaws; ours, B1-B4) or ``contact`` (5 objects x 5 poses;
+    ours, B1, B5)."""
+    methods: tuple[str, ...] | None = None
+    """None: the experiment's methods."""
+    objects: str = "ycb-like"
+    """Object set name or folder of meshes."""
+    object_names: tuple[str, ...] | None = None
+    """Objects of the set to evaluate; None: the experiment's (grasping: the whole set)."""
+    poses: int | None = None
+    """Yaws per object, evenly spaced in [0, 360) deg; None: 3 (grasping) / 5 (contact)."""
+    models: Path | None = None
+    """Models folder; None: the shipped checkpoints."""
+    seed: int = 0
+    workers: int = 1
+    """Scenes at once, each in a fresh process; 0 = one after the other in this process."""
+    executor: str = "local"
+    """``local`` (process pool) or ``ray``."""
+    ray_address: str | None = None
+    paper_faithful: bool = False
+    """plan-preshape with the paper's objective (no table-aware term)."""
+    contact_sdf: str = "pointsdf"
+    """SDF^ of the contact plans and controller of every method but B4."""
+    hc_threshold: float = 0.0
+    """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
+    pictures: bool = True
+    """execute's grasp.png / tactile.png per episode."""
+    command: str | None = None
+    """The command line, for report.md."""
+
+
+@dataclass(frozen=True)
+class SceneTask:
+    """One scene and the methods to run on it (picklable: sent to workers)."""
+
+    experiment: str
+    object_set: str
+    object_name: str
+    display_name: str
+    category: str | None
+    yaw_deg: float
+    seed: int
+    scene_seed: int
+    methods: tuple[str, ...]
+    folder: str
+    """OUT/runs/<object>/yaw<deg>, absolute."""
+    out: str
+    models: str
+    paper_faithful: bool
+    contact_sdf: str
+    hc_threshold: float
+    pictures: bool
+
+    def method_dir(self, method: str) -> Path:
+        return Path(self.folder) / method
+
+    def done(self) -> bool:
+        """Every method folder has its outcome.json."""
+        return all((self.method_dir(m) / "outcome.json").is_file() for m in self.methods)
+
+
+@dataclass(frozen=True)
+class EvaluateResult:
+    out: Path
+    rows: list[dict[str, Any]]
+    files: list[Path]
+    ran: int
+    """Scenes sent to workers (the others were complete already)."""
+
+
+Progress = Callable[[int, int, int, int], None]
+"""``progress(episodes_done, episodes_total, successes, executed)``."""
+
+
+# ------------------------------------------------------------------------------------ plan
+
+
+def yaws(poses: int) -> list[float]:
+    """``poses`` yaw angles, degrees, evenly spaced in [0, 360)."""
+    return [360.0 * k / poses for k in range(poses)]
+
+
+def yaw_label(yaw_deg: float) -> str:
+    """Folder name of a yaw: ``yaw000``, ``yaw120``, ``yaw51.43``."""
+    if abs(yaw_deg - round(yaw_deg)) < 1e-9:
+        return f"yaw{round(yaw_deg):03d}"
+    return f"yaw{yaw_deg:06.2f}"
+
+
+def scene_seed(seed: int, name: str, yaw_deg: float) -> int:
+    """Seed of scene ``(name, yaw)``: independent of the other scenes evaluated."""
+    rng = np.random.default_rng([seed, zlib.crc32(name.encode()), round(yaw_deg * 1000) % 360000])
+    return int(rng.integers(1 << 31))
+
+
+def category_of(model) -> str | None:
+    """``tall`` / ``low_profile``: the object's own category, else by height (< 10 cm low)."""
+    if getattr(model, "category", None):
+        return model.category
+    try:
+        return "low_profile" if float(model.height) < LOW_PROFILE_HEIGHT else "tall"
+    except (AttributeError, TypeError, ValueError):
+        return None
+
+
+def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
+    from stages.models.bundle import (
+        AUTOENCODER_FILE,
+        CLASSIFIERS_FILE,
+        POINTSDF_FILE,
+        default_models_dir,
+    )
+
+    folder = Path(config.models) if config.models is not None else default_models_dir()
+    if not folder.is_dir():
+        raise InputError(f"models folder not found: {folder}")
+    needed = [AUTOENCODER_FILE, CLASSIFIERS_FILE]
+    if config.contact_sdf == "pointsdf" and any(m != "b4" for m in methods):
+        needed.append(POINTSDF_FILE)
+    missing = [name for name in needed if not (folder / name).is_file()]
+    if missing:
+        hint = " (or --contact-sdf true-mesh / visible-mesh)" if POINTSDF_FILE in missing else ""
+        raise InputError(f"models folder {folder} lacks {', '.join(missing)}{hint}")
+    return folder.resolve()
+
+
+def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
+    return {"seed": config.seed, "models": str(models), "objects": str(config.objects),
+            "paper_faithful": config.paper_faithful, "contact_sdf": config.contact_sdf,
+            "hc_threshold": config.hc_threshold}  # fmt: skip
+
+
+def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
+    """Validate ``config``; the scenes in table order and the settings. InputError (one line)
+    for an unknown experiment, method or object, or a bad number."""
+    from stages.objects.registry import get_object, load_object_set
+    from stages.planning.sdf_sources import SDF_SOURCES
+
+    if config.experiment not in EXPERIMENTS:
+        raise InputError(f"--experiment must be one of {', '.join(EXPERIMENTS)}, "
+                         f"got {config.experiment!r}")  # fmt: skip
+    methods = tuple(dict.fromkeys(config.methods or DEFAULT_METHODS[config.experiment]))
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise InputError(f"--methods must be a comma list of {', '.join(METHODS)}, got "
+                         f"{', '.join(unknown) or 'none'}")  # fmt: skip
+    poses = config.poses if config.poses is not None else DEFAULT_POSES[config.experiment]
+    if poses < 1:
+        raise InputError(f"--poses must be at least 1, got {poses}")
+    if config.workers < 0:
+        raise InputError(f"--workers must be 0 or more, got {config.workers}")
+    if config.executor not in EXECUTORS:
+        raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, "
+                         f"got {config.executor!r}")  # fmt: skip
+    if config.contact_sdf not in SDF_SOURCES:
+        raise InputError(f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, "
+                         f"got {config.contact_sdf!r}")  # fmt: skip
+    if not (isinstance(config.hc_threshold, int | float) and 0.0 <= config.hc_threshold <= 1.0):
+        raise InputError(f"--hc-threshold must be in [0, 1], got {config.hc_threshold}")
+    if config.object_names:
+        names = list(config.object_names)
+    elif config.experiment == "contact":
+        names = list(CONTACT_OBJECTS)
+    else:
+        names = load_object_set(config.objects)
+    models_dir = _models_dir(config, methods)
+    out = Path(config.out).resolve()
+    tasks, seen = [], set()
+    for name in names:
+        try:
+            model = get_object(config.objects, name)
+        except InputError as err:
+            hint = " (name the objects with --object)" if config.experiment == "contact" else ""
+            raise InputError(f"{err}{hint}") from None
+        if model.name in seen:
+            continue
+        seen.add(model.name)
+        for yaw in yaws(poses):
+            tasks.append(SceneTask(
+                experiment=config.experiment, object_set=str(config.objects),
+                object_name=model.name, display_name=getattr(model, "display_name", model.name),
+                category=category_of(model), yaw_deg=yaw, seed=config.seed,
+                scene_seed=scene_seed(config.seed, model.name, yaw), methods=methods,
+                folder=str(out / "runs" / model.name / yaw_label(yaw)), out=str(out),
+                models=str(models_dir), paper_faithful=config.paper_faithful,
+                contact_sdf=config.contact_sdf, hc_threshold=float(config.hc_threshold),
+                pictures=config.pictures,
+            ))  # fmt: skip
+    return tasks, _settings(config, models_dir)
+
+
+def _check_settings(out: Path, settings: dict[str, Any]) -> None:
+    path = out / SETTINGS_FILE
+    if path.is_file():
+        try:
+            stored = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise InputError(f"{path}: not JSON; remove it or use another --out") from None
+        if stored.get("schema") != SETTINGS_SCHEMA:
+            raise InputError(f"{path}: schema {stored.get('schema')!r}, expected "
+                             f"{SETTINGS_SCHEMA!r}")  # fmt: skip
+        old = stored.get("settings", {})
+        diff = [k for k in settings if old.get(k) != settings[k]]
+        if diff:
+            parts = ", ".join(f"{k} {old.get(k)!r} -> {settings[k]!r}" for k in diff)
+            raise InputError(f"{out} holds an evaluation with other settings ({parts}); "
+                             "use another --out")  # fmt: skip
+        return
+    write_text(path, json.dumps({"schema": SETTINGS_SCHEMA, "settings": settings}, indent=2)
+               + "\n")  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------ worker
+
+
+def _copy(source: Path, target: Path, names: tuple[str, ...]) -> None:
+    """Copy the files ``names`` that exist in ``source`` to ``target``, each atomically."""
+    target.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        if (source / name).is_file() and not (target / name).is_file():
+            with atomic_path(target / name) as tmp:
+                shutil.copyfile(source / name, tmp)
+
+
+def _with_manifest(name: str) -> tuple[str, str]:
+    return name, name + ".manifest.json"
+
+
+def _ensure_scene(task: SceneTask) -> Path:
+    from stages import scene as scene_stage
+
+    shared = Path(task.folder) / SHARED
+    if not (shared / "scene.json").is_file():
+        t0 = time.perf_counter()
+        scene_stage.run(scene_stage.SceneConfig(
+            object=task.object_name, run=shared, objects=task.object_set, yaw_deg=task.yaw_deg,
+            seed=task.scene_seed, extra={"evaluate": {"experiment": task.experiment,
+                                                      "seed": task.seed}},
+        ))  # fmt: skip
+        write_text(shared / TIMING_FILE, json.dumps({"scene": time.perf_counter() - t0}) + "\n")
+    return shared
+
+
+def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
+    from stages import plan_preshape
+
+    if not (run / "preshape.json").is_file():
+        plan_preshape.run(plan_preshape.PlanPreshapeConfig(
+            run=run, models=Path(task.models), method=method, seed=task.scene_seed,
+            paper_faithful=task.paper_faithful))  # fmt: skip
+
+
+def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
+    from stages import plan_contact
+
+    if not (run / "contact.json").is_file():
+        plan_contact.run(plan_contact.PlanContactConfig(
+            run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed))  # fmt: skip
+
+
+def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
+    from stages import execute
+    from stages.io.run_files import read_contact, read_preshape, read_scene
+
+    if (run / "outcome.json").is_file():
+        return
+    preshape, contact = read_preshape(run), read_contact(run)
+    usable = (preshape.get("status") in execute.USABLE_PRESHAPE
+              and contact.get("status") in execute.USABLE_CONTACT)  # fmt: skip
+    sdf = gate = sdf_name = None
+    if usable and pipeline.controller == "ours":
+        from stages.planning.sdf_sources import build_sdf
+
+        sdf_name = contact.get("sdf") or task.contact_sdf
+        sdf, _ = build_sdf(sdf_name, read_scene(run), run, Path(task.models), task.scene_seed)
+    if usable and pipeline.hc:
+        from stages.models.bundle import hc_gate_for_run
+
+        gate = hc_gate_for_run(run, Path(task.models))
+    execute.run(execute.ExecuteConfig(
+        run=run, controller=pipeline.controller, seed=task.scene_seed,
+        hc_threshold=task.hc_threshold, sdf=sdf, sdf_name=sdf_name, hc_gate=gate,
+        hc_name="h_c" if gate is not None else None, pictures=task.pictures,
+    ))  # fmt: skip
+
+
+def run_method(task: SceneTask, method: str) -> None:
+    """Run one method's pipeline on the scene (every stage whose file exists is skipped)."""
+    pipeline = PIPELINES[method]
+    shared = _ensure_scene(task)
+    run = task.method_dir(method)
+    _copy(shared, run, SCENE_FILES)
+    if pipeline.preshape == "shared":
+        _plan_preshape(shared, task, "ours")
+        _copy(shared, run, _with_manifest("preshape.json"))
+    else:
+        _plan_preshape(run, task, pipeline.preshape)
+    if pipeline.contact == "shared":
+        _plan_contact(shared, task, task.contact_sdf)
+        _copy(shared, run, _with_manifest("contact.json"))
+    else:
+        _plan_contact(run, task, task.contact_sdf if pipeline.contact == "main"
+                      else pipeline.contact)  # fmt: skip
+    _execute(run, task, pipeline)
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _total_time(record: dict | None) -> float | None:
+    timing = (record or {}).get("timing")
+    value = timing.get("total") if isinstance(timing, dict) else None
+    return float(value) if isinstance(value, int | float) else None
+
+
+def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
+    """The results row of one episode, from the files in its run folder (any may be missing)."""
+    run = task.method_dir(method)
+    pipeline = PIPELINES[method]
+    preshape, contact = _read(run / "preshape.json"), _read(run / "contact.json")
+    outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
+    timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
+    row: dict[str, Any] = {
+        "experiment": task.experiment, "object": task.object_name,
+        "display_name": task.display_name, "category": task.category, "yaw_deg": task.yaw_deg,
+        "method": method, "seed": task.seed, "scene_seed": task.scene_seed,
+        "preshape_method": "b3" if pipeline.preshape == "b3" else "ours",
+        "preshape_status": (preshape or {}).get("status"),
+        "contact_sdf": (contact or {}).get("sdf"),
+        "contact_status": (contact or {}).get("status"),
+        "controller": pipeline.controller,
+        "t_scene_s": timing.get("scene"), "t_preshape_s": _total_time(preshape),
+        "t_contact_s": _total_time(contact),
+        "run": str(run.relative_to(task.out)) if run.is_relative_to(task.out) else str(run),
+    }  # fmt: skip
+    if outcome is None:
+        message = (error or {}).get("message") or "no outcome.json"
+        row.update(outcome_status="error", reason=message, executed=False, success=False)
+        return row
+    status = outcome.get("status")
+    tips = outcome.get("fingertips_in_contact") or {}
+    executed = status not in ("not_executed", "error", None)
+    row.update(
+        outcome_status=status, reason=outcome.get("reason"), executed=executed,
+        success=bool(outcome.get("success")), tips_tactile=tips.get("tactile"),
+        tips_true=tips.get("true"), tips_true_after_squeeze=tips.get("after_squeeze_true"),
+        tilt_deg=outcome.get("object_tilt_deg"),
+        tilted=outcome.get("tilted") if executed else None,
+        fell=outcome.get("fell") if executed else None,
+        hc_probability=outcome.get("hc_probability"),
+        hc_threshold=outcome.get("hc_threshold", task.hc_threshold if pipeline.hc else None),
+        t_execute_s=_total_time(outcome),
+    )  # fmt: skip
+    return row
+
+
+def run_scene(task: SceneTask) -> list[dict[str, Any]]:
+    """Run every method of one scene; its results rows (in the task's method order).
+
+    Importable by pool workers and Ray. Never raises for one episode's failure: an exception
+    is logged and stored in the method folder's ``error.json``; its row has status ``error``.
+    """
+    import torch
+
+    torch.set_num_threads(1)  # small batched problems; threads of parallel workers compete
+    rows = []
+    for method in task.methods:
+        run = task.method_dir(method)
+        if not (run / "outcome.json").is_file():
+            try:
+                run_method(task, method)
+                (run / ERROR_FILE).unlink(missing_ok=True)
+            except Exception as err:  # one episode must not end the evaluation
+                log.exception("%s %s yaw %g: %s", method, task.object_name, task.yaw_deg, err)
+                message = f"{type(err).__name__}: {err}"
+                write_text(run / ERROR_FILE, json.dumps(
+                    {"message": message, "traceback": traceback.format_exc()}, indent=2) + "\n")
+        rows.append(episode_row(task, method))
+    return rows
+
+
+def _error_rows(task: SceneTask, message: str) -> list[dict[str, Any]]:
+    rows = []
+    for method in task.methods:
+        row = episode_row(task, method)
+        if row["outcome_status"] == "error":
+            row["reason"] = message
+        rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------------------------ executor
+
+
+class _Scheduler:
+    """Runs :func:`run_scene` over tasks and yields ``(index, rows)`` as scenes finish."""
+
+    def __init__(self, config: EvaluateConfig):
+        self.config = config
+
+    def run(self, tasks: list[SceneTask]):
+        if not tasks:
+            return
+        if self.config.executor == "ray":
+            yield from self._ray(tasks)
+        elif self.config.workers == 0:
+            for i, task in enumerate(tasks):
+                yield i, run_scene(task)
+        else:
+            yield from self._pool(tasks)
+
+    def _pool(self, tasks: list[SceneTask]):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending = list(range(len(tasks)))
+        for attempt in range(2):  # a crashed worker breaks the pool: one fresh pool for the rest
+            broken: list[int] = []
+            with ProcessPoolExecutor(self.config.workers, mp_context=mp.get_context("spawn"),
+                                     max_tasks_per_child=1) as pool:  # fmt: skip
+                futures = {pool.submit(run_scene, tasks[i]): i for i in pending}
+                for future in as_completed(futures):
+                    i = futures[future]
+                    try:
+                        yield i, future.result()
+                    except BrokenProcessPool as err:
+                        if attempt == 0:
+                            broken.append(i)
+                        else:
+                            yield i, _error_rows(tasks[i], f"worker died: {err}")
+                    except Exception as err:
+                        yield i, _error_rows(tasks[i], f"{type(err).__name__}: {err}")
+            if not broken:
+                return
+            log.warning("a worker died; running %d unfinished scenes in a new pool", len(broken))
+            pending = sorted(broken)
+
+    def _ray(self, tasks: list[SceneTask]):
+        try:
+            import ray
+        except ImportError:
+            raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
+        if not ray.is_initialized():
+            ray.init(address=self.config.ray_address,
+                     num_cpus=None if self.config.ray_address else max(self.config.workers, 1),
+                     include_dashboard=False, log_to_driver=False)  # fmt: skip
+        remote = ray.remote(max_calls=1)(run_scene)
+        futures = {remote.remote(task): i for i, task in enumerate(tasks)}
+        pending = list(futures)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                i = futures[ref]
+                try:
+                    yield i, ray.get(ref)
+                except Exception as err:  # a worker crash or a task error
+                    yield i, _error_rows(tasks[i], f"{type(err).__name__}: {err}")
+
+
+# ------------------------------------------------------------------------------------ stage
+
+
+def _dirty() -> str:
+    """`` (+ local changes)`` when the source tree differs from its commit, else ``""``."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                             cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
+                             timeout=5, check=True)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return " (+ local changes)" if out.stdout.strip() else ""
+
+
+def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateResult:
+    """Evaluate: run (or resume) every scene, write results.csv after each, then the report.
+
+    ``progress(episodes_done, episodes_total, successes, executed)`` is called once with the
+    finished episodes of a resumed folder and after every scene.
+    """
+    from stages.io.manifest import git_commit, write_manifest
+
+    tasks, settings = resolve(config)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_settings(out, settings)
+    rows_by_task: dict[int, list[dict]] = {}
+    todo = []
+    for i, task in enumerate(tasks):
+        if task.done():
+            rows_by_task[i] = [episode_row(task, m) for m in task.methods]
+        else:
+            todo.append(i)
+    total = sum(len(t.methods) for t in tasks)
+
+    def ordered() -> list[dict]:
+        return [row for i in sorted(rows_by_task) for row in rows_by_task[i]]
+
+    def report_progress() -> None:
+        if progress is not None:
+            rows = ordered()
+            progress(len(rows), total, sum(bool(r["success"]) for r in rows),
+                     sum(bool(r["executed"]) for r in rows))  # fmt: skip
+
+    report_progress()
+    log.info("%d scenes, %d to run", len(tasks), len(todo))
+    results = out / RESULTS_FILE
+    for j, rows in _Scheduler(config).run([tasks[i] for i in todo]):
+        rows_by_task[todo[j]] = rows
+        for row in rows:
+            if row["outcome_status"] == "error":
+                log.error("%s %s yaw %g: %s", row["method"], row["object"], row["yaw_deg"],
+                          row["reason"])  # fmt: skip
+        write_results(ordered(), results)
+        report_progress()
+    rows = ordered()
+    write_results(rows, results)
+    write_manifest(results, "evaluate", config, seed=config.seed)
+    meta = {
+        "experiment": config.experiment, "command": config.command,
+        "commit": f"{git_commit()}{_dirty()}" if git_commit() else None,
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "settings": {**settings, "methods": ",".join(tasks[0].methods) if tasks else "",
+                     "poses": len({t.yaw_deg for t in tasks}),
+                     "objects evaluated": len({t.object_name for t in tasks})},
+    }  # fmt: skip
+    files = [results] + write_report(rows, out, meta)
+    return EvaluateResult(out, rows, files, ran=len(todo))

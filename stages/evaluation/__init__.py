@@ -1,0 +1,1 @@
+"""Parts of ``vtgrasp evaluate``: the results table, the report and its plots."""

@@ -1,0 +1,82 @@
+"""``vtgrasp evaluate``: the paper's experiments -> results.csv, report.md, plots."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from stages import evaluate
+
+
+def _methods(text: str | None) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    return tuple(m.strip().lower() for m in text.split(",") if m.strip())
+
+
+def evaluate_command(
+    out: Path = typer.Option(..., "--out", help="Evaluation folder (runs/, results, report)."),
+    experiment: str = typer.Option("grasping", "--experiment", help="grasping or contact."),
+    methods: str = typer.Option(
+        None, "--methods", help="Comma list of ours,b1,b2,b3,b4,b5 (default: the experiment's)."
+    ),
+    objects: str = typer.Option("ycb-like", "--objects", help="Object set or folder of meshes."),
+    object_names: list[str] = typer.Option(
+        None, "--object", help="Evaluate this object (repeatable; default: the experiment's)."
+    ),
+    poses: int = typer.Option(
+        None, "--poses", help="Yaws per object in [0, 360) (default 3; contact: 5)."
+    ),
+    models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    workers: int = typer.Option(
+        1, "--workers", help="Scenes at once, each in a fresh process (0: in this process)."
+    ),
+    executor: str = typer.Option("local", "--executor", help="local (process pool) or ray."),
+    address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
+    paper_faithful: bool = typer.Option(
+        False, "--paper-faithful", help="plan-preshape with the paper's objective."
+    ),
+    contact_sdf: str = typer.Option(
+        "pointsdf", "--contact-sdf",
+        help="SDF^ of every method but B4: pointsdf, visible-mesh or true-mesh (oracle).",
+    ),
+    hc_threshold: float = typer.Option(
+        0.0, "--hc-threshold", help="Lift only if h_c >= this (0: record h_c, as the paper)."
+    ),
+    no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
+) -> None:
+    """Run an experiment (resumable) -> OUT/results.csv, report.md and PNG plots."""
+    config = evaluate.EvaluateConfig(
+        out=out, experiment=experiment, methods=_methods(methods), objects=objects,
+        object_names=tuple(object_names) if object_names else None, poses=poses, models=models,
+        seed=seed, workers=workers, executor=executor, ray_address=address,
+        paper_faithful=paper_faithful, contact_sdf=contact_sdf, hc_threshold=hc_threshold,
+        pictures=not no_pictures, command="vtgrasp " + shlex.join(sys.argv[1:]),
+    )  # fmt: skip
+    columns = (
+        TextColumn("[bold]evaluate"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} episodes"),
+        TextColumn("executed {task.fields[executed]}  success {task.fields[success]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns) as bar:
+        task = bar.add_task("evaluate", total=None, executed=0, success="-")
+
+        def report(done: int, total: int, successes: int, executed: int) -> None:
+            ratio = f"{successes}/{done} ({successes / done:.0%})" if done else "-"
+            bar.update(task, completed=done, total=total, executed=executed, success=ratio)
+
+        result = evaluate.run(config, progress=report)
+    rows = result.rows
+    wins = sum(bool(r["success"]) for r in rows)
+    errors = sum(r["outcome_status"] == "error" for r in rows)
+    line = f"{len(rows)} episodes ({result.ran} scenes run now), success {wins}/{len(rows)}"
+    if errors:
+        line += f", {errors} errors (rerun to retry)"
+    typer.echo(f"{line} -> {out / evaluate.REPORT_FILE}")
