@@ -480,7 +480,7 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         tilted=outcome.get("tilted") if executed else None,
         fell=outcome.get("fell") if executed else None,
         hc_probability=outcome.get("hc_probability"),
-        hc_threshold=outcome.get("hc_threshold", task.hc_threshold if pipeline.hc else None),
+        hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
         t_execute_s=_total_time(outcome),
     )  # fmt: skip
     return row
@@ -505,8 +505,11 @@ def run_scene(task: SceneTask) -> list[dict[str, Any]]:
             except Exception as err:  # one episode must not end the evaluation
                 log.exception("%s %s yaw %g: %s", method, task.object_name, task.yaw_deg, err)
                 message = f"{type(err).__name__}: {err}"
-                write_text(run / ERROR_FILE, json.dumps(
-                    {"message": message, "traceback": traceback.format_exc()}, indent=2) + "\n")
+                write_text(
+                    run / ERROR_FILE,
+                    json.dumps({"message": message, "traceback": traceback.format_exc()}, indent=2)
+                    + "\n",
+                )
         rows.append(episode_row(task, method))
     return rows
 

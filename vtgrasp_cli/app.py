@@ -13,6 +13,7 @@ import typer
 from stages.errors import InputError
 from vtgrasp_cli import (
     collect_cmd,
+    demo_cmd,
     execute_cmd,
     plan_cmd,
     robot_cmd,
@@ -37,6 +38,7 @@ app.command("train-sdf")(train_sdf_cmd.train_sdf_command)
 app.command("plan-preshape")(plan_cmd.plan_preshape_command)
 app.command("plan-contact")(plan_cmd.plan_contact_command)
 app.command("execute")(execute_cmd.execute_command)
+app.command("demo")(demo_cmd.demo_command)
 
 
 @app.callback()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shlex
-import sys
 from pathlib import Path
 
 import typer
@@ -42,7 +41,8 @@ def evaluate_command(
         False, "--paper-faithful", help="plan-preshape with the paper's objective."
     ),
     contact_sdf: str = typer.Option(
-        "pointsdf", "--contact-sdf",
+        "pointsdf",
+        "--contact-sdf",
         help="SDF^ of every method but B4: pointsdf, visible-mesh or true-mesh (oracle).",
     ),
     hc_threshold: float = typer.Option(
@@ -56,8 +56,17 @@ def evaluate_command(
         object_names=tuple(object_names) if object_names else None, poses=poses, models=models,
         seed=seed, workers=workers, executor=executor, ray_address=address,
         paper_faithful=paper_faithful, contact_sdf=contact_sdf, hc_threshold=hc_threshold,
-        pictures=not no_pictures, command="vtgrasp " + shlex.join(sys.argv[1:]),
+        pictures=not no_pictures, command=None,
     )  # fmt: skip
+    flags = [("--experiment", experiment), ("--methods", methods), ("--objects", objects),
+             *(("--object", name) for name in object_names or ()), ("--poses", poses),
+             ("--models", models), ("--seed", seed), ("--workers", workers),
+             ("--executor", executor), ("--address", address), ("--contact-sdf", contact_sdf),
+             ("--hc-threshold", hc_threshold), ("--out", out)]  # fmt: skip
+    words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]
+    words += ["--paper-faithful"] * paper_faithful + ["--no-pictures"] * no_pictures
+    config.command = shlex.join(words)
+    evaluate.resolve(config)  # bad input: one line before the progress bar opens
     columns = (
         TextColumn("[bold]evaluate"),
         BarColumn(),

@@ -4,28 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import typer
 
 from stages import execute
 from stages.errors import InputError
 
 SDF_CHOICES = ("plan", "pointsdf", "visible-mesh", "true-mesh", "none")
-
-
-def hc_gate(run: Path, models: Path | None):
-    """A callable ``q_hand (16,) -> h_c probability`` on the run's voxels, perceived size and
-    the planned palm pose (the object is assumed not to move while closing, paper §IV-C)."""
-    from stages.io.run_files import read_preshape, read_scene, read_voxels
-    from stages.models.bundle import default_models_dir, load_planning_models
-
-    bundle = load_planning_models(models if models is not None else default_models_dir())
-    voxels = read_voxels(run)
-    size = np.asarray(read_scene(run)["perception"]["size"], float)
-    palm_pose = np.asarray(read_preshape(run).get("palm_pose", []), float)
-    if palm_pose.shape != (6,):
-        raise InputError(f"{run / 'preshape.json'}: no (6,) palm_pose for the h_c gate")
-    return lambda q_hand: bundle.hc_probability(voxels, size, palm_pose, q_hand)
 
 
 def execute_command(
@@ -62,6 +46,7 @@ def execute_command(
             raise InputError(f"--object-offset needs 3 numbers, got {values.size}")
         offset = tuple(float(v) for v in values)
     from stages.io.run_files import read_contact, read_scene
+    from stages.models.bundle import hc_gate_for_run
     from stages.planning.sdf_sources import build_sdf
 
     if sdf == "plan":
@@ -71,7 +56,7 @@ def execute_command(
         field, _ = build_sdf(sdf, read_scene(run), run, models, seed)
     if hc is None:
         hc = controller == "ours"
-    gate = hc_gate(run, models) if hc else None
+    gate = hc_gate_for_run(run, models) if hc else None
     config = execute.ExecuteConfig(
         run=run, controller=controller, seed=seed, hc_threshold=hc_threshold,
         lift_height=lift_height, object_offset=offset, sdf=field,

@@ -160,8 +160,8 @@ def plot_success(rows: list[dict]) -> bytes:
     groups += [(CATEGORY_NAMES[c], _select(rows, category=c)) for c in categories]
     groups.append(("overall", rows))
     width = 0.8 / max(len(methods), 1)
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.55 * len(groups) * max(1, len(methods)) / 2.5 + 3),
-                                    4.2), dpi=100)  # fmt: skip
+    fig_width = min(18.0, max(6.0, 3.0 + 0.12 * len(groups) * len(methods)))
+    fig, ax = plt.subplots(figsize=(fig_width, 4.4), dpi=100)
     x = np.arange(len(groups))
     for m, method in enumerate(methods):
         rates = []
@@ -178,10 +178,11 @@ def plot_success(rows: list[dict]) -> bytes:
                         label="paper (real robot)" if (m, c) == (0, 0) else None)  # fmt: skip
     ax.set_xticks(x, [name for name, _ in groups], rotation=60, ha="right", fontsize=8)
     ax.axvline(len(objects) - 0.5, color="0.6", lw=0.8)
-    ax.set_ylim(0, 105)
+    ax.set_ylim(0, 118)
+    ax.set_yticks(range(0, 101, 20))
     ax.set_ylabel("success rate [%]")
     ax.set_title("grasp success per object and method (all attempts)", fontsize=10)
-    ax.legend(fontsize=7, ncol=min(len(methods) + 1, 6), loc="upper right")
+    ax.legend(fontsize=7, ncol=len(methods) + 1, loc="upper center", frameon=False)
     fig.tight_layout()
     return _png(fig)
 
@@ -289,8 +290,10 @@ def _success_sections(rows: list[dict]) -> list[str]:
     for obj in objects:
         members = _select(rows, object=obj)
         category = CATEGORY_NAMES.get(members[0].get("category"), members[0].get("category"))
-        body.append([_display(rows, obj), category or "–"]
-                    + [_fraction(*_successes(_select(members, method=m))) for m in methods])
+        body.append(
+            [_display(rows, obj), category or "–"]
+            + [_fraction(*_successes(_select(members, method=m))) for m in methods]
+        )
     lines += _table(["object", "category"] + [method_label(m) for m in methods], body)
 
     lines += ["## Success per category, side by side with the paper", ""]
@@ -332,8 +335,11 @@ def _not_executed_section(rows: list[dict]) -> list[str]:
     if low:
         k = sum(not r.get("executed") for r in low)
         paper_k, paper_n = PAPER_LOW_NOT_EXECUTABLE
-        lines += [f"Low-profile attempts not executed, all methods: {k} of {len(low)} "
-                  f"(paper: {paper_k} of {paper_n}, preshapes in collision with the table).", ""]
+        lines += [
+            f"Low-profile attempts not executed, all methods: {k} of {len(low)} "
+            f"(paper: {paper_k} of {paper_n}, preshapes in collision with the table).",
+            "",
+        ]
     return lines
 
 
@@ -346,7 +352,7 @@ def _tips_section(rows: list[dict], experiment: str) -> list[str]:
     for m in methods:
         tactile, true = tip_histogram(rows, m, "tips_tactile"), tip_histogram(rows, m, "tips_true")
         body.append([method_label(m)] + [f"{a} / {b}" for a, b in zip(tactile, true, strict=True)])
-    lines += _table(["method"] + [f"{k} tips" for k in range(5)], body)
+    lines += _table(["method"] + [f"{k} tip{'s' if k != 1 else ''}" for k in range(5)], body)
     paper = experiment == "contact"
     header = ["method", "executed", "tilted (sim)", "knocked over (sim)"]
     if paper:
@@ -369,10 +375,14 @@ def _hc_section(rows: list[dict]) -> list[str]:
     methods = [m for m in HC_METHODS if _select(rows, method=m)]
     if not methods:
         return []
-    lines = ["## In-contact classifier h_c", "",
-             "Over executed grasps that were lifted (labelled by success). AP: average "
-             "precision; precision / recall when lifting only at h_c >= 0.5; 'gated success': "
-             "the success rate over all attempts had the gate rejected h_c < 0.5.", ""]
+    lines = [
+        "## In-contact classifier h_c",
+        "",
+        "Over executed grasps that were lifted (labelled by success). AP: average "
+        "precision; precision / recall when lifting only at h_c >= 0.5; 'gated success': "
+        "the success rate over all attempts had the gate rejected h_c < 0.5.",
+        "",
+    ]
     body = []
     fmt = lambda v: "–" if v is None else f"{v:.2f}"  # noqa: E731
     for m in methods:
@@ -380,8 +390,17 @@ def _hc_section(rows: list[dict]) -> list[str]:
         mine = _select(rows, method=m)
         gated = sum(bool(r.get("success")) and (r.get("hc_probability") or 0.0) >= 0.5
                     for r in mine)  # fmt: skip
-        body.append([method_label(m), str(s["n"]), str(s["positives"]), fmt(s["ap"]),
-                     fmt(s["precision"]), fmt(s["recall"]), _fraction(gated, len(mine))])
+        body.append(
+            [
+                method_label(m),
+                str(s["n"]),
+                str(s["positives"]),
+                fmt(s["ap"]),
+                fmt(s["precision"]),
+                fmt(s["recall"]),
+                _fraction(gated, len(mine)),
+            ]
+        )
     lines += _table(["method", "grasps", "successes", "AP", "precision@0.5", "recall@0.5",
                      "gated success"], body)  # fmt: skip
     return lines
@@ -397,10 +416,13 @@ def _timing_section(rows: list[dict]) -> list[str]:
             values = [r[k] for r in mine if r.get(k) is not None and math.isfinite(r[k])]
             cells.append(f"{np.mean(values):.1f}" if values else "–")
         body.append(cells)
-    return ["## Mean wall time per episode [s]", "",
-            "Shared stages (the scene; ours' preshape and contact plan, reused by B1, B2, B4, "
-            "B5) are counted in every method that uses them.", ""] + _table(
-        ["method", "scene", "plan-preshape", "plan-contact", "execute"], body)
+    return [
+        "## Mean wall time per episode [s]",
+        "",
+        "Shared stages (the scene; ours' preshape and contact plan, reused by B1, B2, B4, "
+        "B5) are counted in every method that uses them.",
+        "",
+    ] + _table(["method", "scene", "plan-preshape", "plan-contact", "execute"], body)
 
 
 def _errors_section(rows: list[dict]) -> list[str]:
@@ -410,7 +432,8 @@ def _errors_section(rows: list[dict]) -> list[str]:
     body = [[r["object"], f"{r.get('yaw_deg'):g}", method_label(r["method"]),
              (r.get("reason") or "").replace("|", "/")[:200]] for r in errors]  # fmt: skip
     return [f"## Errors ({len(errors)} episodes; rerun to retry them)", ""] + _table(
-        ["object", "yaw", "method", "message"], body)
+        ["object", "yaw", "method", "message"], body
+    )
 
 
 def render_report(rows: list[dict[str, Any]], meta: dict[str, Any],

@@ -6,7 +6,7 @@ object (latent, size), is
 
     J(x) = log h_p(x) + prior_weight · log g(x) − table_weight · Σ_k relu(z_min − z_k(x))²
 
-where ``z_k`` are world heights of the hand's link origins and fingertip points at the preshape
+where ``z_k`` are world heights of the hand's link origins (the BioTac surface-point frames among them) at the preshape
 and ``z_min`` the table top plus a margin. The last term is vtgrasp's *table-aware* addition
 (off with ``table_aware=False``, the paper's objective): the paper could not execute 72 of 150
 low-profile attempts because the preshape hit the table, which h_p never learned about (data
@@ -104,12 +104,18 @@ class PreshapeObjective:
         self._T_wo = torch.as_tensor(context.T_world_object, dtype=torch.float64)
 
     def hand_heights(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, L) world z (m) of hand link origins and fingertip points at preshapes (B, 14)."""
-        q = hand_joints(x[:, 6:].to(torch.float64))
+        """(B, L) world z (m) of hand link origins and fingertip points at preshapes (B, 14).
+
+        The points are differentiated through the palm pose only: their positions in the palm
+        frame come from forward kinematics without gradient (the backward pass through FK cost
+        4x the rest of the objective), so the table term moves the palm, not the fingers. The
+        exact robot-table check after the optimisation catches what this misses.
+        """
+        with torch.no_grad():
+            q = hand_joints(x[:, 6:].to(torch.float64))
+            poses = self.kin.link_poses(q)  # includes the BioTac surface-point frames
+            points = torch.stack([T[:, :3, 3] for T in poses.values()], dim=1)  # palm frame
         T_wp = self._T_wo @ pose_matrix(x[:, :6].to(torch.float64))
-        origins = torch.stack([T[:, :3, 3] for T in self.kin.link_poses(q).values()], dim=1)
-        tips = self.kin.fingertips(q).points
-        points = torch.cat([origins, tips], dim=1)  # palm frame
         return (points @ T_wp[:, :3, :3].transpose(1, 2) + T_wp[:, None, :3, 3])[..., 2]
 
     def terms(self, x: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -1,0 +1,75 @@
+"""``vtgrasp demo``: the whole pipeline on one object with the shipped checkpoints.
+
+scene (settle, render, perceive) -> plan-preshape (MDN + h_p, L-BFGS-B, RRT-Connect) ->
+plan-contact (Eq. 5 on PointSDF) -> execute (controller pi, squeeze, h_c gate, lift), all in
+one run folder, each stage through its own files exactly as the separate commands do. Returns
+the outcome and the pictures written (rgb.png of the scene, grasp.png, tactile.png).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class DemoConfig:
+    """One demo run."""
+
+    out: Path
+    """Folder to write into (the run folder is ``out/<object>``)."""
+    object: str = "mustard"
+    objects: str = "ycb-like"
+    yaw_deg: float = 30.0
+    seed: int = 0
+    models: Path | None = None
+    """Checkpoints folder; None: the shipped ``data/checkpoints``."""
+
+
+def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None) -> dict:
+    """Run every stage; ``progress(stage, summary)`` is called after each. Returns a summary."""
+    from stages import execute, plan_contact, plan_preshape, scene
+    from stages.models.bundle import hc_gate_for_run
+    from stages.planning.sdf_sources import build_sdf
+
+    run_dir = Path(config.out) / config.object
+    if run_dir.exists():  # a demo always starts from a clean run folder
+        for name in ("preshape.json", "contact.json", "outcome.json", "episode.h5"):
+            (run_dir / name).unlink(missing_ok=True)
+    times: dict[str, float] = {}
+    report = progress or (lambda stage, summary: None)
+
+    t = time.perf_counter()
+    made = scene.run(scene.SceneConfig(object=config.object, run=run_dir, objects=config.objects,
+                                       yaw_deg=config.yaw_deg, seed=config.seed))  # fmt: skip
+    times["scene"] = time.perf_counter() - t
+    report("scene", {"points": made.scene["perception"]["n_object_points"]})
+
+    t = time.perf_counter()
+    pre = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run_dir, models=config.models,
+                                                             seed=config.seed))  # fmt: skip
+    times["plan-preshape"] = time.perf_counter() - t
+    report("plan-preshape", {"status": pre["status"]})
+
+    t = time.perf_counter()
+    con = plan_contact.run(plan_contact.PlanContactConfig(run=run_dir, models=config.models,
+                                                          seed=config.seed))  # fmt: skip
+    times["plan-contact"] = time.perf_counter() - t
+    report("plan-contact", {"status": con["status"]})
+
+    t = time.perf_counter()
+    sdf = gate = None
+    if pre["status"] == "ok" and con["status"] in execute.USABLE_CONTACT:
+        sdf, _ = build_sdf("pointsdf", made.scene, run_dir, config.models, config.seed)
+        gate = hc_gate_for_run(run_dir, config.models)
+    outcome = execute.run(execute.ExecuteConfig(run=run_dir, controller="ours", seed=config.seed,
+                                                sdf=sdf, sdf_name="pointsdf", hc_gate=gate,
+                                                hc_name="h_c", force=True))  # fmt: skip
+    times["execute"] = time.perf_counter() - t
+    report("execute", {"status": outcome["status"]})
+    pictures = [p for p in (run_dir / n for n in ("rgb.png", "grasp.png", "tactile.png"))
+                if p.is_file()]  # fmt: skip
+    return {"run": run_dir, "preshape": pre, "contact": con, "outcome": outcome,
+            "pictures": pictures, "times": times}  # fmt: skip
