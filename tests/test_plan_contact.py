@@ -1,0 +1,74 @@
+"""plan-contact: Eq. 5 from a run folder's preshape on the chosen SDF^; statuses; refusals."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from stages import plan_contact
+from stages.errors import InputError
+from stages.io.run_files import PRESHAPE_SCHEMA, write_json_file
+
+
+@pytest.fixture(scope="module")
+def preshaped_run(tmp_path_factory):
+    """A pringles scene with an oracle side preshape (heuristic on the true box + IK)."""
+    from stages import scene
+    from stages.objects.registry import get_object
+    from stages.planning.oracle import OracleConfig, plan_oracle
+    from stages.sim.world import World
+
+    torch.set_num_threads(1)
+    run = tmp_path_factory.mktemp("pringles")
+    scene.run(scene.SceneConfig(object="pringles", run=run))
+    model = get_object("ycb-like", "pringles")
+    with World(robot="full", seed=0) as world:
+        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
+        spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
+        world.settle(spawned.body_id)
+        preshape, _ = plan_oracle(world, spawned, model, seed=1, config=OracleConfig())
+    assert preshape["status"] == "ok"
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
+    return run
+
+
+@pytest.mark.parametrize("source", ["true-mesh", "visible-mesh"])
+def test_contact_plan_reaches_the_sdf_zero_level(preshaped_run, tmp_path, source):
+    run = tmp_path / source
+    shutil.copytree(preshaped_run, run)
+    record = plan_contact.run(plan_contact.PlanContactConfig(run=run, sdf=source))
+    written = json.loads((run / "contact.json").read_text())
+    assert written["schema"] == "vtgrasp.contact/1" and written["sdf"] == source
+    assert record["status"] in ("converged", "stalled", "infeasible")
+    assert np.asarray(record["q_target"]).shape == (16,)
+    assert np.asarray(record["contact_points"]).shape == (4, 3)
+    if source == "true-mesh":  # the oracle: every tip on the surface
+        assert record["status"] == "converged"
+        assert np.abs(record["sdf_at_fingertips"]).max() < 5e-3
+    assert (run / "contact.json.manifest.json").is_file()
+
+
+def test_an_unusable_preshape_gives_a_no_preshape_plan(preshaped_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(preshaped_run, run)
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "no_path"})
+    record = plan_contact.run(plan_contact.PlanContactConfig(run=run, sdf="true-mesh"))
+    assert record["status"] == "no_preshape" and "q_target" not in record
+
+
+def test_bad_inputs_are_refused(preshaped_run, tmp_path):
+    with pytest.raises(InputError, match="--sdf"):
+        plan_contact.run(plan_contact.PlanContactConfig(run=preshaped_run, sdf="magic"))
+    run = tmp_path / "nopreshape"
+    shutil.copytree(preshaped_run, run)
+    (run / "preshape.json").unlink()
+    with pytest.raises(InputError, match="plan-preshape"):
+        plan_contact.run(plan_contact.PlanContactConfig(run=run, sdf="true-mesh"))
+    run = tmp_path / "nomodel"
+    shutil.copytree(preshaped_run, run)
+    with pytest.raises(InputError, match="pointsdf.pt"):
+        plan_contact.run(plan_contact.PlanContactConfig(run=run, models=tmp_path))
