@@ -14,6 +14,7 @@ from stages.errors import InputError
 from vtgrasp_cli import (
     collect_cmd,
     demo_cmd,
+    evaluate_cmd,
     execute_cmd,
     plan_cmd,
     robot_cmd,
@@ -38,6 +39,7 @@ app.command("train-sdf")(train_sdf_cmd.train_sdf_command)
 app.command("plan-preshape")(plan_cmd.plan_preshape_command)
 app.command("plan-contact")(plan_cmd.plan_contact_command)
 app.command("execute")(execute_cmd.execute_command)
+app.command("evaluate")(evaluate_cmd.evaluate_command)
 app.command("demo")(demo_cmd.demo_command)
 
 

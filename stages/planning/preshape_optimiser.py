@@ -6,11 +6,11 @@ object (latent, size), is
 
     J(x) = log h_p(x) + prior_weight · log g(x) − table_weight · Σ_k relu(z_min − z_k(x))²
 
-where ``z_k`` are world heights of the hand's link origins (the BioTac surface-point frames among them) at the preshape
-and ``z_min`` the table top plus a margin. The last term is vtgrasp's *table-aware* addition
-(off with ``table_aware=False``, the paper's objective): the paper could not execute 72 of 150
-low-profile attempts because the preshape hit the table, which h_p never learned about (data
-collection discards such preshapes before they are labelled).
+where ``z_k`` are world heights of the hand's link origins (the BioTac surface-point frames
+among them) at the preshape and ``z_min`` the table top plus a margin. The last term is
+vtgrasp's *table-aware* addition (off with ``table_aware=False``, the paper's objective): the
+paper could not execute 72 of 150 low-profile attempts because the preshape hit the table,
+which h_p never learned about (data collection discards such preshapes before labelling).
 
 All starting points (MDN samples) are optimised together by one bound-constrained L-BFGS-B
 (SciPy) on the sum of their objectives; the terms are independent, so the sum's gradient is the
