@@ -63,11 +63,8 @@ urdf: $(STAMP) ## regenerate data/robots/*.urdf from stages/robot/description.py
 	$(PY) -m stages.robot.description data/robots
 
 .PHONY: demo
-demo: $(STAMP) ## run what the pipeline has so far on the shipped defaults: robot, one scene
-	@mkdir -p $(OUT)/demo
-	$(VTG) robot show --out $(OUT)/demo/robot.png
-	$(VTG) scene --object mustard --yaw 30 --run $(OUT)/demo/mustard
-	@echo "demo outputs in $(OUT)/demo (robot.png; mustard/: scene.json, rgb.png, depth.png, cloud.ply, voxels.npy)"
+demo: $(STAMP) ## the whole pipeline on one object with the shipped checkpoints -> $(OUT)/demo
+	$(VTG) demo --object mustard --yaw 30 --out $(OUT)/demo
 
 # ---------------------------------------------------------------- data, checkpoints, experiments
 GRASPS  ?= 2000
@@ -89,6 +86,30 @@ checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) 
 	$(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
 	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
 	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS)
+
+SMOKE := $(OUT)/smoke
+.PHONY: smoke
+smoke: $(STAMP) ## tiny end-to-end run: collect 12 -> train 1 epoch -> plan -> execute -> evaluate (CI)
+	rm -rf $(SMOKE)
+	$(VTG) collect --objects train --grasps 12 --seed 0 --workers $(WORKERS) --out $(SMOKE)/grasps.h5
+	$(VTG) train-autoencoder --data $(SMOKE)/grasps.h5 --out $(SMOKE)/models/autoencoder.pt \
+	  --epochs 1 --val-fraction 0.3
+	$(VTG) train-classifiers --data $(SMOKE)/grasps.h5 --autoencoder $(SMOKE)/models/autoencoder.pt \
+	  --out $(SMOKE)/models/classifiers.pt --epochs 1 --val-fraction 0.3
+	$(VTG) train-sdf --data $(SMOKE)/grasps.h5 --out $(SMOKE)/models/pointsdf.pt --epochs 1 \
+	  --val-fraction 0.3
+	$(VTG) evaluate --experiment grasping --object mustard --poses 1 --methods ours,b1,b4 \
+	  --models $(SMOKE)/models --workers 1 --no-pictures --out $(SMOKE)/eval
+	$(PY) -m stages.evaluation.smoke_check $(SMOKE)/eval ours b1 b4
+
+.PHONY: reproduce
+reproduce: $(STAMP) ## paper scale: collect 13,831 grasps, train, both experiments (resumable)
+	$(MAKE) --no-print-directory dataset GRASPS=13831 DATA=$(OUT)/reproduce/grasps.h5
+	$(MAKE) --no-print-directory checkpoints DATA=$(OUT)/reproduce/grasps.h5 CKPT=$(OUT)/reproduce/models
+	$(VTG) evaluate --experiment grasping --models $(OUT)/reproduce/models --workers $(WORKERS) \
+	  --out $(OUT)/reproduce/grasping
+	$(VTG) evaluate --experiment contact --models $(OUT)/reproduce/models --workers $(WORKERS) \
+	  --out $(OUT)/reproduce/contact
 
 .PHONY: docs-pictures
 docs-pictures: $(STAMP) ## regenerate the pictures committed under docs/

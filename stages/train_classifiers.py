@@ -70,14 +70,23 @@ class TrainClassifiersConfig:
     classifier_batch: int = 128
     mdn_batch: int = 64
     lr: float = 1e-3
+    weight_decay: float = 0.0
+    """Adam's L2 weight decay on the classifiers (not the MDNs)."""
+    pose_encoding: str = "rpy"
+    """Palm orientation as the classifiers read it: ``rotation`` (matrix) or ``rpy`` (Lu's);
+    see :mod:`stages.models.grasp_classifier`."""
     val_fraction: float = 0.1
     seed: int = 0
+    split_seed: int | None = None
+    """Seed of the split by object; None: ``seed`` (the autoencoder's split for the same seed)."""
     restart: bool = False
 
     def resolved(self) -> dict:
         return {"epochs": self.epochs, "classifier_batch": self.classifier_batch,
-                "mdn_batch": self.mdn_batch, "lr": self.lr,
-                "val_fraction": self.val_fraction}  # fmt: skip
+                "mdn_batch": self.mdn_batch, "lr": self.lr, "weight_decay": self.weight_decay,
+                "pose_encoding": self.pose_encoding,
+                "val_fraction": self.val_fraction,
+                "split_seed": self.split_seed}  # fmt: skip
 
 
 @dataclass
@@ -188,10 +197,11 @@ def _nll(model: MixtureDensityNetwork, data: _Inputs) -> float:
     return float(model.nll_loss(data.latent, data.size, data.preshape)) if len(data) else np.nan
 
 
-def build_models(latent_dim: int) -> dict[str, torch.nn.Module]:
+def build_models(latent_dim: int, pose_encoding: str = "rpy") -> dict[str, torch.nn.Module]:
+    """h_p, h_c, g and g_pos, untrained (the bundle loader rebuilds them the same way)."""
     return {
-        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim),
-        "h_c": GraspClassifier(ALL_JOINTS, latent_dim),
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, pose_encoding),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, pose_encoding),
         "g": MixtureDensityNetwork(latent_dim),
         "g_pos": MixtureDensityNetwork(latent_dim),
     }
@@ -203,7 +213,8 @@ def run(config: TrainClassifiersConfig,
     table = load_table(Path(config.data))
     encoder, ae_record = load_encoder(Path(config.autoencoder))
     latent_dim = encoder.latent_dim
-    train_all, val_all = split_by_object(table.names, config.val_fraction, config.seed)
+    split_seed = config.seed if config.split_seed is None else config.split_seed
+    train_all, val_all = split_by_object(table.names, config.val_fraction, split_seed)
     keep = table.reachable
     subsets = {
         "classifier": (train_all[keep[train_all]], val_all[keep[val_all]]),
@@ -212,7 +223,7 @@ def run(config: TrainClassifiersConfig,
     }
     if len(subsets["g_pos"][0]) < 2:
         raise InputError(f"{config.data}: fewer than 2 successful grasps to train the B3 prior")
-    split = {"seed": config.seed, "fraction": config.val_fraction,
+    split = {"seed": split_seed, "fraction": config.val_fraction,
              "train_objects": len(set(table.names[train_all])),
              "val_objects": len(set(table.names[val_all])),
              **{f"{k}_rows": [len(a), len(b)] for k, (a, b) in subsets.items()}}  # fmt: skip
@@ -223,7 +234,7 @@ def run(config: TrainClassifiersConfig,
     latents = encode_all(encoder, table.voxels)
     data = {k: (_Inputs(table, latents, a), _Inputs(table, latents, b))
             for k, (a, b) in subsets.items()}  # fmt: skip
-    models = build_models(latent_dim)
+    models = build_models(latent_dim, config.pose_encoding)
     clf_train = data["classifier"][0]
     for name in CLASSIFIERS:
         idx = np.arange(len(clf_train))
@@ -234,10 +245,15 @@ def run(config: TrainClassifiersConfig,
     preshape = data["g"][0].preshape.numpy()
     model_config = {
         "latent_dim": latent_dim,
+        "pose_encoding": config.pose_encoding,
         "bounds": {"lower": preshape.min(axis=0).tolist(), "upper": preshape.max(axis=0).tolist()},
         "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],
     }
-    optimisers = {n: torch.optim.Adam(m.parameters(), lr=config.lr) for n, m in models.items()}
+    optimisers = {
+        n: torch.optim.Adam(m.parameters(), lr=config.lr,
+                            weight_decay=config.weight_decay if n in CLASSIFIERS else 0.0)
+        for n, m in models.items()
+    }  # fmt: skip
     training.restore(models, optimisers)
     if training.complete:
         log.info("%s is already trained (%d epochs)", config.out, training.start_epoch)

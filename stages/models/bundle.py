@@ -115,9 +115,10 @@ def load_planning_models(folder: str | Path, pointsdf: bool = False) -> Planning
     encoder = VoxelAutoencoder(**ae["model_config"]["autoencoder"])
     encoder.load_state_dict(ae["models"]["autoencoder"])
     latent_dim = int(clf["model_config"]["latent_dim"])
+    encoding = clf["model_config"].get("pose_encoding", "rpy")
     nets = {
-        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim),
-        "h_c": GraspClassifier(ALL_JOINTS, latent_dim),
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, encoding),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, encoding),
         "g": MixtureDensityNetwork(latent_dim),
         "g_pos": MixtureDensityNetwork(latent_dim),
     }

@@ -8,6 +8,13 @@ configuration in the object frame, and return the logit of grasp success (ARCHIT
   with 8 joints for h_p (joints 0 and 1 of each finger) and all 16 for h_c;
 - head: concatenation (72) -> 64 -> 32 -> 1 logit; sigmoid gives the success probability.
 
+Pose encoding. Lu's network reads the palm pose as 6 numbers (xyz + roll, pitch, yaw). Top
+grasps sit at pitch -pi/2, where roll and yaw trade off (gimbal lock) and one orientation has many
+encodings, and roll wraps at +-pi: nearby grasps can be far apart in that input. With
+``pose_encoding="rotation"`` the branch instead reads xyz and the 9 entries of the rotation matrix
+(continuous and unique; 12 numbers), computed inside the network so that callers still pass the
+6-number pose and gradients still flow to it. ``"rpy"`` is Lu's input.
+
 Every hidden layer is Linear -> LayerNorm -> ReLU. The inputs are standardised by
 :class:`AffineNormaliser` buffers (fitted once from the training set, saved in the state dict),
 so the preshape planner can pass raw metres and radians and differentiate through them.
@@ -34,6 +41,18 @@ ALL_JOINTS = 16
 """Joints h_c sees: all 16 Allegro joints in Allegro order (rad)."""
 
 _STD_FLOOR = 1e-6
+POSE_ENCODINGS = ("rpy", "rotation")
+
+
+def rpy_matrix(rpy: torch.Tensor) -> torch.Tensor:
+    """(B, 3, 3) rotation of URDF roll-pitch-yaw (B, 3) rad: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy.unbind(-1)
+    cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
+    return torch.stack([
+        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+        torch.stack([-sp, cp * sr, cp * cr], -1),
+    ], dim=-2)  # fmt: skip
 
 
 class AffineNormaliser(nn.Module):
@@ -95,13 +114,17 @@ class GraspClassifier(nn.Module):
         latent_dim: size of the voxel-encoder latent (100).
     """
 
-    def __init__(self, n_joints: int, latent_dim: int = LATENT_DIM):
+    def __init__(self, n_joints: int, latent_dim: int = LATENT_DIM, pose_encoding: str = "rpy"):
         super().__init__()
         if n_joints not in (PRESHAPE_JOINTS, ALL_JOINTS):
             raise ValueError(f"n_joints must be {PRESHAPE_JOINTS} (h_p) or {ALL_JOINTS} (h_c)")
+        if pose_encoding not in POSE_ENCODINGS:
+            raise ValueError(f"pose_encoding must be one of {POSE_ENCODINGS}")
         self.n_joints = n_joints
         self.latent_dim = latent_dim
-        self.config_dim = PALM_POSE_DIM + n_joints
+        self.pose_encoding = pose_encoding
+        pose_dim = PALM_POSE_DIM if pose_encoding == "rpy" else 12
+        self.config_dim = pose_dim + n_joints
         self.size_normaliser = AffineNormaliser(SIZE_DIM)
         self.config_normaliser = AffineNormaliser(self.config_dim)
         self.object_branch = nn.Sequential(
@@ -119,9 +142,20 @@ class GraspClassifier(nn.Module):
             config_batch: (N, 6 + n_joints) palm poses (m, rad) and joints (rad).
             size_batch: optional (N, 3) object sizes (m); left as the identity when omitted.
         """
-        self.config_normaliser.fit(config_batch)
+        n = config_batch.shape[1] - self.n_joints
+        features = self._config_features(config_batch[:, :n], config_batch[:, n:])
+        # a floor of 0.01 (m, rad, or unit rotation entries): an input that barely varies in
+        # the training set (a rotation entry of nearly fixed grasps) must not be blown up
+        self.config_normaliser.fit(features, min_std=1e-2)
         if size_batch is not None:
             self.size_normaliser.fit(size_batch)
+
+    def _config_features(self, palm_pose: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+        """(B, config_dim) branch input from (B, 6) palm poses and (B, n_joints) joints."""
+        if self.pose_encoding == "rpy":
+            return torch.cat([palm_pose, joints], dim=1)
+        rotation = rpy_matrix(palm_pose[:, 3:]).flatten(1)
+        return torch.cat([palm_pose[:, :3], rotation, joints], dim=1)
 
     def _check(
         self,
@@ -161,7 +195,7 @@ class GraspClassifier(nn.Module):
         """
         self._check(latent, size, palm_pose, joints)
         obj = self.object_branch(torch.cat([latent, self.size_normaliser(size)], dim=1))
-        cfg = self.config_branch(self.config_normaliser(torch.cat([palm_pose, joints], dim=1)))
+        cfg = self.config_branch(self.config_normaliser(self._config_features(palm_pose, joints)))
         return self.head(torch.cat([obj, cfg], dim=1)).squeeze(1)
 
     def log_probability(

@@ -25,20 +25,11 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 
+from stages.models.grasp_classifier import rpy_matrix
+
 PRESHAPE_DIM = 14
 DISTAL_JOINTS = 0.15
 """rad; joints 2 and 3 of every finger at a preshape (the middle of the data's 0.05-0.25)."""
-
-
-def rpy_matrix(rpy: torch.Tensor) -> torch.Tensor:
-    """(B, 3, 3) rotation of URDF roll-pitch-yaw (B, 3): R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy.unbind(-1)
-    cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
-    return torch.stack([
-        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        torch.stack([-sp, cp * sr, cp * cr], -1),
-    ], dim=-2)  # fmt: skip
 
 
 def pose_matrix(palm_pose: torch.Tensor) -> torch.Tensor:

@@ -112,3 +112,24 @@ def test_log_probability_gradient_matches_finite_differences():
         lambda q: model.log_probability(latent, size, palm.detach(), q),
         (joints.detach().clone().requires_grad_(True),),
     )
+
+
+def test_rotation_encoding_sees_one_orientation_in_any_rpy_form():
+    from scipy.spatial.transform import Rotation
+
+    torch.manual_seed(0)
+    model = GraspClassifier(8, pose_encoding="rotation").double().eval()
+    rpy_a = torch.tensor([[0.4, -torch.pi / 2, 0.0]], dtype=torch.float64)  # gimbal lock
+    R = Rotation.from_euler("xyz", rpy_a[0].numpy()).as_matrix()
+    # the same rotation written with another roll and yaw (pitch -pi/2: only roll + yaw matters)
+    rpy_b = torch.tensor([[0.1, -torch.pi / 2, 0.3]], dtype=torch.float64)
+    assert abs(Rotation.from_euler("xyz", rpy_b[0].numpy()).as_matrix() - R).max() < 1e-12
+    xyz = torch.tensor([[0.0, 0.01, 0.12]], dtype=torch.float64)
+    latent, size = torch.zeros(1, 100, dtype=torch.float64), torch.full((1, 3), 0.1).double()
+    joints = torch.zeros(1, 8, dtype=torch.float64)
+    a = model(latent, size, torch.cat([xyz, rpy_a], 1), joints)
+    b = model(latent, size, torch.cat([xyz, rpy_b], 1), joints)
+    torch.testing.assert_close(a, b)
+    rpy_model = GraspClassifier(8, pose_encoding="rpy").double().eval()
+    a_rpy = rpy_model(latent, size, torch.cat([xyz, rpy_a], 1), joints)
+    assert not torch.allclose(a_rpy, rpy_model(latent, size, torch.cat([xyz, rpy_b], 1), joints))
