@@ -153,7 +153,8 @@ def run(config: PlanPreshapeConfig) -> dict:
         for rank, k in enumerate(order):
             entry = {"rank": rank, "sample": int(k), "total": float(total[k]),
                      "log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
-                     "table_penalty": float(terms["table"][k])}  # fmt: skip
+                     "table_penalty": float(terms["table"][k]),
+                     "box_penalty": float(terms["box"][k])}  # fmt: skip
             record["candidates"].append(entry)
             if not self_collision.check(q_hands[rank]).free:
                 entry["rejected"] = "self_collision"
@@ -192,7 +193,8 @@ def run(config: PlanPreshapeConfig) -> dict:
             arm_path=path.q.tolist(),
             path_length=path.length,
             objective={"log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
-                       "table_penalty": float(terms["table"][k]), "total": float(total[k]),
+                       "table_penalty": float(terms["table"][k]),
+                       "box_penalty": float(terms["box"][k]), "total": float(total[k]),
                        "h_p": math.exp(float(terms["log_hp"][k]))},  # fmt: skip
         )
     elif any(c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")

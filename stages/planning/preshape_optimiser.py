@@ -4,13 +4,18 @@ The variable is the 14-number preshape ``x = [palm xyz (m), palm rpy (rad, URDF 
 joints 0 and 1 of each finger (rad)]`` in the perceived object frame. The objective, for a fixed
 object (latent, size), is
 
-    J(x) = log h_p(x) + prior_weight · log g(x) − table_weight · Σ_k relu(z_min − z_k(x))²
+    J(x) = log h_p(x) + prior_weight · log g(x) − w · Σ_k relu(z_min − z_k(x))²
+                                              − w · Σ_m relu(margin − d_box(p_m(x)))²
 
 where ``z_k`` are world heights of the hand's link origins (the BioTac surface-point frames
-among them) at the preshape and ``z_min`` the table top plus a margin. The last term is
-vtgrasp's *table-aware* addition (off with ``table_aware=False``, the paper's objective): the
-paper could not execute 72 of 150 low-profile attempts because the preshape hit the table,
-which h_p never learned about (data collection discards such preshapes before labelling).
+among them) at the preshape, ``z_min`` the table top plus a margin, and ``d_box(p_m)`` the
+signed distance of the palm box's corners and the proximal finger links to the *perceived*
+bounding box of the object. The two penalties are vtgrasp's *table-aware* addition (off with
+``table_aware=False``, the paper's objective): the paper could not execute 72 of 150
+low-profile attempts because the preshape hit the table, which h_p never learned about (data
+collection discards such preshapes before labelling); the box term likewise keeps the palm out
+of objects larger than those h_p was trained on (a 21 cm cracker box got no executable preshape
+without it, 3 of 3 yaws).
 
 All starting points (MDN samples) are optimised together by one bound-constrained L-BFGS-B
 (SciPy) on the sum of their objectives; the terms are independent, so the sum's gradient is the
@@ -28,6 +33,14 @@ from scipy.optimize import minimize
 from stages.models.grasp_classifier import rpy_matrix
 
 PRESHAPE_DIM = 14
+PROXIMAL_LINKS = ("index_link_0", "index_link_1", "middle_link_0", "middle_link_1", "ring_link_0",
+                  "ring_link_1", "thumb_link_0", "thumb_link_1", "thumb_link_2")  # fmt: skip
+"""Links whose origins the obstacle-aware term keeps out of the perceived box."""
+PALM_CORNERS = torch.tensor(
+    [[x, y, z] for x in (-0.0297, 0.0111) for y in (-0.0565, 0.0565) for z in (-0.095, 0.0)]
+)
+"""(8, 3) m, palm frame: corners of the palm collision box (``description.py``: 40.8 x 113 x
+95 mm centred at (-9.3, 0, -47.5) mm)."""
 DISTAL_JOINTS = 0.15
 """rad; joints 2 and 3 of every finger at a preshape (the middle of the data's 0.05-0.25)."""
 
@@ -77,6 +90,9 @@ class ObjectiveWeights:
     """per m² of height violation (1 cm under the margin costs 10, as much as e^-10 in h_p)."""
     table_margin: float = 0.025
     """m above the table every hand link origin and fingertip point must stay (link radii)."""
+    box_margin: float = 0.025
+    """m outside the perceived bounding box the palm box corners and the proximal finger link
+    origins keep (link radii ~12 mm plus the path planner's clearance)."""
 
 
 class PreshapeObjective:
@@ -94,6 +110,35 @@ class PreshapeObjective:
         self.w = weights or ObjectiveWeights()
         self._T_wo = torch.as_tensor(context.T_world_object, dtype=torch.float64)
 
+    def _hand_points(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Hand points of preshapes x (B, 14) in the palm frame, without gradient.
+
+        Returns ``(all_origins (B, L, 3), palm_and_proximal (B, M, 3))``: every link origin (the
+        BioTac surface-point frames among them), and the palm box's corners with the origins of
+        the links that must not enter the object's box (finger links 0 and 1, thumb 0 to 2).
+        """
+        with torch.no_grad():
+            q = hand_joints(x[:, 6:].to(torch.float64))
+            poses = self.kin.link_poses(q)
+            origins = torch.stack([T[:, :3, 3] for T in poses.values()], dim=1)
+            proximal = torch.stack([poses[n][:, :3, 3] for n in PROXIMAL_LINKS if n in poses], 1)
+            corners = PALM_CORNERS.to(origins.dtype).expand(x.shape[0], -1, -1)
+        return origins, torch.cat([corners, proximal], dim=1)
+
+    def box_penetration(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, M) m by which palm corners and proximal links of preshapes x (B, 14) come closer
+        than ``box_margin`` to the perceived object box (0 where they keep out), object frame.
+
+        Differentiated through the palm pose only (as :meth:`hand_heights`).
+        """
+        _, points = self._hand_points(x)
+        T_op = pose_matrix(x[:, :6].to(torch.float64))
+        p_obj = points @ T_op[:, :3, :3].transpose(1, 2) + T_op[:, None, :3, 3]
+        half = 0.5 * self.ctx.size[0].to(torch.float64)
+        q = p_obj.abs() - half  # box signed distance: outside part + inside part
+        sdf = torch.relu(q).norm(dim=-1) + torch.clamp(q.max(dim=-1).values, max=0.0)
+        return torch.relu(self.w.box_margin - sdf)
+
     def hand_heights(self, x: torch.Tensor) -> torch.Tensor:
         """(B, L) world z (m) of hand link origins and fingertip points at preshapes (B, 14).
 
@@ -102,15 +147,12 @@ class PreshapeObjective:
         4x the rest of the objective), so the table term moves the palm, not the fingers. The
         exact robot-table check after the optimisation catches what this misses.
         """
-        with torch.no_grad():
-            q = hand_joints(x[:, 6:].to(torch.float64))
-            poses = self.kin.link_poses(q)  # includes the BioTac surface-point frames
-            points = torch.stack([T[:, :3, 3] for T in poses.values()], dim=1)  # palm frame
+        points, _ = self._hand_points(x)
         T_wp = self._T_wo @ pose_matrix(x[:, :6].to(torch.float64))
         return (points @ T_wp[:, :3, :3].transpose(1, 2) + T_wp[:, None, :3, 3])[..., 2]
 
     def terms(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """(B,) ``log_hp``, ``log_g``, ``table`` (penalty, >= 0) and ``total`` for x (B, 14)."""
+        """(B,) ``log_hp``, ``log_g``, penalties ``table`` and ``box`` (>= 0), ``total``."""
         b = x.shape[0]
         latent = self.ctx.latent.expand(b, -1)
         size = self.ctx.size.expand(b, -1)
@@ -119,11 +161,13 @@ class PreshapeObjective:
         log_g = self.g.log_prob(latent, size, xf).to(x.dtype)
         total = log_hp + self.w.prior * log_g
         table = torch.zeros_like(total)
+        box = torch.zeros_like(total)
         if self.w.table_aware:
             low = torch.relu(self.ctx.table_z + self.w.table_margin - self.hand_heights(x))
             table = self.w.table * (low**2).sum(dim=1).to(x.dtype)
-            total = total - table
-        return {"log_hp": log_hp, "log_g": log_g, "table": table, "total": total}
+            box = self.w.table * (self.box_penetration(x) ** 2).sum(dim=1).to(x.dtype)
+            total = total - table - box
+        return {"log_hp": log_hp, "log_g": log_g, "table": table, "box": box, "total": total}
 
 
 @dataclass
