@@ -29,8 +29,7 @@ def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6,
 
     Each object is a box of random size; its partial grid is the camera-facing half of the
     box, the full grid the whole box. Palm poses are top or side grasps around it; the label is
-    1 for top grasps on boxes lower than 12 cm and for side grasps on taller ones (a rule the
-    classifiers can learn from size + palm pose alone).
+    1 for top grasps (separable by the palm pose alone).
     """
     from stages.io.grasp_dataset import GraspWriter
 
@@ -55,7 +54,7 @@ def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6,
                 T_op[:3, 3] = [0.0, 0.0, size[2] / 2 + 0.06 + rng.normal(0, 0.01)]
             else:
                 T_op[:3, 3] = [-(size[0] / 2 + 0.03 + rng.normal(0, 0.01)), 0.0, 0.0]
-            label = int(top == (size[2] < 0.12))
+            label = int(top)
             q = rng.uniform(0.0, 0.5, 16)
             records.append({
                 "trial_index": index, "object_name": f"box_{o:03d}", "yaw": 0.0,
