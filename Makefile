@@ -73,7 +73,8 @@ CKPT    ?= data/checkpoints
 WORKERS ?= 2
 AE_EPOCHS  ?= 12
 CLF_EPOCHS ?= 90
-SDF_EPOCHS ?= 40
+SDF_EPOCHS ?= 60
+YCB        ?= ../shared/ycb
 
 .PHONY: dataset
 dataset: $(STAMP) ## collect (or resume) GRASPS grasps on the train set -> $(DATA)
@@ -85,7 +86,8 @@ checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) 
 	$(VTG) train-autoencoder --data $(DATA) --out $(CKPT)/autoencoder.pt --epochs $(AE_EPOCHS)
 	$(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
 	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
-	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS)
+	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS) \
+	  $(if $(wildcard $(YCB)),--eval-objects $(YCB))
 
 SMOKE := $(OUT)/smoke
 .PHONY: smoke

@@ -52,6 +52,12 @@ class PlanContactConfig:
     """Folder with ``pointsdf.pt``; None: the shipped checkpoints."""
     alpha: str = "inverse_square"
     """Eq. 5's angle weight: ``inverse_square`` (1/j², the paper) or ``zero``."""
+    polish: bool = True
+    """When the solve does not converge, solve with alpha = 0 from its result and from the
+    preshape and keep whichever of the three ends with the smallest worst fingertip |SDF^|
+    (beyond the paper: on 14 survey scenes with PointSDF, the 1/j² schedule alone put all four
+    tips within 5 mm in 4, alpha = 0 in 12; this keeps the paper's alignment where it
+    converges and the contacts where it does not)."""
     seed: int = 0
     """Seeds PointSDF's resampling of the cloud to 1000 points."""
 
@@ -82,6 +88,16 @@ def run(config: PlanContactConfig) -> dict:
         with HandSelfCollision() as self_collision:
             result = solve_contact(q0, T_world_palm, sdf, ContactOptions(alpha=config.alpha),
                                    self_collision=self_collision)  # fmt: skip
+            first = {"status": str(result.status), "iterations": int(result.iterations),
+                     "worst_tip_sdf": float(np.abs(result.sdf_at_fingertips).max())}  # fmt: skip
+            polished = config.polish and str(result.status) != "converged"
+            if polished:  # alpha = 0 from the unconverged result and from the preshape: best
+                zero = ContactOptions(alpha="zero")
+                tries = [solve_contact(start, T_world_palm, sdf, zero,
+                                       self_collision=self_collision)
+                         for start in (result.q, q0)]  # fmt: skip
+                result = min([result, *tries],
+                             key=lambda r: float(np.abs(r.sdf_at_fingertips).max()))
         solve_time = time.perf_counter() - t1
         record.update(
             status=str(result.status),
@@ -94,6 +110,8 @@ def run(config: PlanContactConfig) -> dict:
             sdf_at_fingertips=result.sdf_at_fingertips.tolist(),
             residual=float(result.residual),
             iterations=int(result.iterations),
+            first_solve=first,
+            polished=polished,
             timing={"build_sdf": t1 - t0, "solve": solve_time,
                     "total": time.perf_counter() - t0},  # fmt: skip
         )

@@ -36,12 +36,15 @@ def plan_contact_command(
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
     alpha: str = typer.Option("inverse_square", "--alpha", help="inverse_square (1/j²) or zero."),
     seed: int = typer.Option(0, "--seed", help="Random seed (cloud resampling)."),
+    no_polish: bool = typer.Option(
+        False, "--no-polish", help="Keep an unconverged solve (no alpha = 0 re-solve from it)."
+    ),
 ) -> None:
     """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
     from stages import plan_contact as stage
 
     record = stage.run(stage.PlanContactConfig(run=run, sdf=sdf, models=models, alpha=alpha,
-                                               seed=seed))  # fmt: skip
+                                               seed=seed, polish=not no_polish))  # fmt: skip
     line = f"contact: {record['status']}"
     if "sdf_at_fingertips" in record:
         worst = max(abs(v) for v in record["sdf_at_fingertips"]) * 1000
