@@ -61,6 +61,8 @@ from stages.planning.trajectory import FingerLimits
 log = logging.getLogger(__name__)
 
 OUTCOME_SCHEMA = "vtgrasp.outcome/1"
+LIFT_STEPS = 5
+"""The lift is solved as this many equal straight-up steps (IK seeded by the previous one)."""
 OUTCOME_FILE = "outcome.json"
 CONTROLLERS = ("ours", "b1", "b2", "b5")
 USABLE_PRESHAPE = ("ok",)
@@ -473,17 +475,31 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             T_lift = world.link_pose(PALM_LINK).matrix()
             T_lift[2, 3] += cfg.lift_height
             ik = ArmIK(kin, restarts=12)
-            lift = ik.solve(np.linalg.inv(T_world_base) @ T_lift, seed=cfg.seed,
-                            q_preferred=q_arm_now)  # fmt: skip
-            reachable = bool(lift.reachable[0])
-            if reachable:
+            # straight up in LIFT_STEPS pieces, each IK seeded by the last: one 15 cm jump
+            # failed to converge from the grasp configuration in ~10 % of collection trials
+            waypoints, q_prev = [q_arm_now], q_arm_now
+            for i in range(1, LIFT_STEPS + 1):
+                T_step = T_lift.copy()
+                T_step[2, 3] -= cfg.lift_height * (1.0 - i / LIFT_STEPS)
+                step = ik.solve(np.linalg.inv(T_world_base) @ T_step, seed=cfg.seed + i,
+                                q_preferred=q_prev)  # fmt: skip
+                if not step.reachable[0]:
+                    break
+                q_prev = step.q_arm[0]
+                waypoints.append(q_prev)
+            reachable = len(waypoints) == LIFT_STEPS + 1
+            lift_path = np.asarray(waypoints)
+            if len(waypoints) > 1:  # as high as the arm reaches
                 steps = max(1, round(cfg.lift_time * rate))
                 for k in range(1, steps + 1):
                     s = k / steps
                     s = s * s * (3 - 2 * s)
-                    tick("lift", q_squeezed, q_arm_now + s * (lift.q_arm[0] - q_arm_now))
+                    u = s * (len(lift_path) - 1)
+                    j = min(int(u), len(lift_path) - 2)
+                    tick("lift", q_squeezed,
+                         lift_path[j] + (u - j) * (lift_path[j + 1] - lift_path[j]))  # fmt: skip
             for _ in range(round(cfg.hold_time * rate)):
-                tick("hold", q_squeezed, lift.q_arm[0] if reachable else q_arm_now)
+                tick("hold", q_squeezed, lift_path[-1])
             lowest = float(spawned.bounds_world()[0, 2] - sim.table.top_z)
             touching = _touching(world, bodies)
             success = reachable and lowest >= cfg.success_height and touching
