@@ -56,6 +56,9 @@ def train_classifiers_command(
     epochs: int = typer.Option(90, "--epochs", min=1, help="Training epochs (Lu: 90)."),
     val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
+    split_seed: int = typer.Option(
+        None, "--split-seed", help="Seed of the split by object (default: --seed)."
+    ),
     restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
 ) -> None:
     """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""
@@ -63,7 +66,7 @@ def train_classifiers_command(
 
     config = stage.TrainClassifiersConfig(data=data, autoencoder=autoencoder, out=out,
                                           epochs=epochs, val_fraction=val_fraction, seed=seed,
-                                          restart=restart)  # fmt: skip
+                                          split_seed=split_seed, restart=restart)  # fmt: skip
     bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))
     with bar:
         path = stage.run(config, progress=report)
