@@ -31,6 +31,9 @@ def execute_command(
     ),
     no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
     force: bool = typer.Option(False, "--force", help="Run even if outcome.json matches."),
+    regrasp: int = typer.Option(
+        0, "--regrasp", min=0, help="After an h_c rejection, replan and retry up to N times."
+    ),
 ) -> None:
     """Execute the plan: DIR/episode.h5, outcome.json, grasp.png, tactile.png."""
     from stages.robot.joints import parse_joint_vector
@@ -51,19 +54,29 @@ def execute_command(
 
     if sdf == "plan":
         sdf = read_contact(run).get("sdf", "none")
-    field = None
-    if controller == "ours" and sdf != "none":
-        field, _ = build_sdf(sdf, read_scene(run), run, models, seed)
     if hc is None:
         hc = controller == "ours"
-    gate = hc_gate_for_run(run, models) if hc else None
-    config = execute.ExecuteConfig(
-        run=run, controller=controller, seed=seed, hc_threshold=hc_threshold,
-        lift_height=lift_height, object_offset=offset, sdf=field,
-        sdf_name=None if field is None else sdf, hc_gate=gate,
-        hc_name="h_c" if gate is not None else None, pictures=not no_pictures, force=force,
-    )  # fmt: skip
-    outcome = execute.run(config)
+
+    def attempt(folder: Path, attempt_seed: int) -> dict:
+        field = None
+        if controller == "ours" and sdf != "none":
+            field, _ = build_sdf(sdf, read_scene(folder), folder, models, attempt_seed)
+        gate = hc_gate_for_run(folder, models) if hc else None
+        return execute.run(execute.ExecuteConfig(
+            run=folder, controller=controller, seed=attempt_seed, hc_threshold=hc_threshold,
+            lift_height=lift_height, object_offset=offset, sdf=field,
+            sdf_name=None if field is None else sdf, hc_gate=gate,
+            hc_name="h_c" if gate is not None else None, pictures=not no_pictures, force=force,
+        ))  # fmt: skip
+
+    outcome = attempt(run, seed)
+    if regrasp and outcome["status"] == "rejected":
+        from stages.regrasp import regrasp as retry
+
+        history = retry(run, outcome, regrasp, seed, models, read_contact(run).get("sdf"),
+                        attempt)  # fmt: skip
+        for h in history[1:]:
+            typer.echo(f"regrasp {h['attempt']}: {h['status']} (h_c {h['hc_probability']})")
     tips = outcome.get("fingertips_in_contact") or {}
     line = f"{controller}: {outcome['status']}"
     if tips:
