@@ -55,15 +55,17 @@ class PlanPreshapeConfig:
     """Folder with ``autoencoder.pt`` and ``classifiers.pt``; None: the shipped checkpoints."""
     method: str = "ours"
     seed: int = 0
-    samples: int = 16
-    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``)."""
+    samples: int = 32
+    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``). With 16 draws and 8
+    candidates, 8 of 54 ycb-like survey scenes (all tall objects, whose best-scored preshapes
+    are often out of the arm's reach) got none; 32 and 32 planned 7 of those 8."""
     max_iterations: int = 60
     """L-BFGS-B iterations (all starts together)."""
     prior_weight: float = 0.5
     paper_faithful: bool = False
     """Drop the table-aware term and check (the paper's objective)."""
-    candidates: int = 8
-    """Best-ranked preshapes tried for IK, collisions and an arm path."""
+    candidates: int = 32
+    """Best-ranked preshapes tried for IK, collisions and an arm path (one batched IK)."""
     clearance: float = 0.004
     """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
     path_timeout: float = 2.0

@@ -12,7 +12,7 @@ def plan_preshape_command(
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
     method: str = typer.Option("ours", "--method", help="ours (MDN + L-BFGS-B) or b3."),
     seed: int = typer.Option(0, "--seed", help="Random seed (MDN draws, IK, RRT-Connect)."),
-    samples: int = typer.Option(16, "--samples", min=1, help="MDN draws (optimiser starts)."),
+    samples: int = typer.Option(32, "--samples", min=1, help="MDN draws (optimiser starts)."),
     paper_faithful: bool = typer.Option(
         False, "--paper-faithful", help="The paper's objective: no table-aware term or check."
     ),
