@@ -71,22 +71,6 @@ def _hold(world, duration: float) -> None:
         world.control_step()
 
 
-def _robot_clear(world, bodies, clearance: float) -> bool:
-    """True when every robot link above the base (which stands on the table) keeps
-    ``clearance`` m from each of ``bodies``."""
-    import pybullet as p
-
-    links = [i for name, i in world.link_index.items()
-             if name not in ("lbr4_base_link", "lbr4_0_link") and i >= 0]  # fmt: skip
-    return not any(
-        p.getClosestPoints(
-            world.robot, body, clearance, linkIndexA=link, physicsClientId=world.client
-        )  # fmt: skip
-        for body in bodies
-        for link in links
-    )
-
-
 def _snapshot(world, target: np.ndarray) -> np.ndarray:
     """(240, 320, 3) uint8 picture of the grasp region (a fixed view from the front-left, above,
     aimed 8 cm above ``target`` so that both the closed hand and the lifted object are in it)."""
@@ -96,16 +80,6 @@ def _snapshot(world, target: np.ndarray) -> np.ndarray:
     T = look_at(aim + np.array([0.45, 0.4, 0.2]), aim)
     config = CameraConfig(width=320, height=240, T_world_camera=tuple(map(tuple, T)), noise=False)
     return render(world.client, config).rgb
-
-
-def _lowest_hand_point(hand_kin, preshape) -> float:
-    """Lowest world z (m) of the hand's link origins and fingertip points at a preshape."""
-    import torch
-
-    poses = hand_kin.link_poses(torch.as_tensor(preshape.q_hand))
-    origins = np.stack([T[0, :3, 3].numpy() for T in poses.values()])
-    world = origins @ preshape.T_world_palm[:3, :3].T + preshape.T_world_palm[:3, 3]
-    return float(world[:, 2].min())
 
 
 def _tips_in_contact(world, bodies) -> int:
@@ -184,11 +158,12 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
         obstacles = [world.table, *spawned.body_ids]
         # candidates that keep the hand above the table and free of itself, then one batched
         # IK for all of them; the first reachable one clear of the table and object is used
+        table_floor = sim.table.top_z + cfg.clearance
         candidates = [
             c
             for c in (sample_preshape(perception.T_world_object, perception.size, rng,
                                       cfg.heuristic) for _ in range(cfg.preshape_attempts))
-            if _lowest_hand_point(hand_kin, c) >= sim.table.top_z + cfg.clearance
+            if hand_kin.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_floor
             and self_collision.check(c.q_hand).free
         ][: cfg.ik_batch]  # fmt: skip
         preshape = q_arm = None
@@ -202,7 +177,7 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
                 if not solutions.reachable[k]:
                     continue
                 world.reset_joints(candidate.q_hand, solutions.q_arm[k])
-                if _robot_clear(world, obstacles, cfg.clearance):
+                if world.robot_clear(obstacles, cfg.clearance):
                     preshape, q_arm = candidate, solutions.q_arm[k]
                     break
         timings["preshape"] = time.perf_counter() - t0 - timings["perceive"]

@@ -124,8 +124,7 @@ class ArmPathPlanner:
         w, c = self.world, self.world.client
         p.resetJointStatesMultiDof(w.robot, w.arm_joints, [[float(v)] for v in q_arm],
                                    physicsClientId=c)  # fmt: skip
-        hits = p.getClosestPoints(w.robot, w.table, self.options.clearance, physicsClientId=c)
-        return all(hit[3] in self._base_links for hit in hits)
+        return w.robot_clear([w.table], self.options.clearance)
 
     def valid(self, q_arm: np.ndarray, box: str = "motion") -> bool:
         """True when the robot at ``q_arm`` (7,) rad clears the table, the box and itself."""

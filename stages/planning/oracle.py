@@ -15,10 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 
 from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
-from stages.robot.description import ARM_BASE_LINK
 
 
 @dataclass(frozen=True)
@@ -35,25 +33,6 @@ class OracleConfig:
     approach: str | None = None
     """``"top"`` or ``"side"`` to keep only that approach; None for both."""
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
-
-
-def _robot_clear(world, bodies, clearance: float) -> bool:
-    links = [i for name, i in world.link_index.items()
-             if name not in (ARM_BASE_LINK, "lbr4_0_link") and i >= 0]  # fmt: skip
-    return not any(
-        p.getClosestPoints(world.robot, body, clearance, linkIndexA=link,
-                           physicsClientId=world.client)  # fmt: skip
-        for body in bodies
-        for link in links
-    )
-
-
-def _lowest_point(hand_kin, T_world_palm: np.ndarray, q_hand: np.ndarray) -> float:
-    import torch
-
-    poses = hand_kin.link_poses(torch.as_tensor(q_hand))
-    origins = np.stack([T[0, :3, 3].numpy() for T in poses.values()])
-    return float((origins @ T_world_palm[:3, :3].T + T_world_palm[:3, 3])[:, 2].min())
 
 
 def plan_oracle(
@@ -93,7 +72,7 @@ def plan_oracle(
             c = sample_preshape(T_world_box, model.extents, rng, cfg.heuristic)
             if cfg.approach is not None and c.approach != cfg.approach:
                 continue
-            if _lowest_point(kin.hand, c.T_world_palm, c.q_hand) < table_z + cfg.clearance:
+            if kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm) < table_z + cfg.clearance:
                 continue
             if self_collision.check(c.q_hand).free:
                 candidates.append(c)
@@ -107,7 +86,7 @@ def plan_oracle(
                 if not solutions.reachable[k]:
                     continue
                 world.reset_joints(c.q_hand, solutions.q_arm[k])
-                if _robot_clear(world, [world.table, *spawned.body_ids], cfg.clearance):
+                if world.robot_clear([world.table, *spawned.body_ids], cfg.clearance):
                     chosen, q_arm = c, solutions.q_arm[k]
                     break
         world.reset_joints(q_hand0, q_arm0)

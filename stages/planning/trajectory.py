@@ -9,7 +9,7 @@ time scaling, ``q_f(t) = path_f(t * T_f / T)``, so that all four arrive together
 ``T = max_f T_f`` (scaling by ``T_f / T <= 1`` keeps velocities and accelerations within their
 bounds). The result is sampled at the control rate.
 
-Limits: the URDF's 7 rad/s (reference S1) is a placeholder, not a motor specification, and no
+Limits: the URDF's 7 rad/s (reference S1) is a nominal value, not a motor specification, and no
 acceleration limit is given anywhere. :class:`FingerLimits` therefore holds an ESTIMATE chosen
 for tactile closing: the classifier needs 10 samples (0.1 s) plus the 50 ms sensor lag to fire,
 so at 0.6 rad/s a finger runs on about 0.09 rad (a few mm at the tip) after touching.

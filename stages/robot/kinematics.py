@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+import numpy as np
 import pytorch_kinematics as pk
 import torch
 
@@ -86,6 +87,14 @@ class HandKinematics:
         """Pose of every link in the palm frame: name -> (B, 4, 4)."""
         q = _as_batch(q, 16, self.dtype, self.device)
         return {name: tf.get_matrix() for name, tf in self.chain.forward_kinematics(q).items()}
+
+    def lowest_link_origin(self, q_hand, T_world_palm) -> float:
+        """Lowest world z (m) of the link origins (the BioTac surface-point frames among them)
+        of the hand at joints ``q_hand`` (16,) rad with its palm at ``T_world_palm`` (4, 4)."""
+        T = np.asarray(T_world_palm, dtype=float)
+        poses = self.link_poses(torch.as_tensor(np.asarray(q_hand, dtype=float)))
+        origins = np.stack([pose[0, :3, 3].detach().cpu().numpy() for pose in poses.values()])
+        return float((origins @ T[:3, :3].T + T[:3, 3])[:, 2].min())
 
     def fingertip_frames(self, q: torch.Tensor) -> torch.Tensor:
         """Poses of the four surface frames in the palm frame, (B, 4, 4, 4)."""

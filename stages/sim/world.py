@@ -197,6 +197,16 @@ class World:
         states = p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)
         return np.array([s[0] for s in states])
 
+    def robot_clear(self, bodies, clearance: float) -> bool:
+        """True when every robot link above the arm's base (whose plate stands on the table)
+        keeps ``clearance`` m from each of ``bodies`` at the current joint positions."""
+        base = {self.link_index[n] for n in (ARM_BASE_LINK, "lbr4_0_link") if n in self.link_index}
+        return not any(
+            hit[3] not in base
+            for body in bodies
+            for hit in p.getClosestPoints(self.robot, body, clearance, physicsClientId=self.client)
+        )
+
     def link_pose(self, name: str) -> BodyPose:
         """World pose of a robot link's URDF frame."""
         if self.link_index[name] == -1:
