@@ -57,12 +57,11 @@ from stages.io.episode import EPISODE_FILE, EpisodeLog, write_episode
 from stages.io.run_files import read_contact, read_preshape, read_scene, write_json_file
 from stages.planning.sdf import SignedDistance
 from stages.planning.trajectory import FingerLimits
+from stages.robot.lift import LIFT_HEIGHT, plan_lift
 
 log = logging.getLogger(__name__)
 
 OUTCOME_SCHEMA = "vtgrasp.outcome/1"
-LIFT_STEPS = 5
-"""The lift is solved as this many equal straight-up steps (IK seeded by the previous one)."""
 OUTCOME_FILE = "outcome.json"
 CONTROLLERS = ("ours", "b1", "b2", "b5")
 USABLE_PRESHAPE = ("ok",)
@@ -82,7 +81,7 @@ class ExecuteConfig:
     """Seeds the BioTac noise (and the lift IK restarts)."""
     hc_threshold: float = 0.5
     """Lift only if h_c(q) >= this (when a gate is given)."""
-    lift_height: float = 0.15
+    lift_height: float = LIFT_HEIGHT
     """m, straight up (paper §V-D)."""
     lift_time: float = 1.5
     hold_time: float = 1.0
@@ -330,7 +329,6 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
     from stages.control.loop import run_closing
     from stages.control.squeeze import squeeze_ramp
     from stages.objects.registry import get_object
-    from stages.robot.arm_ik import ArmIK
     from stages.robot.description import PALM_LINK
     from stages.robot.kinematics import RobotKinematics
     from stages.sim.tactile import ContactClassifier
@@ -469,27 +467,11 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             result.update(status="rejected", success=False,
                           reason=f"h_c {probability:.3f} < {cfg.hc_threshold}")  # fmt: skip
         else:
-            q_arm_now = world.arm_joint_positions()
-            T_world_base = np.eye(4)  # World loads the base URDF frame at (0, 0, table top)
-            T_world_base[2, 3] = sim.table.top_z
-            T_lift = world.link_pose(PALM_LINK).matrix()
-            T_lift[2, 3] += cfg.lift_height
-            ik = ArmIK(kin, restarts=12)
-            # straight up in LIFT_STEPS pieces, each IK seeded by the last: one 15 cm jump
-            # failed to converge from the grasp configuration in ~10 % of collection trials
-            waypoints, q_prev = [q_arm_now], q_arm_now
-            for i in range(1, LIFT_STEPS + 1):
-                T_step = T_lift.copy()
-                T_step[2, 3] -= cfg.lift_height * (1.0 - i / LIFT_STEPS)
-                step = ik.solve(np.linalg.inv(T_world_base) @ T_step, seed=cfg.seed + i,
-                                q_preferred=q_prev)  # fmt: skip
-                if not step.reachable[0]:
-                    break
-                q_prev = step.q_arm[0]
-                waypoints.append(q_prev)
-            reachable = len(waypoints) == LIFT_STEPS + 1
-            lift_path = np.asarray(waypoints)
-            if len(waypoints) > 1:  # as high as the arm reaches
+            # the palm straight up along a Cartesian line from the measured configuration
+            lift_plan = plan_lift(world.arm_joint_positions(), cfg.lift_height, kin)
+            reachable = bool(lift_plan.reachable[0])
+            lift_path = lift_plan.q_arm[0]
+            if lift_plan.height[0] > 0:  # as high as the arm reaches
                 steps = max(1, round(cfg.lift_time * rate))
                 for k in range(1, steps + 1):
                     s = k / steps

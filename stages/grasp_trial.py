@@ -18,6 +18,7 @@ import numpy as np
 from stages.errors import PerceptionFailure
 from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
 from stages.robot.description import hand_joint_limits
+from stages.robot.lift import LIFT_HEIGHT, plan_lift
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ class TrialConfig:
     squeeze: float = 0.2
     """rad added to ``SQUEEZE_JOINTS`` after closing (paper §V-A)."""
     squeeze_time: float = 0.3
-    lift_height: float = 0.15
+    lift_height: float = LIFT_HEIGHT
     """m, straight up (paper §V-D)."""
     lift_time: float = 1.5
     hold_time: float = 1.0
@@ -63,6 +64,19 @@ def _ramp(world, q_from_hand, q_to_hand, duration: float, q_arm_from=None, q_arm
         q_hand = None if q_to_hand is None else q_from_hand + s * (q_to_hand - q_from_hand)
         q_arm = None if q_arm_to is None else q_arm_from + s * (q_arm_to - q_arm_from)
         world.command(q_hand, q_arm)
+        world.control_step()
+
+
+def _follow(world, q_arm_path: np.ndarray, duration: float) -> None:
+    """Command the arm along waypoints ``q_arm_path`` (N, 7) rad in ``duration`` s (smoothstep
+    timing over the path's arc-length parameter); the hand keeps its last command."""
+    steps = max(1, round(duration * world.config.control_rate_hz))
+    n = len(q_arm_path) - 1
+    for k in range(1, steps + 1):
+        s = k / steps
+        u = s * s * (3 - 2 * s) * n
+        j = min(int(u), n - 1)
+        world.command(None, q_arm_path[j] + (u - j) * (q_arm_path[j + 1] - q_arm_path[j]))
         world.control_step()
 
 
@@ -173,8 +187,10 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
                 seed=int(rng.integers(1 << 31)),
                 q_preferred=np.zeros(7),
             )
+            # the lift must be executable too (as plan-preshape checks)
+            lifts = plan_lift(solutions.q_arm, cfg.lift_height, kin)
             for k, candidate in enumerate(candidates):
-                if not solutions.reachable[k]:
+                if not (solutions.reachable[k] and lifts.reachable[k]):
                     continue
                 world.reset_joints(candidate.q_hand, solutions.q_arm[k])
                 if world.robot_clear(obstacles, cfg.clearance):
@@ -219,11 +235,10 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
         snapshots = {}
         if cfg.snapshots:
             snapshots["closed"] = _snapshot(world, target)
-        T_lift = preshape.T_world_palm.copy()
-        T_lift[2, 3] += cfg.lift_height
-        lift = ik.solve(T_lift, seed=seed, q_preferred=q_arm)
+        # straight up along a Cartesian line from the measured arm configuration
+        lift = plan_lift(world.arm_joint_positions(), cfg.lift_height, kin)
         if lift.reachable[0]:  # an unreachable lift is recorded, not attempted
-            _ramp(world, None, None, cfg.lift_time, q_arm, lift.q_arm[0])
+            _follow(world, lift.q_arm[0], cfg.lift_time)
         _hold(world, cfg.hold_time)
         if cfg.snapshots:
             snapshots["lifted"] = _snapshot(world, target)

@@ -39,6 +39,7 @@ from stages.io.run_files import (
     read_voxels,
     write_json_file,
 )
+from stages.robot.lift import LIFT_HEIGHT
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,9 @@ class PlanPreshapeConfig:
     """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
     path_timeout: float = 2.0
     """s of RRT-Connect per candidate."""
+    lift_height: float = LIFT_HEIGHT
+    """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
+    (``lift_unreachable``); 0 skips the check."""
 
 
 def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -92,6 +96,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     from stages.robot.arm_ik import ArmIK
     from stages.robot.joints import ARM_HOME
     from stages.robot.kinematics import RobotKinematics
+    from stages.robot.lift import plan_lift
     from stages.robot.self_collision import HandSelfCollision
     from stages.sim.world import World
 
@@ -147,6 +152,9 @@ def run(config: PlanPreshapeConfig) -> dict:
     T_world_palm = T_world_object @ T_object_palm
     q_hands = po.hand_joints(torch.as_tensor(x[order, 6:])).numpy()
     ik = ArmIK(kin, restarts=12).solve(T_world_palm, seed=config.seed, q_preferred=np.zeros(7))
+    # the lift must be executable from the grasp configuration too (beyond the paper: 11 of 54
+    # executed grasps of the first full evaluation could not lift, a joint at its limit)
+    lift = plan_lift(ik.q_arm, config.lift_height, kin) if config.lift_height > 0 else None
     record: dict = {"status": "no_preshape", "method": config.method,
                     "paper_faithful": config.paper_faithful, "seed": config.seed,
                     "models": str(models_dir), "candidates": []}  # fmt: skip
@@ -163,6 +171,10 @@ def run(config: PlanPreshapeConfig) -> dict:
                 continue
             if not ik.reachable[rank]:
                 entry["rejected"] = "unreachable"
+                continue
+            if lift is not None and not lift.reachable[rank]:
+                entry["rejected"] = "lift_unreachable"
+                entry["lift_height_reached"] = float(lift.height[rank])
                 continue
             planner = ArmPathPlanner(world, T_world_object, size, q_hands[rank],
                                      ArmPathOptions(timeout=config.path_timeout,

@@ -50,6 +50,7 @@ def plan_oracle(
     from stages.planning.sdf import MeshSDF
     from stages.robot.arm_ik import ArmIK
     from stages.robot.kinematics import RobotKinematics
+    from stages.robot.lift import LIFT_HEIGHT, plan_lift
     from stages.robot.self_collision import HandSelfCollision
 
     cfg = config or OracleConfig()
@@ -82,8 +83,9 @@ def plan_oracle(
         if candidates:
             T_base = np.linalg.inv(T_world_base) @ np.stack([c.T_world_palm for c in candidates])
             solutions = ik.solve(T_base, seed=int(rng.integers(1 << 31)), q_preferred=np.zeros(7))
+            lifts = plan_lift(solutions.q_arm, LIFT_HEIGHT, kin)  # the lift must follow
             for k, c in enumerate(candidates):
-                if not solutions.reachable[k]:
+                if not (solutions.reachable[k] and lifts.reachable[k]):
                     continue
                 world.reset_joints(c.q_hand, solutions.q_arm[k])
                 if world.robot_clear([world.table, *spawned.body_ids], cfg.clearance):
