@@ -96,8 +96,9 @@ def run(config: PlanContactConfig) -> dict:
                 tries = [solve_contact(start, T_world_palm, sdf, zero,
                                        self_collision=self_collision)
                          for start in (result.q, q0)]  # fmt: skip
-                result = min([result, *tries],
-                             key=lambda r: float(np.abs(r.sdf_at_fingertips).max()))
+                result = min(
+                    [result, *tries], key=lambda r: float(np.abs(r.sdf_at_fingertips).max())
+                )
         solve_time = time.perf_counter() - t1
         record.update(
             status=str(result.status),
@@ -112,8 +113,11 @@ def run(config: PlanContactConfig) -> dict:
             iterations=int(result.iterations),
             first_solve=first,
             polished=polished,
-            timing={"build_sdf": t1 - t0, "solve": solve_time,
-                    "total": time.perf_counter() - t0},  # fmt: skip
+            timing={
+                "build_sdf": t1 - t0,
+                "solve": solve_time,
+                "total": time.perf_counter() - t0,
+            },  # fmt: skip
         )
     path = write_json_file(run_dir / CONTACT_FILE, CONTACT_SCHEMA, record)
     write_manifest(path, "plan-contact", config, inputs, config.seed)

@@ -71,6 +71,16 @@ class PlanPreshapeConfig:
     """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
     path_timeout: float = 2.0
     """s of RRT-Connect per candidate."""
+    contact_checks: int = 4
+    """Beyond the paper (``ours`` only, off with ``paper_faithful``): the first this many
+    feasible candidates are checked by solving Eq. 5 with alpha = 0 on PointSDF from their hand
+    joints, and one whose four fingertips do not all reach SDF^'s zero level within
+    ``contact_tolerance`` is passed over. Once the checks are used up, the next feasible
+    candidate is taken unchecked; if there is none, the best-ranked checked one is. In the
+    first full evaluation 20 of 54 contact plans stalled, most with the thumb 4-15 cm short
+    (out of its reach from the chosen palm pose). 0 turns the check off."""
+    contact_tolerance: float = 0.005
+    """m; the worst fingertip |SDF^| the check accepts (issue 6's 5 mm)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -88,9 +98,28 @@ def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
     return T, size
 
 
+class _ContactCheck:
+    """Eq. 5 with alpha = 0 on PointSDF from a candidate's hand joints (see
+    :attr:`PlanPreshapeConfig.contact_checks`); PointSDF is loaded once, on first use."""
+
+    def __init__(self, run_dir: Path, scene: dict, models_dir: Path, seed: int, self_collision):
+        from stages.planning.sdf_sources import build_sdf
+
+        self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
+        self.self_collision = self_collision
+
+    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
+        """m; the largest |SDF^| over the four fingertips after the solve."""
+        from stages.planning.contact import ContactOptions, solve_contact
+
+        result = solve_contact(q_hand, T_world_palm, self.sdf, ContactOptions(alpha="zero"),
+                               self_collision=self.self_collision)  # fmt: skip
+        return float(np.abs(result.sdf_at_fingertips).max())
+
+
 def run(config: PlanPreshapeConfig) -> dict:
     """Plan and write ``preshape.json`` into the run folder; returns its record."""
-    from stages.models.bundle import default_models_dir, load_planning_models
+    from stages.models.bundle import POINTSDF_FILE, default_models_dir, load_planning_models
     from stages.planning import preshape_optimiser as po
     from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
     from stages.robot.arm_ik import ArmIK
@@ -104,6 +133,8 @@ def run(config: PlanPreshapeConfig) -> dict:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got {config.method!r}")
     if config.samples < 1 or config.candidates < 1:
         raise InputError("--samples and --candidates must be at least 1")
+    if config.contact_checks < 0:
+        raise InputError("--contact-checks must be 0 or more")
     run_dir = Path(config.run)
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
@@ -121,15 +152,27 @@ def run(config: PlanPreshapeConfig) -> dict:
     lower, upper = models.lower, models.upper
     prior = models.g if config.method == "ours" else models.g_pos
     generator = torch.Generator().manual_seed(config.seed)
-    x0 = prior.sample(latent, size_t, config.samples, generator=generator,
-                      lower=torch.as_tensor(lower, dtype=torch.float32),
-                      upper=torch.as_tensor(upper, dtype=torch.float32))[0].double().numpy()
+    x0 = (
+        prior.sample(
+            latent,
+            size_t,
+            config.samples,
+            generator=generator,
+            lower=torch.as_tensor(lower, dtype=torch.float32),
+            upper=torch.as_tensor(upper, dtype=torch.float32),
+        )[0]
+        .double()
+        .numpy()
+    )
     kin = RobotKinematics()
     table_z = World.default_table_top()
     weights = po.ObjectiveWeights(prior=config.prior_weight,
                                   table_aware=not config.paper_faithful)  # fmt: skip
     objective = po.PreshapeObjective(
-        models.h_p, models.g, kin.hand, po.ObjectContext(latent, size_t, T_world_object, table_z),
+        models.h_p,
+        models.g,
+        kin.hand,
+        po.ObjectContext(latent, size_t, T_world_object, table_z),
         weights,
     )
     if config.method == "ours":
@@ -158,7 +201,14 @@ def run(config: PlanPreshapeConfig) -> dict:
     record: dict = {"status": "no_preshape", "method": config.method,
                     "paper_faithful": config.paper_faithful, "seed": config.seed,
                     "models": str(models_dir), "candidates": []}  # fmt: skip
-    chosen = None
+    chosen = fallback = contact_check = None
+    checks_left = (
+        config.contact_checks if config.method == "ours" and not config.paper_faithful else 0
+    )
+    if checks_left and not (models_dir / POINTSDF_FILE).is_file():
+        log.warning("plan-preshape: no %s in %s, contact check off", POINTSDF_FILE, models_dir)
+        checks_left = 0
+    record["contact_checks"] = checks_left
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
         for rank, k in enumerate(order):
             entry = {"rank": rank, "sample": int(k), "total": float(total[k]),
@@ -184,6 +234,22 @@ def run(config: PlanPreshapeConfig) -> dict:
                 entry["rejected"] = "table"
                 planner.close()
                 continue
+            reachable_contact = None
+            if checks_left > 0:
+                checks_left -= 1
+                if contact_check is None:
+                    contact_check = _ContactCheck(run_dir, scene, models_dir, config.seed,
+                                                  self_collision)  # fmt: skip
+                worst = contact_check.worst_tip_sdf(q_hands[rank], T_world_palm[rank])
+                entry["contact_check_worst_sdf_m"] = worst
+                reachable_contact = worst <= config.contact_tolerance
+                if not reachable_contact:
+                    entry["rejected"] = "contact_out_of_reach"
+            if reachable_contact is False:
+                planner.close()
+                if fallback is None:
+                    fallback = (rank, k, table_hit)
+                continue
             path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
             planner.close()
             entry["path_status"] = path.status
@@ -192,6 +258,21 @@ def run(config: PlanPreshapeConfig) -> dict:
                 continue
             chosen = (rank, k, path, table_hit)
             break
+        if chosen is None and fallback is not None:  # no candidate passed the contact check
+            rank, k, table_hit = fallback
+            planner = ArmPathPlanner(world, T_world_object, size, q_hands[rank],
+                                     ArmPathOptions(timeout=config.path_timeout,
+                                                    clearance=config.clearance))  # fmt: skip
+            path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
+            planner.close()
+            entry = record["candidates"][rank]
+            entry["path_status"] = path.status
+            if path.status == "ok":
+                entry["rejected"] = None
+                entry["fallback"] = True
+                chosen = (rank, k, path, table_hit)
+            else:
+                entry["rejected"] = path.status
     timing["arm"] = time.perf_counter() - t2
     if chosen is not None:
         rank, k, path, table_hit = chosen
@@ -206,10 +287,14 @@ def run(config: PlanPreshapeConfig) -> dict:
             q_arm=ik.q_arm[rank].tolist(),
             arm_path=path.q.tolist(),
             path_length=path.length,
-            objective={"log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
-                       "table_penalty": float(terms["table"][k]),
-                       "box_penalty": float(terms["box"][k]), "total": float(total[k]),
-                       "h_p": math.exp(float(terms["log_hp"][k]))},  # fmt: skip
+            objective={
+                "log_hp": float(terms["log_hp"][k]),
+                "log_g": float(terms["log_g"][k]),
+                "table_penalty": float(terms["table"][k]),
+                "box_penalty": float(terms["box"][k]),
+                "total": float(total[k]),
+                "h_p": math.exp(float(terms["log_hp"][k])),
+            },  # fmt: skip
         )
     elif any(c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")
              for c in record["candidates"]):  # fmt: skip
@@ -220,5 +305,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
     inputs = {"scene": run_dir / "scene.json", "voxels": run_dir / "voxels.npy",
               **{name: models_dir / name for name in models.checksums}}  # fmt: skip
+    if contact_check is not None:
+        inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
     write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
     return record

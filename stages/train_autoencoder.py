@@ -153,5 +153,10 @@ def run(config: TrainAutoencoderConfig,
             progress(epoch + 1, config.epochs, row)
     metrics = evaluate(model, partial[val_idx], full[val_idx], config.pos_weight)
     metrics["train"] = evaluate(model, partial[train_idx], full[train_idx], config.pos_weight)
-    return training.finish(metrics, {"autoencoder": model}, model_config, split,
-                           {"BCE": ["train_loss", "val_loss"], "IoU (validation)": ["val_iou"]})
+    return training.finish(
+        metrics,
+        {"autoencoder": model},
+        model_config,
+        split,
+        {"BCE": ["train_loss", "val_loss"], "IoU (validation)": ["val_iou"]},
+    )

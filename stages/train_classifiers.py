@@ -159,8 +159,10 @@ def classification_metrics(probability: np.ndarray, label: np.ndarray) -> dict:
         "average_precision": float(average_precision_score(label, probability)) if both else None,
         "precision": float(precision_score(label, predicted, zero_division=0)),
         "recall": float(recall_score(label, predicted, zero_division=0)),
-        "pr_curve": {"precision": np.round(precision, 4).tolist(),
-                     "recall": np.round(recall, 4).tolist()},  # fmt: skip
+        "pr_curve": {
+            "precision": np.round(precision, 4).tolist(),
+            "recall": np.round(recall, 4).tolist(),
+        },  # fmt: skip
     }
 
 
@@ -303,7 +305,9 @@ def run(config: TrainClassifiersConfig,
         metrics[name] = {"val_nll": _nll(models[name], data[name][1]),
                          "train_nll": _nll(models[name], data[name][0])}  # fmt: skip
     metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
-    curves = {"classifier loss": ["h_p_train_loss", "h_c_train_loss"],
-              "validation accuracy": ["h_p_val_accuracy", "h_c_val_accuracy"],
-              "MDN NLL": ["g_train_loss", "g_val_nll", "g_pos_train_loss", "g_pos_val_nll"]}
+    curves = {
+        "classifier loss": ["h_p_train_loss", "h_c_train_loss"],
+        "validation accuracy": ["h_p_val_accuracy", "h_c_val_accuracy"],
+        "MDN NLL": ["g_train_loss", "g_val_nll", "g_pos_train_loss", "g_pos_val_nll"],
+    }
     return training.finish(metrics, models, model_config, split, curves)

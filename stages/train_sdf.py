@@ -31,7 +31,14 @@ prediction is converted exactly as :class:`~stages.models.pointsdf.PointSDFField
 - ``sign_acc``: share of all queries with ``sign(d_m) == sign(d_true_m)`` (0 counts as outside);
 - ``near_sign_acc``: the same over the near-surface queries;
 - ``far_sign_acc``: the same over the other queries (``|d_true_m| >= 1 cm``);
-- ``loss``: the training loss on the tanh outputs; ``near_fraction``: share of near queries.
+- ``loss``: the training loss on the tanh outputs; ``near_fraction``: share of near queries;
+- ``zero_near_mae_m``: the ``near_mae_m`` of a network that predicts 0 (the surface) everywhere,
+  the floor any useful model must beat (the band's queries sit millimetres from the surface);
+- ``uniform_sign_acc``: sign accuracy over the recipe's uniform block only (queries 2048-3071,
+  uniform in the view's ``[-0.6, 0.6]^3`` normalised box): inside/outside classification of the
+  volume around the object, hidden back included, as occupancy models are scored;
+- ``uniform_inside_iou``: intersection over union of the predicted and the true inside sets
+  among those uniform queries (not inflated by the empty space that ``uniform_sign_acc`` counts).
 
 The queries follow the label recipe, so two thirds of them lie within a few centimetres of the
 surface and one third is uniform in the view's ``[-0.6, 0.6]^3`` normalised box. The per-epoch
@@ -77,7 +84,13 @@ from stages.io.grasp_dataset import open_grasps
 from stages.io.manifest import sha256_file
 from stages.io.splits import split_by_object
 from stages.models.pointsdf import TANH_CLAMP, PointSDF, PointSDFConfig
-from stages.models.sdf_labels import CLOUD_POINTS, QUERIES_PER_VIEW, SDFLabels, make_sdf_labels
+from stages.models.sdf_labels import (
+    CLOUD_POINTS,
+    QUERIES_PER_VIEW,
+    SURFACE_SAMPLES,
+    SDFLabels,
+    make_sdf_labels,
+)
 from stages.models.training import Schedule, TrainingRun, set_lr
 
 log = logging.getLogger(__name__)
@@ -170,6 +183,7 @@ class ViewSet:
         labels: (V, 3072) float32 ``tanh(gain * d_norm)`` targets.
         scales: (V,) float64 normalised units per metre of each view.
         names: (V,) object name of each view.
+        columns: (Q,) the recipe index (0-3071) of each query column; None: all, in order.
     """
 
     clouds: np.ndarray
@@ -177,6 +191,11 @@ class ViewSet:
     labels: np.ndarray
     scales: np.ndarray
     names: list[str]
+    columns: np.ndarray | None = None
+
+    def recipe_columns(self) -> np.ndarray:
+        """(Q,) recipe index of each query column (see :mod:`stages.models.sdf_labels`)."""
+        return np.arange(self.labels.shape[1]) if self.columns is None else self.columns
 
     def __len__(self) -> int:
         return len(self.clouds)
@@ -185,11 +204,12 @@ class ViewSet:
         """The same views with every ``stride``-th labelled query only."""
         return ViewSet(self.clouds, np.ascontiguousarray(self.queries[:, ::stride]),
                        np.ascontiguousarray(self.labels[:, ::stride]), self.scales,
-                       self.names)  # fmt: skip
+                       self.names, self.recipe_columns()[::stride])  # fmt: skip
 
     def subset(self, index: np.ndarray) -> ViewSet:
         return ViewSet(self.clouds[index], self.queries[index], self.labels[index],
-                       self.scales[index], [self.names[i] for i in index])  # fmt: skip
+                       self.scales[index], [self.names[i] for i in index],
+                       self.columns)  # fmt: skip
 
     @classmethod
     def from_labels(cls, examples: Sequence[SDFLabels], names: Sequence[str]) -> ViewSet:
@@ -303,13 +323,16 @@ def predict_views(model: PointSDF, views: ViewSet) -> np.ndarray:
 
 
 def sdf_metrics(pred: np.ndarray, labels: np.ndarray, scales: np.ndarray, gain: float,
-                loss: str = "l1") -> dict[str, float]:  # fmt: skip
+                loss: str = "l1", columns: np.ndarray | None = None
+                ) -> dict[str, float]:  # fmt: skip
     """Metres metrics of tanh outputs ``pred`` (V, Q) against ``labels`` (V, Q); see module doc.
 
     Args:
         pred, labels: tanh-scaled normalised distances, (V, Q).
         scales: (V,) normalised units per metre of each view.
         gain: the labels' tanh gain.
+        columns: (Q,) recipe index of each column (default ``0 .. Q-1``), to find the uniform
+            block of the recipe.
     """
     labels = np.asarray(labels, dtype=np.float64)
     scales = np.asarray(scales, dtype=np.float64)[:, None]
@@ -319,6 +342,11 @@ def sdf_metrics(pred: np.ndarray, labels: np.ndarray, scales: np.ndarray, gain: 
     near = np.abs(d_true) < NEAR_SURFACE_M
     same_sign = (d_pred > 0.0) == (d_true > 0.0)
     residual = pred - labels
+    # the uniform block of the recipe: the volume around the view, hidden back included
+    columns = np.arange(labels.shape[1]) if columns is None else np.asarray(columns)
+    uniform = columns >= 2 * SURFACE_SAMPLES
+    inside_pred, inside_true = d_pred[:, uniform] <= 0.0, d_true[:, uniform] <= 0.0
+    union = np.logical_or(inside_pred, inside_true).sum()
     return {
         "loss": float(np.mean(np.abs(residual)) if loss == "l1" else np.mean(residual**2)),
         "mae_m": float(err.mean()),
@@ -327,13 +355,19 @@ def sdf_metrics(pred: np.ndarray, labels: np.ndarray, scales: np.ndarray, gain: 
         "near_sign_acc": float(same_sign[near].mean()) if near.any() else float("nan"),
         "far_sign_acc": float(same_sign[~near].mean()) if (~near).any() else float("nan"),
         "near_fraction": float(near.mean()),
+        "zero_near_mae_m": float(np.abs(d_true[near]).mean()) if near.any() else float("nan"),
+        "uniform_sign_acc": float(same_sign[:, uniform].mean()),
+        "uniform_inside_iou": float(np.logical_and(inside_pred, inside_true).sum() / union)
+        if union
+        else float("nan"),
     }
 
 
 def evaluate_views(model: PointSDF, views: ViewSet, loss: str = "l1") -> dict[str, float]:
     """:func:`sdf_metrics` of ``model`` on all labelled queries of ``views`` (pooled)."""
     pred = predict_views(model, views)
-    return sdf_metrics(pred, views.labels, views.scales, model.config.tanh_gain, loss)
+    return sdf_metrics(pred, views.labels, views.scales, model.config.tanh_gain, loss,
+                       views.recipe_columns())  # fmt: skip
 
 
 def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0
@@ -477,3 +511,31 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
         "validation sign accuracy": ["val_sign_acc", "val_near_sign_acc"],
     }
     return training.finish(metrics, {"pointsdf": model}, model_config, split, curves)
+
+
+# ---------------------------------------------------------------------------- evaluation only
+
+
+def evaluate_checkpoint(model_path: str | Path, objects: str, yaws_deg: Sequence[float],
+                        seed: int = 0, loss: str = "l1") -> dict[str, Any]:  # fmt: skip
+    """The real-mesh evaluation of a finished ``pointsdf.pt`` (``vtgrasp eval-sdf``).
+
+    Renders and labels the views of set/folder ``objects`` at ``yaws_deg`` exactly as the end of
+    :func:`run` does (:func:`render_views` with ``seed``) and returns :func:`evaluate_objects`'s
+    result plus the checkpoint's path and sha256, so that a metric added after training can be
+    measured on a shipped checkpoint without retraining it.
+    """
+    from stages.io.manifest import sha256_file
+    from stages.models.pointsdf import load_pointsdf
+    from stages.objects.registry import load_object_set
+
+    model = load_pointsdf(model_path)
+    if not load_object_set(objects):
+        raise InputError(f"--objects {objects}: no objects found")
+    if not yaws_deg or not all(math.isfinite(y) for y in yaws_deg):
+        raise InputError(f"--yaws must be finite degrees, got {list(yaws_deg)}")
+    rendered = render_views(objects, yaws_deg, seed)
+    return {"checkpoint": str(model_path), "checkpoint_sha256": sha256_file(model_path),
+            "objects": str(objects), "yaws_deg": list(yaws_deg), "seed": seed,
+            "near_surface_m": NEAR_SURFACE_M,
+            **evaluate_objects(model, rendered, loss)}  # fmt: skip

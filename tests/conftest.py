@@ -85,8 +85,11 @@ def tiny_models(tmp_path_factory, synthetic_grasps) -> Path:
     from stages import train_autoencoder, train_classifiers
 
     folder = tmp_path_factory.mktemp("models")
-    train_autoencoder.run(train_autoencoder.TrainAutoencoderConfig(
-        data=synthetic_grasps, out=folder / "autoencoder.pt", epochs=2, val_fraction=0.25))
+    train_autoencoder.run(
+        train_autoencoder.TrainAutoencoderConfig(
+            data=synthetic_grasps, out=folder / "autoencoder.pt", epochs=2, val_fraction=0.25
+        )
+    )
     train_classifiers.run(train_classifiers.TrainClassifiersConfig(
         data=synthetic_grasps, autoencoder=folder / "autoencoder.pt",
         out=folder / "classifiers.pt", epochs=40, classifier_batch=16, mdn_batch=16,

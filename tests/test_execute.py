@@ -114,7 +114,7 @@ def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_pat
     for f, k in enumerate(fired):
         if k > 0:
             assert ours["closing"]["finger_states"][f] == "contact"
-            held = commands[k:, 4 * f:4 * f + 4]  # commands from step k + 1 on
+            held = commands[k:, 4 * f : 4 * f + 4]  # commands from step k + 1 on
             assert np.abs(held - held[0]).max() < 1e-12
     assert ours["fingertips_in_contact"]["tactile"] == sum(k > 0 for k in fired)
     # fingers that met nothing took the SDF^ gradient step (k_bar = 1)
@@ -132,8 +132,11 @@ def test_tactile_stop_pushes_no_more_than_open_loop(planned_run, tmp_path):
     moved = {}
     for controller in ("ours", "b5"):
         run = _copy(planned_run, tmp_path, controller)
-        outcome = execute.run(execute.ExecuteConfig(run=run, controller=controller,
-                                                    object_offset=OFFSET, pictures=False))
+        outcome = execute.run(
+            execute.ExecuteConfig(
+                run=run, controller=controller, object_offset=OFFSET, pictures=False
+            )
+        )
         moved[controller] = (outcome["object_displacement_m"], outcome["object_tilt_deg"])
     assert moved["ours"][0] <= moved["b5"][0] + 2e-3
     assert moved["ours"][1] <= moved["b5"][1] + 2.0

@@ -110,3 +110,66 @@ def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
     (broken / "scene.json").write_text(json.dumps(scene))
     with pytest.raises(InputError, match="malformed"):
         plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=broken, models=tiny_models))
+
+
+class _FakeCheck:
+    """Stands in for the PointSDF contact check: candidate ranks in ``bad`` cannot reach."""
+
+    bad: set[int] = set()
+    calls: list[int] = []
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def worst_tip_sdf(self, q_hand, T_world_palm):
+        rank = len(_FakeCheck.calls)
+        _FakeCheck.calls.append(rank)
+        return 0.05 if rank in _FakeCheck.bad else 0.001
+
+
+def _shipped_models_with_fake_check(monkeypatch, bad):
+    from stages.models.bundle import default_models_dir
+
+    monkeypatch.setattr(plan_preshape, "_ContactCheck", _FakeCheck)
+    _FakeCheck.bad, _FakeCheck.calls = set(bad), []
+    return default_models_dir()
+
+
+def test_contact_check_skips_candidates_whose_tips_cannot_reach(scene_run, tmp_path, monkeypatch):
+    models = _shipped_models_with_fake_check(monkeypatch, bad={0})
+    run = tmp_path / "checked"
+    shutil.copytree(scene_run, run)
+    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models))
+    checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
+    assert record["status"] == "ok" and len(checked) == 2
+    assert checked[0]["rejected"] == "contact_out_of_reach"
+    chosen = checked[1]
+    assert "rejected" not in chosen and chosen["path_status"] == "ok"
+    assert record["q_hand"] is not None and record["contact_checks"] == 4
+
+
+def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
+    models = _shipped_models_with_fake_check(monkeypatch, bad=set(range(100)))
+    run = tmp_path / "fallback"
+    shutil.copytree(scene_run, run)
+    # two checks fail: the next feasible candidate is taken unchecked
+    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
+                                                                contact_checks=2))  # fmt: skip
+    checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
+    assert len(checked) == 2 and len(_FakeCheck.calls) == 2
+    chosen = record["candidates"][-1]
+    assert record["status"] == "ok" and "contact_check_worst_sdf_m" not in chosen
+    assert chosen["path_status"] == "ok" and chosen["rank"] > checked[1]["rank"]
+    # every candidate checked and none reaches: the best-ranked feasible one
+    _FakeCheck.calls = []
+    every = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
+                                                               contact_checks=100))  # fmt: skip
+    first = next(c for c in every["candidates"] if "contact_check_worst_sdf_m" in c)
+    assert every["status"] == "ok" and first.get("fallback") is True
+    off = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
+                                                             contact_checks=0))  # fmt: skip
+    assert off["contact_checks"] == 0
+    assert np.allclose(off["T_world_palm"], every["T_world_palm"])  # the same first feasible
+    faithful = plan_preshape.run(plan_preshape.PlanPreshapeConfig(
+        run=run, models=models, paper_faithful=True))  # fmt: skip
+    assert faithful["contact_checks"] == 0

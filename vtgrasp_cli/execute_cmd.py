@@ -17,8 +17,10 @@ def execute_command(
     controller: str = typer.Option("ours", "--controller", help="ours, b1, b2 or b5."),
     seed: int = typer.Option(0, "--seed", help="Random seed (BioTac noise, lift IK)."),
     sdf: str = typer.Option(
-        "plan", "--sdf", help="SDF^ of ours' gradient step: plan (contact.json's), pointsdf, "
-        "visible-mesh, true-mesh or none."
+        "plan",
+        "--sdf",
+        help="SDF^ of ours' gradient step: plan (contact.json's), pointsdf, "
+        "visible-mesh, true-mesh or none.",
     ),
     hc: bool = typer.Option(
         None, "--hc/--no-hc", help="Gate the lift with h_c (default: on for ours, off for b*)."

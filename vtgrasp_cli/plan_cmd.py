@@ -14,14 +14,23 @@ def plan_preshape_command(
     seed: int = typer.Option(0, "--seed", help="Random seed (MDN draws, IK, RRT-Connect)."),
     samples: int = typer.Option(32, "--samples", min=1, help="MDN draws (optimiser starts)."),
     paper_faithful: bool = typer.Option(
-        False, "--paper-faithful", help="The paper's objective: no table-aware term or check."
+        False,
+        "--paper-faithful",
+        help="The paper's planner: no table-aware term or check, no contact check.",
+    ),
+    contact_checks: int = typer.Option(
+        4,
+        "--contact-checks",
+        min=0,
+        help="Candidates checked by Eq. 5 (alpha 0) on PointSDF before the arm path; 0: off.",
     ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
     from stages import plan_preshape as stage
 
     config = stage.PlanPreshapeConfig(run=run, models=models, method=method, seed=seed,
-                                      samples=samples, paper_faithful=paper_faithful)  # fmt: skip
+                                      samples=samples, paper_faithful=paper_faithful,
+                                      contact_checks=contact_checks)  # fmt: skip
     record = stage.run(config)
     line = f"preshape: {record['status']}"
     if "objective" in record:

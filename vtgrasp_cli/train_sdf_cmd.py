@@ -11,11 +11,11 @@ from stages import train_sdf
 from stages.errors import InputError
 
 
-def _yaws(text: str) -> tuple[float, ...]:
+def _yaws(text: str, option: str = "--eval-yaws") -> tuple[float, ...]:
     try:
         return tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise InputError(f"--eval-yaws must be comma-separated degrees, got {text!r}") from None
+        raise InputError(f"{option} must be comma-separated degrees, got {text!r}") from None
 
 
 def train_sdf_command(
@@ -61,3 +61,26 @@ def train_sdf_command(
 
         path = train_sdf.run(config, progress=report)
     typer.echo(f"wrote {path}")
+
+
+def eval_sdf_command(
+    model: Path = typer.Option(..., "--model", help="A finished pointsdf.pt."),
+    objects: str = typer.Option(..., "--objects", help="Object set or mesh folder to render."),
+    out: Path = typer.Option(..., "--out", help="Metrics JSON to write."),
+    yaws: str = typer.Option("0,120,240", "--yaws", help="Yaws to render, degrees."),
+    seed: int = typer.Option(0, "--seed", help="Camera noise and label sampling seed."),
+) -> None:
+    """Measure a trained PointSDF on rendered partial views of real meshes (no training)."""
+    import json
+
+    from stages.io.atomic import write_text
+
+    result = train_sdf.evaluate_checkpoint(model, objects, _yaws(yaws, "--yaws"), seed)
+    write_text(out, json.dumps(result, indent=2) + "\n")
+    mean = result["mean"]
+    typer.echo(
+        f"{len(result['per_object'])} objects: near-surface MAE {1e3 * mean['near_mae_m']:.2f} mm"
+        f" (predicting 0: {1e3 * mean['zero_near_mae_m']:.2f} mm), sign accuracy"
+        f" {mean['sign_acc']:.3f} (uniform queries {mean['uniform_sign_acc']:.3f},"
+        f" inside IoU {mean['uniform_inside_iou']:.3f}); wrote {out}"
+    )

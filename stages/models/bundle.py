@@ -157,4 +157,3 @@ def hc_gate_for_run(run: str | Path, models: str | Path | None = None):
     if palm_pose.shape != (6,):
         raise InputError(f"{run / 'preshape.json'}: no (6,) palm_pose for the h_c gate")
     return lambda q_hand: bundle.hc_probability(voxels, size, palm_pose, q_hand)
-

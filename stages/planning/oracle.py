@@ -93,8 +93,10 @@ def plan_oracle(
                     break
         world.reset_joints(q_hand0, q_arm0)
         if chosen is None:
-            return {"status": "no_preshape", "method": "oracle"}, {"status": "no_preshape",
-                                                                    "sdf": "true-mesh"}
+            return {"status": "no_preshape", "method": "oracle"}, {
+                "status": "no_preshape",
+                "sdf": "true-mesh",
+            }
         T_back = chosen.T_world_palm.copy()
         T_back[:3, 3] -= cfg.retreat * chosen.T_world_palm[:3, 0]
         back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)

@@ -32,8 +32,10 @@ def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = Non
         folder = Path(models) if models is not None else default_models_dir()
         model = load_pointsdf(folder / POINTSDF_FILE)
         cloud = read_cloud(run_dir)
-        return PointSDFField(model, cloud, seed=seed), {"pointsdf": folder / POINTSDF_FILE,
-                                                             "cloud": run_dir / "cloud.ply"}
+        return PointSDFField(model, cloud, seed=seed), {
+            "pointsdf": folder / POINTSDF_FILE,
+            "cloud": run_dir / "cloud.ply",
+        }
     if source == "visible-mesh":
         from stages.planning.visible_mesh import VisibleMeshSDF
 

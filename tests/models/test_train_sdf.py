@@ -201,6 +201,23 @@ def test_metrics_are_in_metres():
     assert m["sign_acc"] == pytest.approx(0.75)
     assert m["far_sign_acc"] == pytest.approx(1.0)
     assert m["near_fraction"] == pytest.approx(0.5)
+    assert m["zero_near_mae_m"] == pytest.approx(0.0025)  # predicting the surface everywhere
+
+
+def test_uniform_block_metrics_follow_the_recipe_columns():
+    scale = np.array([1.0])
+    d_true = np.array([[-0.1, 0.2, -0.3, 0.4]])
+    d_pred = np.array([[0.1, 0.2, -0.3, -0.4]])  # wrong signs at columns 0 and 3
+    # columns 0-1 are surface samples, 2-3 uniform queries (recipe indices 2048+)
+    columns = np.array([0, 1, 2048, 3000])
+    m = sdf_metrics(np.tanh(d_pred), np.tanh(d_true), scale, gain=1.0, columns=columns)
+    assert m["sign_acc"] == pytest.approx(0.5)
+    assert m["uniform_sign_acc"] == pytest.approx(0.5)  # column 3 wrong, column 2 right
+    # inside sets among uniform queries: true {2}, predicted {2, 3}
+    assert m["uniform_inside_iou"] == pytest.approx(0.5)
+    views = ViewSet(np.zeros((1, 4, 3), np.float32), np.zeros((1, 3072, 3), np.float32),
+                    np.zeros((1, 3072), np.float32), scale, ["a"])  # fmt: skip
+    assert views.thinned(3).recipe_columns().tolist() == list(range(0, 3072, 3))
 
 
 def test_evaluate_objects_per_object_and_mean():
