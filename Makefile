@@ -88,6 +88,8 @@ checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) 
 	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
 	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS) \
 	  $(if $(wildcard $(YCB)),--eval-objects $(YCB))
+	$(if $(wildcard $(YCB)),$(VTG) eval-sdf --model $(CKPT)/pointsdf.pt --objects $(YCB) \
+	  --out $(CKPT)/pointsdf.ycb.json)
 
 SMOKE := $(OUT)/smoke
 .PHONY: smoke

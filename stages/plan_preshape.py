@@ -72,10 +72,10 @@ class PlanPreshapeConfig:
     path_timeout: float = 2.0
     """s of RRT-Connect per candidate."""
     contact_checks: int = 4
-    """Beyond the paper (``ours`` only, off with ``paper_faithful``): the first this many
-    feasible candidates are checked by solving Eq. 5 with alpha = 0 on PointSDF from their hand
-    joints, and one whose four fingertips do not all reach SDF^'s zero level within
-    ``contact_tolerance`` is passed over. Once the checks are used up, the next feasible
+    """Beyond the paper (``ours`` only, off with ``paper_faithful``): feasible candidates (a
+    valid arm goal included) are checked by solving Eq. 5 with alpha = 0 on PointSDF from their
+    hand joints, and one whose four fingertips do not all reach SDF^'s zero level within
+    ``contact_tolerance`` is passed over. After this many such failures the next feasible
     candidate is taken unchecked; if there is none, the best-ranked checked one is. In the
     first full evaluation 20 of 54 contact plans stalled, most with the thumb 4-15 cm short
     (out of its reach from the chosen palm pose). 0 turns the check off."""
@@ -234,16 +234,20 @@ def run(config: PlanPreshapeConfig) -> dict:
                 entry["rejected"] = "table"
                 planner.close()
                 continue
+            if not planner.valid(ik.q_arm[rank], box="goal"):  # as plan() would, but first
+                entry["rejected"] = entry["path_status"] = "goal_invalid"
+                planner.close()
+                continue
             reachable_contact = None
             if checks_left > 0:
-                checks_left -= 1
                 if contact_check is None:
                     contact_check = _ContactCheck(run_dir, scene, models_dir, config.seed,
                                                   self_collision)  # fmt: skip
                 worst = contact_check.worst_tip_sdf(q_hands[rank], T_world_palm[rank])
                 entry["contact_check_worst_sdf_m"] = worst
                 reachable_contact = worst <= config.contact_tolerance
-                if not reachable_contact:
+                if not reachable_contact:  # only failed checks use up the budget
+                    checks_left -= 1
                     entry["rejected"] = "contact_out_of_reach"
             if reachable_contact is False:
                 planner.close()

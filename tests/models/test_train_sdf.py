@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 from stages.errors import InputError
 from stages.io.checkpoint import load_checkpoint, save_checkpoint
 from stages.io.grasp_dataset import GRASPS_SCHEMA
+from stages.io.manifest import sha256_file
 from stages.models.pointsdf import PointSDF, PointSDFConfig, PointSDFField, load_pointsdf
 from stages.models.sdf_labels import make_sdf_labels
 from stages.objects.registry import get_object
@@ -233,3 +234,32 @@ def test_evaluate_objects_per_object_and_mean():
     assert set(result["per_object"]) == {"a", "b"}
     per = [result["per_object"][n]["near_mae_m"] for n in "ab"]
     assert result["mean"]["near_mae_m"] == pytest.approx(np.mean(per))
+
+
+def test_eval_sdf_measures_a_finished_checkpoint_on_real_meshes(dataset, tmp_path):
+    from tests.conftest import SHARED_YCB
+    from vtgrasp_cli.app import main
+
+    if not (SHARED_YCB / "YcbMasterChefCan" / "model.urdf").is_file():
+        pytest.skip(f"real YCB meshes not found at {SHARED_YCB}")
+    model = run(_config(dataset, tmp_path / "p.pt"))
+    out = tmp_path / "ycb.json"
+    args = ["eval-sdf", "--model", str(model), "--objects", str(SHARED_YCB), "--yaws", "0",
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    result = json.loads(out.read_text())
+    assert len(result["per_object"]) == 4 and result["views_per_object"]["YcbMasterChefCan"] == 1
+    for metrics in result["per_object"].values():
+        assert 0.0 <= metrics["uniform_sign_acc"] <= 1.0 and metrics["zero_near_mae_m"] > 0.0
+    assert result["checkpoint_sha256"] == sha256_file(model)
+
+
+def test_eval_sdf_bad_input_exits_2_with_one_line(tmp_path, capsys):
+    from vtgrasp_cli.app import main
+
+    args = ["eval-sdf", "--model", str(tmp_path / "none.pt"), "--objects", "ycb-like",
+            "--out", str(tmp_path / "x.json")]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "none.pt" in err[0]
+    assert not (tmp_path / "x.json").exists()
