@@ -62,7 +62,8 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     t = time.perf_counter()
     sdf = gate = None
     if pre["status"] == "ok" and con["status"] in execute.USABLE_CONTACT:
-        sdf, _ = build_sdf("pointsdf", made.scene, run_dir, config.models, config.seed)
+        sdf, _ = build_sdf("pointsdf", made.scene, run_dir, config.models, config.seed,
+                           con.get("table_clearance"))  # fmt: skip
         gate = hc_gate_for_run(run_dir, config.models)
     outcome = execute.run(execute.ExecuteConfig(run=run_dir, controller="ours", seed=config.seed,
                                                 sdf=sdf, sdf_name="pointsdf", hc_gate=gate,

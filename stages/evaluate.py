@@ -399,7 +399,8 @@ def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
         from stages.planning.sdf_sources import build_sdf
 
         sdf_name = contact.get("sdf") or task.contact_sdf
-        sdf, _ = build_sdf(sdf_name, read_scene(run), run, Path(task.models), task.scene_seed)
+        sdf, _ = build_sdf(sdf_name, read_scene(run), run, Path(task.models), task.scene_seed,
+                           contact.get("table_clearance"))  # the plan's SDF^  # fmt: skip
     if usable and pipeline.hc:
         from stages.models.bundle import hc_gate_for_run
 

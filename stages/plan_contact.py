@@ -33,7 +33,7 @@ from stages.io.run_files import (
     read_scene,
     write_json_file,
 )
-from stages.planning.sdf_sources import SDF_SOURCES, build_sdf
+from stages.planning.sdf_sources import SDF_SOURCES, TABLE_CLEARANCE, build_sdf
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,10 @@ class PlanContactConfig:
     converges and the contacts where it does not)."""
     seed: int = 0
     """Seeds PointSDF's resampling of the cloud to 1000 points."""
+    table_clearance: float | None = TABLE_CLEARANCE
+    """m; beyond the paper, SDF^ is cut this far above the table so that no fingertip is
+    planned onto the object's bottom edge (:class:`stages.planning.sdf.AboveTableSDF`); None:
+    the paper's Eq. 5 on SDF^ alone."""
 
 
 def run(config: PlanContactConfig) -> dict:
@@ -73,7 +77,8 @@ def run(config: PlanContactConfig) -> dict:
     t0 = time.perf_counter()
     scene = read_scene(run_dir)
     preshape = read_preshape(run_dir)
-    record: dict = {"sdf": config.sdf, "alpha": config.alpha, "preshape_status": preshape["status"]}
+    record: dict = {"sdf": config.sdf, "alpha": config.alpha, "preshape_status": preshape["status"],
+                    "table_clearance": config.table_clearance}  # fmt: skip
     inputs = {"scene": run_dir / "scene.json", "preshape": run_dir / "preshape.json"}
     if preshape["status"] not in EXECUTABLE_PRESHAPES:
         record.update(status="no_preshape", timing={"total": time.perf_counter() - t0})
@@ -82,7 +87,8 @@ def run(config: PlanContactConfig) -> dict:
         T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
         if q0.shape != (16,) or T_world_palm.shape != (4, 4):
             raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
-        sdf, sdf_inputs = build_sdf(config.sdf, scene, run_dir, config.models, config.seed)
+        sdf, sdf_inputs = build_sdf(config.sdf, scene, run_dir, config.models, config.seed,
+                                    config.table_clearance)  # fmt: skip
         inputs.update(sdf_inputs)
         t1 = time.perf_counter()
         with HandSelfCollision() as self_collision:

@@ -72,3 +72,30 @@ def test_bad_inputs_are_refused(preshaped_run, tmp_path):
     shutil.copytree(preshaped_run, run)
     with pytest.raises(InputError, match="pointsdf.pt"):
         plan_contact.run(plan_contact.PlanContactConfig(run=run, models=tmp_path))
+
+
+def test_fingertips_are_not_planned_below_the_table_clearance(tmp_path):
+    """On a 33 mm tuna can the true-mesh plan keeps its tips 15 mm above the table (the
+    preshape: the shipped models); the paper-faithful plan (no cut) is recorded as such."""
+    from stages import plan_preshape, scene
+    from stages.models.bundle import default_models_dir
+    from stages.planning.sdf_sources import TABLE_CLEARANCE
+    from stages.sim.world import World
+
+    models = default_models_dir()
+    if not (models / "classifiers.pt").is_file():
+        pytest.skip("no shipped checkpoints")
+    run = tmp_path / "tuna"
+    scene.run(scene.SceneConfig(object="tuna_can", run=run))
+    pre = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models))
+    assert pre["status"] == "ok"
+    table_z = World.default_table_top()
+    heights = {}
+    for name, clearance in (("cut", TABLE_CLEARANCE), ("paper", None)):
+        folder = tmp_path / name
+        shutil.copytree(run, folder)
+        record = plan_contact.run(plan_contact.PlanContactConfig(
+            run=folder, sdf="true-mesh", table_clearance=clearance))  # fmt: skip
+        assert record["table_clearance"] == clearance
+        heights[name] = np.asarray(record["fingertip_points"])[:, 2] - table_z
+    assert heights["cut"].min() >= TABLE_CLEARANCE - 1e-3

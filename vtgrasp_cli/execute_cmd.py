@@ -62,7 +62,9 @@ def execute_command(
     def attempt(folder: Path, attempt_seed: int) -> dict:
         field = None
         if controller == "ours" and sdf != "none":
-            field, _ = build_sdf(sdf, read_scene(folder), folder, models, attempt_seed)
+            # the plan's SDF^, cut above the table as the plan was (old plans: not cut)
+            clearance = read_contact(folder).get("table_clearance")
+            field, _ = build_sdf(sdf, read_scene(folder), folder, models, attempt_seed, clearance)
         gate = hc_gate_for_run(folder, models) if hc else None
         return execute.run(execute.ExecuteConfig(
             run=folder, controller=controller, seed=attempt_seed, hc_threshold=hc_threshold,

@@ -48,12 +48,22 @@ def plan_contact_command(
     no_polish: bool = typer.Option(
         False, "--no-polish", help="Keep an unconverged solve (no alpha = 0 re-solve from it)."
     ),
+    table_clearance: float = typer.Option(
+        0.015,
+        "--table-clearance",
+        min=0.0,
+        help="m above the table below which SDF^ is cut (no fingertips on the table).",
+    ),
+    paper_faithful: bool = typer.Option(
+        False, "--paper-faithful", help="The paper's Eq. 5 on SDF^ alone (no table cut)."
+    ),
 ) -> None:
     """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
     from stages import plan_contact as stage
 
-    record = stage.run(stage.PlanContactConfig(run=run, sdf=sdf, models=models, alpha=alpha,
-                                               seed=seed, polish=not no_polish))  # fmt: skip
+    record = stage.run(stage.PlanContactConfig(
+        run=run, sdf=sdf, models=models, alpha=alpha, seed=seed, polish=not no_polish,
+        table_clearance=None if paper_faithful else table_clearance))  # fmt: skip
     line = f"contact: {record['status']}"
     if "sdf_at_fingertips" in record:
         worst = max(abs(v) for v in record["sdf_at_fingertips"]) * 1000

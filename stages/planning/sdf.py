@@ -166,3 +166,36 @@ class MeshSDF:
         grad = (q - closest) / safe[:, None] * sign[:, None]
         grad[on_surface] = self._face_normals[face[on_surface]]
         return DistanceQuery(sign * dist, grad @ self._R.T)
+
+
+class AboveTableSDF:
+    """The part of an object's SDF^ that lies at least ``clearance`` above the table top.
+
+    The intersection of the object with the half-space ``z >= table_z + clearance``, as the
+    usual max-composition of signed distances: ``max(d(p), table_z + clearance - p_z)``, with the
+    gradient of whichever term is larger (``(0, 0, -1)`` for the plane). Its zero level is the
+    object's surface above that height (plus the cut face inside the object, which a fingertip
+    coming from outside does not reach first). Used so that Eq. 5 does not plan fingertips onto
+    the object's bottom edge, where the BioTac skin (a 9 mm capsule) presses on the table
+    instead: with PointSDF, 9 low-profile grasps of the first full evaluation had the tactile
+    stop fire on the table with no fingertip on the object.
+
+    Args:
+        sdf: the object's signed distance source (world frame).
+        table_z: m, world height of the table top.
+        clearance: m above ``table_z``; 0 keeps only the part above the table.
+    """
+
+    def __init__(self, sdf: SignedDistance, table_z: float, clearance: float):
+        if not (np.isfinite(table_z) and np.isfinite(clearance) and clearance >= 0.0):
+            raise InputError(f"table clearance must be finite and >= 0, got {clearance}")
+        self.sdf = sdf
+        self.floor = float(table_z) + float(clearance)
+
+    def query(self, points: np.ndarray) -> DistanceQuery:
+        points = as_query_points(points)
+        inner = self.sdf.query(points)
+        below = self.floor - points[:, 2]
+        plane = below > inner.values
+        gradients = np.where(plane[:, None], np.array([0.0, 0.0, -1.0]), inner.gradients)
+        return DistanceQuery(np.where(plane, below, inner.values), gradients)

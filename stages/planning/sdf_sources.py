@@ -1,7 +1,9 @@
 """Where SDF^ comes from: PointSDF, the visible-surface mesh (B4) or the true mesh (oracle).
 
 ``plan-contact`` plans on one of them and ``execute`` follows the same one's gradient in the
-controller's step (paper Eq. 6), so both build it here.
+controller's step (paper Eq. 6), so both build it here. Beyond the paper, each is cut at
+:data:`TABLE_CLEARANCE` above the table (:class:`stages.planning.sdf.AboveTableSDF`) unless
+``table_clearance`` is None (``--paper-faithful``).
 """
 
 from __future__ import annotations
@@ -14,9 +16,13 @@ from stages.errors import InputError
 from stages.io.run_files import read_cloud
 
 SDF_SOURCES = ("pointsdf", "visible-mesh", "true-mesh")
+TABLE_CLEARANCE = 0.015
+"""m above the table top below which SDF^ is cut away: the BioTac skin is a 9 mm-radius capsule
+around the fingertip point, so a fingertip planned lower presses the skin on the table."""
 
 
-def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = None, seed: int = 0):
+def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = None, seed: int = 0,
+              table_clearance: float | None = TABLE_CLEARANCE):  # fmt: skip
     """The SignedDistance (world frame, m) of ``source`` for a run folder, and its input files.
 
     Args:
@@ -24,7 +30,18 @@ def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = Non
         scene: the run's ``scene.json`` record; run_dir: the run folder (``cloud.ply``).
         models: folder with ``pointsdf.pt`` (None: the shipped checkpoints).
         seed: seeds PointSDF's resampling of the cloud.
+        table_clearance: m; SDF^ is cut this far above the table top; None: not cut (paper).
     """
+    sdf, inputs = _source_sdf(source, scene, run_dir, models, seed)
+    if table_clearance is None:
+        return sdf, inputs
+    from stages.planning.sdf import AboveTableSDF
+    from stages.sim.world import World
+
+    return AboveTableSDF(sdf, World.default_table_top(), table_clearance), inputs
+
+
+def _source_sdf(source: str, scene: dict, run_dir: Path, models: Path | None, seed: int):
     if source == "pointsdf":
         from stages.models.bundle import POINTSDF_FILE, default_models_dir
         from stages.models.pointsdf import PointSDFField, load_pointsdf

@@ -200,3 +200,25 @@ def test_bad_input_raises(box_mesh):
         MeshSDF(box_mesh, sign="pseudonormal")
     assert sdf.query(np.zeros((0, 3))).values.shape == (0,)
     assert sdf.query(np.zeros(3)).values.shape == (1,)
+
+
+def test_above_table_sdf_cuts_the_object_at_the_clearance():
+    from stages.planning.sdf import AboveTableSDF
+
+    box = trimesh.creation.box(extents=(0.1, 0.1, 0.04))
+    box.apply_translation([0.0, 0.0, 0.02])  # resting on the table top z = 0
+    sdf = AboveTableSDF(MeshSDF(box), table_z=0.0, clearance=0.015)
+    points = np.array([
+        [0.06, 0.0, 0.005],   # beside the box, low: the plane is nearer than the side face
+        [0.06, 0.0, 0.030],   # beside the box, above the cut: the mesh distance
+        [0.0, 0.0, 0.030],    # inside, above the cut
+        [0.0, 0.0, 0.005],    # inside, below the cut: outside the cut object
+    ])  # fmt: skip
+    answer = sdf.query(points)
+    assert answer.values == pytest.approx([0.010, 0.010, -0.010, 0.010], abs=1e-9)
+    assert answer.gradients[0] == pytest.approx([0.0, 0.0, -1.0])
+    assert answer.gradients[1] == pytest.approx([1.0, 0.0, 0.0])
+    assert answer.gradients[3] == pytest.approx([0.0, 0.0, -1.0])
+    assert isinstance(sdf, SignedDistance)
+    with pytest.raises(InputError, match="clearance"):
+        AboveTableSDF(MeshSDF(box), 0.0, -0.01)
