@@ -1,5 +1,6 @@
-"""One data-collection grasp trial (paper §V-A): heuristic preshape, Eq. 5 on the true mesh,
-close, squeeze, lift, label. No touch sensing, as in the paper's data collection.
+"""One data-collection grasp trial (paper §V-A): heuristic preshape, Eq. 5 on the true mesh
+(cut 15 mm above the table, as plan-contact's SDF^), close, squeeze, lift, label. No touch
+sensing, as in the paper's data collection.
 
 The trial is a pure function of ``(object, yaw, seed, config)`` so that ``collect`` can run it in
 a process pool or on Ray and get identical records. Expected failures (no reachable preshape,
@@ -125,7 +126,8 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
     from stages.objects.registry import get_object
     from stages.perception.perceive import perceive
     from stages.planning.contact import ContactOptions, solve_contact
-    from stages.planning.sdf import MeshSDF
+    from stages.planning.sdf import AboveTableSDF, MeshSDF
+    from stages.planning.sdf_sources import TABLE_CLEARANCE
     from stages.robot.arm_ik import ArmIK
     from stages.robot.kinematics import RobotKinematics
     from stages.robot.self_collision import HandSelfCollision
@@ -212,10 +214,12 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
 
         # 2. Eq. 5 with alpha = 0 on the true mesh
         t1 = time.perf_counter()
+        # cut 15 mm above the table as plan-contact does: uncut, the true mesh drew all four
+        # tips of low objects onto the bottom edge, the skins on the table
         contact = solve_contact(
             preshape.q_hand,
             preshape.T_world_palm,
-            MeshSDF(mesh_world),
+            AboveTableSDF(MeshSDF(mesh_world), sim.table.top_z, TABLE_CLEARANCE),
             ContactOptions(alpha="zero"),
             self_collision=self_collision,
         )
