@@ -150,6 +150,9 @@ class EvaluateConfig:
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
     """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
+    squeeze: str = "normal"
+    """The squeeze of every method (:mod:`stages.control.squeeze`): ``normal`` or ``joints``
+    (the paper's increments)."""
     pictures: bool = True
     """execute's grasp.png / tactile.png per episode."""
     command: str | None = None
@@ -176,6 +179,7 @@ class SceneTask:
     paper_faithful: bool
     contact_sdf: str
     hc_threshold: float
+    squeeze: str
     pictures: bool
 
     def method_dir(self, method: str) -> Path:
@@ -254,7 +258,7 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
 def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
     return {"seed": config.seed, "models": str(models), "objects": str(config.objects),
             "paper_faithful": config.paper_faithful, "contact_sdf": config.contact_sdf,
-            "hc_threshold": config.hc_threshold}  # fmt: skip
+            "hc_threshold": config.hc_threshold, "squeeze": config.squeeze}  # fmt: skip
 
 
 def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
@@ -282,6 +286,11 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
     if config.contact_sdf not in SDF_SOURCES:
         raise InputError(f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, "
                          f"got {config.contact_sdf!r}")  # fmt: skip
+    from stages.control.squeeze import SQUEEZE_MODES
+
+    if config.squeeze not in SQUEEZE_MODES:
+        raise InputError(f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, "
+                         f"got {config.squeeze!r}")  # fmt: skip
     if not (isinstance(config.hc_threshold, int | float) and 0.0 <= config.hc_threshold <= 1.0):
         raise InputError(f"--hc-threshold must be in [0, 1], got {config.hc_threshold}")
     if config.object_names:
@@ -311,7 +320,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                 folder=str(out / "runs" / model.name / yaw_label(yaw)), out=str(out),
                 models=str(models_dir), paper_faithful=config.paper_faithful,
                 contact_sdf=config.contact_sdf, hc_threshold=float(config.hc_threshold),
-                pictures=config.pictures,
+                squeeze=config.squeeze, pictures=config.pictures,
             ))  # fmt: skip
     return tasks, _settings(config, models_dir)
 
@@ -387,6 +396,7 @@ def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
 
 def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
     from stages import execute
+    from stages.control.squeeze import SqueezeConfig
     from stages.io.run_files import read_contact, read_preshape, read_scene
 
     if (run / "outcome.json").is_file():
@@ -408,6 +418,7 @@ def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
     execute.run(execute.ExecuteConfig(
         run=run, controller=pipeline.controller, seed=task.scene_seed,
         hc_threshold=task.hc_threshold, sdf=sdf, sdf_name=sdf_name, hc_gate=gate,
+        squeeze=SqueezeConfig(mode=task.squeeze),
         hc_name="h_c" if gate is not None else None, pictures=task.pictures,
     ))  # fmt: skip
 

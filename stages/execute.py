@@ -118,6 +118,12 @@ class ExecuteConfig:
     """Run even if outcome.json exists for the same config."""
 
     def validate(self) -> ExecuteConfig:
+        from stages.control.squeeze import SQUEEZE_MODES
+
+        if self.squeeze.mode not in SQUEEZE_MODES:
+            raise InputError(
+                f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, got {self.squeeze.mode!r}"
+            )
         if self.controller not in CONTROLLERS:
             raise InputError(f"unknown controller {self.controller!r}; one of {CONTROLLERS}")
         if not 0.0 <= self.hc_threshold <= 1.0:

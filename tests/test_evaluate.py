@@ -197,6 +197,7 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
     ({"poses": 0}, "--poses"),
     ({"contact_sdf": "magic"}, "--contact-sdf"),
     ({"hc_threshold": 1.5}, "--hc-threshold"),
+    ({"squeeze": "hard"}, "--squeeze must be one of"),
     ({"executor": "slurm"}, "--executor"),
     ({"contact_sdf": "pointsdf"}, "pointsdf.pt"),
 ])  # fmt: skip

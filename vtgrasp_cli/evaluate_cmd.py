@@ -48,6 +48,9 @@ def evaluate_command(
     hc_threshold: float = typer.Option(
         0.0, "--hc-threshold", help="Lift only if h_c >= this (0: record h_c, as the paper)."
     ),
+    squeeze: str = typer.Option(
+        "normal", "--squeeze", help="normal (tips along their pad normals) or joints (paper)."
+    ),
     no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
 ) -> None:
     """Run an experiment (resumable) -> OUT/results.csv, report.md and PNG plots."""
@@ -56,13 +59,14 @@ def evaluate_command(
         object_names=tuple(object_names) if object_names else None, poses=poses, models=models,
         seed=seed, workers=workers, executor=executor, ray_address=address,
         paper_faithful=paper_faithful, contact_sdf=contact_sdf, hc_threshold=hc_threshold,
-        pictures=not no_pictures, command=None,
+        squeeze=squeeze, pictures=not no_pictures, command=None,
     )  # fmt: skip
     flags = [("--experiment", experiment), ("--methods", methods), ("--objects", objects),
              *(("--object", name) for name in object_names or ()), ("--poses", poses),
              ("--models", models), ("--seed", seed), ("--workers", workers),
              ("--executor", executor), ("--address", address), ("--contact-sdf", contact_sdf),
-             ("--hc-threshold", hc_threshold), ("--out", out)]  # fmt: skip
+             ("--hc-threshold", hc_threshold), ("--squeeze", squeeze),
+             ("--out", out)]  # fmt: skip
     words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]
     words += ["--paper-faithful"] * paper_faithful + ["--no-pictures"] * no_pictures
     config.command = shlex.join(words)

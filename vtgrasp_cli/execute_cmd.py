@@ -33,6 +33,11 @@ def execute_command(
     ),
     no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
     force: bool = typer.Option(False, "--force", help="Run even if outcome.json matches."),
+    squeeze: str = typer.Option(
+        "normal",
+        "--squeeze",
+        help="normal (tips 2 cm along their pad normals) or joints (the paper's +0.7/+0.5 rad).",
+    ),
     regrasp: int = typer.Option(
         0, "--regrasp", min=0, help="After an h_c rejection, replan and retry up to N times."
     ),
@@ -50,6 +55,7 @@ def execute_command(
         if values.size != 3:
             raise InputError(f"--object-offset needs 3 numbers, got {values.size}")
         offset = tuple(float(v) for v in values)
+    from stages.control.squeeze import SqueezeConfig
     from stages.io.run_files import read_contact, read_scene
     from stages.models.bundle import hc_gate_for_run
     from stages.planning.sdf_sources import build_sdf
@@ -69,6 +75,7 @@ def execute_command(
         return execute.run(execute.ExecuteConfig(
             run=folder, controller=controller, seed=attempt_seed, hc_threshold=hc_threshold,
             lift_height=lift_height, object_offset=offset, sdf=field,
+            squeeze=SqueezeConfig(mode=squeeze),
             sdf_name=None if field is None else sdf, hc_gate=gate,
             hc_name="h_c" if gate is not None else None, pictures=not no_pictures, force=force,
         ))  # fmt: skip

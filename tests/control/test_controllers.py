@@ -13,7 +13,7 @@ from stages.control.baselines import (
     VelocityClosingController,
 )
 from stages.control.closing import ClosingConfig, VisualTactileController
-from stages.control.squeeze import squeeze_offsets, squeeze_target
+from stages.control.squeeze import SqueezeConfig, squeeze_offsets, squeeze_target
 from stages.planning.sdf import DistanceQuery
 from stages.planning.trajectory import plan_finger_trajectories
 from stages.robot.description import hand_joint_limits
@@ -184,5 +184,21 @@ def test_squeeze_heuristic():
     assert offsets[[14, 15]].tolist() == [0.5, 0.5]
     assert offsets[[0, 4, 8, 12, 13]].tolist() == [0.0] * 5
     upper = hand_joint_limits()[:, 1]
-    q = squeeze_target(upper - 0.1)
+    q = squeeze_target(upper - 0.1, SqueezeConfig(mode="joints"))
     assert np.all(q <= upper)
+    assert np.allclose(squeeze_target(HAND_OPEN, SqueezeConfig(mode="joints")),
+                       HAND_OPEN + offsets)  # fmt: skip
+
+
+def test_normal_squeeze_pushes_every_tip_along_its_pad_normal():
+    kin = HandKinematics()
+    before = kin.fingertips(torch.as_tensor(HAND_OPEN))
+    q = squeeze_target(HAND_OPEN, SqueezeConfig(mode="normal", depth=0.01))
+    after = kin.fingertips(torch.as_tensor(q))
+    moved = (after.points - before.points)[0].numpy()  # (4, 3) palm, m
+    normals = before.normals[0].numpy()
+    along = np.sum(moved * normals, axis=1)
+    assert along == pytest.approx([0.01] * 4, abs=1.5e-3)  # first order in the 1 cm step
+    sideways = np.linalg.norm(moved - along[:, None] * normals, axis=1)
+    assert sideways.max() < 2e-3
+    assert SqueezeConfig().mode == "normal"  # the default; "joints" is the paper's
