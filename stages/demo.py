@@ -32,7 +32,7 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     """Run every stage; ``progress(stage, summary)`` is called after each. Returns a summary."""
     from stages import execute, plan_contact, plan_preshape, scene
     from stages.models.bundle import hc_gate_for_run
-    from stages.planning.sdf_sources import build_sdf
+    from stages.planning.sdf_sources import controller_sdf
 
     run_dir = Path(config.out) / config.object
     if run_dir.exists():  # a demo always starts from a clean run folder
@@ -62,8 +62,8 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     t = time.perf_counter()
     sdf = gate = None
     if pre["status"] == "ok" and con["status"] in execute.USABLE_CONTACT:
-        sdf, _ = build_sdf("pointsdf", made.scene, run_dir, config.models, config.seed,
-                           con.get("table_clearance"))  # fmt: skip
+        sdf, _ = controller_sdf("pointsdf", con, made.scene, run_dir, config.models,
+                                config.seed)  # fmt: skip
         gate = hc_gate_for_run(run_dir, config.models)
     outcome = execute.run(execute.ExecuteConfig(run=run_dir, controller="ours", seed=config.seed,
                                                 sdf=sdf, sdf_name="pointsdf", hc_gate=gate,

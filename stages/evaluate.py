@@ -406,11 +406,11 @@ def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
               and contact.get("status") in execute.USABLE_CONTACT)  # fmt: skip
     sdf = gate = sdf_name = None
     if usable and pipeline.controller == "ours":
-        from stages.planning.sdf_sources import build_sdf
+        from stages.planning.sdf_sources import controller_sdf
 
         sdf_name = contact.get("sdf") or task.contact_sdf
-        sdf, _ = build_sdf(sdf_name, read_scene(run), run, Path(task.models), task.scene_seed,
-                           contact.get("table_clearance"))  # the plan's SDF^  # fmt: skip
+        sdf, _ = controller_sdf(sdf_name, contact, read_scene(run), run, Path(task.models),
+                                task.scene_seed)  # fmt: skip
     if usable and pipeline.hc:
         from stages.models.bundle import hc_gate_for_run
 

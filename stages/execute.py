@@ -57,7 +57,7 @@ from stages.io.episode import EPISODE_FILE, EpisodeLog, write_episode
 from stages.io.run_files import read_contact, read_preshape, read_scene, write_json_file
 from stages.planning.sdf import SignedDistance
 from stages.planning.trajectory import FingerLimits
-from stages.robot.lift import LIFT_HEIGHT, plan_lift
+from stages.robot.lift import LIFT_HEIGHT, plan_lift, smoothstep_along
 
 log = logging.getLogger(__name__)
 
@@ -451,9 +451,10 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
         # 4. squeeze, gate, lift, hold
         t0 = time.perf_counter()
         q_closed = controller.command.copy()
-        for q_cmd in squeeze_ramp(q_closed, rate, cfg.squeeze):
+        ramp = squeeze_ramp(q_closed, rate, cfg.squeeze)
+        for q_cmd in ramp:
             tick("squeeze", q_cmd, raw=None)
-        q_squeezed = squeeze_ramp(q_closed, rate, cfg.squeeze)[-1]
+        q_squeezed = ramp[-1]
         for _ in range(round(cfg.squeeze.hold * rate)):
             tick("squeeze", q_squeezed)
         q_measured = world.hand_joint_positions()
@@ -478,14 +479,8 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             reachable = bool(lift_plan.reachable[0])
             lift_path = lift_plan.q_arm[0]
             if lift_plan.height[0] > 0:  # as high as the arm reaches
-                steps = max(1, round(cfg.lift_time * rate))
-                for k in range(1, steps + 1):
-                    s = k / steps
-                    s = s * s * (3 - 2 * s)
-                    u = s * (len(lift_path) - 1)
-                    j = min(int(u), len(lift_path) - 2)
-                    tick("lift", q_squeezed,
-                         lift_path[j] + (u - j) * (lift_path[j + 1] - lift_path[j]))  # fmt: skip
+                for q_arm in smoothstep_along(lift_path, max(1, round(cfg.lift_time * rate))):
+                    tick("lift", q_squeezed, q_arm)
             for _ in range(round(cfg.hold_time * rate)):
                 tick("hold", q_squeezed, lift_path[-1])
             lowest = float(spawned.bounds_world()[0, 2] - sim.table.top_z)

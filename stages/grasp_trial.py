@@ -19,7 +19,7 @@ import numpy as np
 from stages.errors import PerceptionFailure
 from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
 from stages.robot.description import hand_joint_limits
-from stages.robot.lift import LIFT_HEIGHT, plan_lift
+from stages.robot.lift import LIFT_HEIGHT, plan_lift, smoothstep_along
 
 log = logging.getLogger(__name__)
 
@@ -69,15 +69,11 @@ def _ramp(world, q_from_hand, q_to_hand, duration: float, q_arm_from=None, q_arm
 
 
 def _follow(world, q_arm_path: np.ndarray, duration: float) -> None:
-    """Command the arm along waypoints ``q_arm_path`` (N, 7) rad in ``duration`` s (smoothstep
-    timing over the path's arc-length parameter); the hand keeps its last command."""
+    """Command the arm along waypoints ``q_arm_path`` (N, 7) rad in ``duration`` s
+    (:func:`smoothstep_along`); the hand keeps its last command."""
     steps = max(1, round(duration * world.config.control_rate_hz))
-    n = len(q_arm_path) - 1
-    for k in range(1, steps + 1):
-        s = k / steps
-        u = s * s * (3 - 2 * s) * n
-        j = min(int(u), n - 1)
-        world.command(None, q_arm_path[j] + (u - j) * (q_arm_path[j + 1] - q_arm_path[j]))
+    for q_arm in smoothstep_along(q_arm_path, steps):
+        world.command(None, q_arm)
         world.control_step()
 
 

@@ -210,6 +210,11 @@ def run(config: PlanPreshapeConfig) -> dict:
         checks_left = 0
     record["contact_checks"] = checks_left
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
+
+        def make_planner(rank: int) -> ArmPathPlanner:
+            options = ArmPathOptions(timeout=config.path_timeout, clearance=config.clearance)
+            return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options)
+
         for rank, k in enumerate(order):
             entry = {"rank": rank, "sample": int(k), "total": float(total[k]),
                      "log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
@@ -226,9 +231,7 @@ def run(config: PlanPreshapeConfig) -> dict:
                 entry["rejected"] = "lift_unreachable"
                 entry["lift_height_reached"] = float(lift.height[rank])
                 continue
-            planner = ArmPathPlanner(world, T_world_object, size, q_hands[rank],
-                                     ArmPathOptions(timeout=config.path_timeout,
-                                                    clearance=config.clearance))  # fmt: skip
+            planner = make_planner(rank)
             table_hit = not planner.clear_of_table(ik.q_arm[rank])
             if table_hit and not config.paper_faithful:
                 entry["rejected"] = "table"
@@ -264,9 +267,7 @@ def run(config: PlanPreshapeConfig) -> dict:
             break
         if chosen is None and fallback is not None:  # no candidate passed the contact check
             rank, k, table_hit = fallback
-            planner = ArmPathPlanner(world, T_world_object, size, q_hands[rank],
-                                     ArmPathOptions(timeout=config.path_timeout,
-                                                    clearance=config.clearance))  # fmt: skip
+            planner = make_planner(rank)
             path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
             planner.close()
             entry = record["candidates"][rank]

@@ -58,7 +58,7 @@ def execute_command(
     from stages.control.squeeze import SqueezeConfig
     from stages.io.run_files import read_contact, read_scene
     from stages.models.bundle import hc_gate_for_run
-    from stages.planning.sdf_sources import build_sdf
+    from stages.planning.sdf_sources import controller_sdf
 
     if sdf == "plan":
         sdf = read_contact(run).get("sdf", "none")
@@ -68,9 +68,8 @@ def execute_command(
     def attempt(folder: Path, attempt_seed: int) -> dict:
         field = None
         if controller == "ours" and sdf != "none":
-            # the plan's SDF^, cut above the table as the plan was (old plans: not cut)
-            clearance = read_contact(folder).get("table_clearance")
-            field, _ = build_sdf(sdf, read_scene(folder), folder, models, attempt_seed, clearance)
+            field, _ = controller_sdf(sdf, read_contact(folder), read_scene(folder), folder,
+                                      models, attempt_seed)  # fmt: skip
         gate = hc_gate_for_run(folder, models) if hc else None
         return execute.run(execute.ExecuteConfig(
             run=folder, controller=controller, seed=attempt_seed, hc_threshold=hc_threshold,

@@ -41,6 +41,14 @@ def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = Non
     return AboveTableSDF(sdf, World.default_table_top(), table_clearance), inputs
 
 
+def controller_sdf(source: str, contact: dict, scene: dict, run_dir: Path,
+                   models: Path | None = None, seed: int = 0):  # fmt: skip
+    """:func:`build_sdf` cut as the contact plan ``contact`` (``contact.json``'s record) was,
+    for the controller's gradient step; a plan written before the table cut (no
+    ``table_clearance`` recorded) gets the uncut SDF^ it was planned on."""
+    return build_sdf(source, scene, run_dir, models, seed, contact.get("table_clearance"))
+
+
 def _source_sdf(source: str, scene: dict, run_dir: Path, models: Path | None, seed: int):
     if source == "pointsdf":
         from stages.models.bundle import POINTSDF_FILE, default_models_dir
