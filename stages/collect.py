@@ -61,8 +61,15 @@ def trial_specs(object_set: str, names: list[str], seed: int, start: int, count:
     for i in range(start, start + count):
         rng = np.random.default_rng([seed, i, 1])
         name = names[int(order[i % len(names)])]
-        specs.append(TrialSpec(i, object_set, name, float(rng.uniform(-math.pi, math.pi)),
-                               int(rng.integers(1 << 31))))  # fmt: skip
+        specs.append(
+            TrialSpec(
+                i,
+                object_set,
+                name,
+                float(rng.uniform(-math.pi, math.pi)),
+                int(rng.integers(1 << 31)),
+            )
+        )
     return specs
 
 
@@ -78,8 +85,12 @@ def run_spec(spec: TrialSpec) -> dict:
     try:
         record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed)
     except VtgraspError as err:  # e.g. a broken mesh in the set: counted, collection goes on
-        record = {"status": "error", "object_name": spec.object_name, "message": str(err),
-                  "label": 0}  # fmt: skip
+        record = {
+            "status": "error",
+            "object_name": spec.object_name,
+            "message": str(err),
+            "label": 0,
+        }
     record["trial_index"] = spec.index
     return record
 
@@ -125,8 +136,7 @@ class _Executor:
             self.pool.shutdown()
 
 
-def run(config: CollectConfig,
-        progress: Callable[[int, int, int], None] | None = None) -> Path:  # fmt: skip
+def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None = None) -> Path:
     """Collect until ``config.grasps`` grasps are in ``config.out``.
 
     ``progress(n_grasps, n_successes, trials_done)`` is called once before the first chunk
@@ -149,8 +159,9 @@ def run(config: CollectConfig,
         progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
     try:
         while writer.n_grasps < config.grasps:
-            specs = trial_specs(config.objects, names, config.seed, writer.trials_done,
-                                config.chunk)  # fmt: skip
+            specs = trial_specs(
+                config.objects, names, config.seed, writer.trials_done, config.chunk
+            )
             records = executor.map(specs)
             kept, grasps = [], writer.n_grasps
             for record in records:  # stop exactly at the requested number of grasps

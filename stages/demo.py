@@ -42,35 +42,59 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     report = progress or (lambda stage, summary: None)
 
     t = time.perf_counter()
-    made = scene.run(scene.SceneConfig(object=config.object, run=run_dir, objects=config.objects,
-                                       yaw_deg=config.yaw_deg, seed=config.seed))  # fmt: skip
+    made = scene.run(
+        scene.SceneConfig(
+            object=config.object,
+            run=run_dir,
+            objects=config.objects,
+            yaw_deg=config.yaw_deg,
+            seed=config.seed,
+        )
+    )
     times["scene"] = time.perf_counter() - t
     report("scene", {"points": made.scene["perception"]["n_object_points"]})
 
     t = time.perf_counter()
-    pre = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run_dir, models=config.models,
-                                                             seed=config.seed))  # fmt: skip
+    pre = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run_dir, models=config.models, seed=config.seed)
+    )
     times["plan-preshape"] = time.perf_counter() - t
     report("plan-preshape", {"status": pre["status"]})
 
     t = time.perf_counter()
-    con = plan_contact.run(plan_contact.PlanContactConfig(run=run_dir, models=config.models,
-                                                          seed=config.seed))  # fmt: skip
+    con = plan_contact.run(
+        plan_contact.PlanContactConfig(run=run_dir, models=config.models, seed=config.seed)
+    )
     times["plan-contact"] = time.perf_counter() - t
     report("plan-contact", {"status": con["status"]})
 
     t = time.perf_counter()
     sdf = gate = None
     if pre["status"] == "ok" and con["status"] in execute.USABLE_CONTACT:
-        sdf, _ = controller_sdf("pointsdf", con, made.scene, run_dir, config.models,
-                                config.seed)  # fmt: skip
+        sdf, _ = controller_sdf("pointsdf", con, made.scene, run_dir, config.models, config.seed)
         gate = hc_gate_for_run(run_dir, config.models)
-    outcome = execute.run(execute.ExecuteConfig(run=run_dir, controller="ours", seed=config.seed,
-                                                sdf=sdf, sdf_name="pointsdf", hc_gate=gate,
-                                                hc_name="h_c", force=True))  # fmt: skip
+    outcome = execute.run(
+        execute.ExecuteConfig(
+            run=run_dir,
+            controller="ours",
+            seed=config.seed,
+            sdf=sdf,
+            sdf_name="pointsdf",
+            hc_gate=gate,
+            hc_name="h_c",
+            force=True,
+        )
+    )
     times["execute"] = time.perf_counter() - t
     report("execute", {"status": outcome["status"]})
-    pictures = [p for p in (run_dir / n for n in ("rgb.png", "grasp.png", "tactile.png"))
-                if p.is_file()]  # fmt: skip
-    return {"run": run_dir, "preshape": pre, "contact": con, "outcome": outcome,
-            "pictures": pictures, "times": times}  # fmt: skip
+    pictures = [
+        p for p in (run_dir / n for n in ("rgb.png", "grasp.png", "tactile.png")) if p.is_file()
+    ]
+    return {
+        "run": run_dir,
+        "preshape": pre,
+        "contact": con,
+        "outcome": outcome,
+        "pictures": pictures,
+        "times": times,
+    }

@@ -85,8 +85,15 @@ SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
 SHARED = "shared"
 ERROR_FILE = "error.json"
 TIMING_FILE = "evaluate_timing.json"
-SCENE_FILES = ("scene.json", "scene.json.manifest.json", "rgb.png", "depth.png", "cloud.ply",
-               "voxels.npy", "voxels_full.npy")  # fmt: skip
+SCENE_FILES = (
+    "scene.json",
+    "scene.json.manifest.json",
+    "rgb.png",
+    "depth.png",
+    "cloud.ply",
+    "voxels.npy",
+    "voxels_full.npy",
+)
 LOW_PROFILE_HEIGHT = 0.10
 """m; objects of a mesh folder (no category) lower than this are low profile (paper §V-D)."""
 
@@ -256,9 +263,15 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
 
 
 def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
-    return {"seed": config.seed, "models": str(models), "objects": str(config.objects),
-            "paper_faithful": config.paper_faithful, "contact_sdf": config.contact_sdf,
-            "hc_threshold": config.hc_threshold, "squeeze": config.squeeze}  # fmt: skip
+    return {
+        "seed": config.seed,
+        "models": str(models),
+        "objects": str(config.objects),
+        "paper_faithful": config.paper_faithful,
+        "contact_sdf": config.contact_sdf,
+        "hc_threshold": config.hc_threshold,
+        "squeeze": config.squeeze,
+    }
 
 
 def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
@@ -268,29 +281,35 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
     from stages.planning.sdf_sources import SDF_SOURCES
 
     if config.experiment not in EXPERIMENTS:
-        raise InputError(f"--experiment must be one of {', '.join(EXPERIMENTS)}, "
-                         f"got {config.experiment!r}")  # fmt: skip
+        raise InputError(
+            f"--experiment must be one of {', '.join(EXPERIMENTS)}, got {config.experiment!r}"
+        )
     methods = tuple(dict.fromkeys(config.methods or DEFAULT_METHODS[config.experiment]))
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
-        raise InputError(f"--methods must be a comma list of {', '.join(METHODS)}, got "
-                         f"{', '.join(unknown) or 'none'}")  # fmt: skip
+        raise InputError(
+            f"--methods must be a comma list of {', '.join(METHODS)}, got "
+            f"{', '.join(unknown) or 'none'}"
+        )
     poses = config.poses if config.poses is not None else DEFAULT_POSES[config.experiment]
     if poses < 1:
         raise InputError(f"--poses must be at least 1, got {poses}")
     if config.workers < 0:
         raise InputError(f"--workers must be 0 or more, got {config.workers}")
     if config.executor not in EXECUTORS:
-        raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, "
-                         f"got {config.executor!r}")  # fmt: skip
+        raise InputError(
+            f"--executor must be one of {', '.join(EXECUTORS)}, got {config.executor!r}"
+        )
     if config.contact_sdf not in SDF_SOURCES:
-        raise InputError(f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, "
-                         f"got {config.contact_sdf!r}")  # fmt: skip
+        raise InputError(
+            f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, got {config.contact_sdf!r}"
+        )
     from stages.control.squeeze import SQUEEZE_MODES
 
     if config.squeeze not in SQUEEZE_MODES:
-        raise InputError(f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, "
-                         f"got {config.squeeze!r}")  # fmt: skip
+        raise InputError(
+            f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, got {config.squeeze!r}"
+        )
     if not (isinstance(config.hc_threshold, int | float) and 0.0 <= config.hc_threshold <= 1.0):
         raise InputError(f"--hc-threshold must be in [0, 1], got {config.hc_threshold}")
     if config.object_names:
@@ -312,16 +331,27 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
             continue
         seen.add(model.name)
         for yaw in yaws(poses):
-            tasks.append(SceneTask(
-                experiment=config.experiment, object_set=str(config.objects),
-                object_name=model.name, display_name=getattr(model, "display_name", model.name),
-                category=category_of(model), yaw_deg=yaw, seed=config.seed,
-                scene_seed=scene_seed(config.seed, model.name, yaw), methods=methods,
-                folder=str(out / "runs" / model.name / yaw_label(yaw)), out=str(out),
-                models=str(models_dir), paper_faithful=config.paper_faithful,
-                contact_sdf=config.contact_sdf, hc_threshold=float(config.hc_threshold),
-                squeeze=config.squeeze, pictures=config.pictures,
-            ))  # fmt: skip
+            tasks.append(
+                SceneTask(
+                    experiment=config.experiment,
+                    object_set=str(config.objects),
+                    object_name=model.name,
+                    display_name=getattr(model, "display_name", model.name),
+                    category=category_of(model),
+                    yaw_deg=yaw,
+                    seed=config.seed,
+                    scene_seed=scene_seed(config.seed, model.name, yaw),
+                    methods=methods,
+                    folder=str(out / "runs" / model.name / yaw_label(yaw)),
+                    out=str(out),
+                    models=str(models_dir),
+                    paper_faithful=config.paper_faithful,
+                    contact_sdf=config.contact_sdf,
+                    hc_threshold=float(config.hc_threshold),
+                    squeeze=config.squeeze,
+                    pictures=config.pictures,
+                )
+            )
     return tasks, _settings(config, models_dir)
 
 
@@ -333,17 +363,18 @@ def _check_settings(out: Path, settings: dict[str, Any]) -> None:
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise InputError(f"{path}: not JSON; remove it or use another --out") from None
         if stored.get("schema") != SETTINGS_SCHEMA:
-            raise InputError(f"{path}: schema {stored.get('schema')!r}, expected "
-                             f"{SETTINGS_SCHEMA!r}")  # fmt: skip
+            raise InputError(
+                f"{path}: schema {stored.get('schema')!r}, expected {SETTINGS_SCHEMA!r}"
+            )
         old = stored.get("settings", {})
         diff = [k for k in settings if old.get(k) != settings[k]]
         if diff:
             parts = ", ".join(f"{k} {old.get(k)!r} -> {settings[k]!r}" for k in diff)
-            raise InputError(f"{out} holds an evaluation with other settings ({parts}); "
-                             "use another --out")  # fmt: skip
+            raise InputError(
+                f"{out} holds an evaluation with other settings ({parts}); use another --out"
+            )
         return
-    write_text(path, json.dumps({"schema": SETTINGS_SCHEMA, "settings": settings}, indent=2)
-               + "\n")  # fmt: skip
+    write_text(path, json.dumps({"schema": SETTINGS_SCHEMA, "settings": settings}, indent=2) + "\n")
 
 
 # ------------------------------------------------------------------------------------ worker
@@ -368,11 +399,16 @@ def _ensure_scene(task: SceneTask) -> Path:
     shared = Path(task.folder) / SHARED
     if not (shared / "scene.json").is_file():
         t0 = time.perf_counter()
-        scene_stage.run(scene_stage.SceneConfig(
-            object=task.object_name, run=shared, objects=task.object_set, yaw_deg=task.yaw_deg,
-            seed=task.scene_seed, extra={"evaluate": {"experiment": task.experiment,
-                                                      "seed": task.seed}},
-        ))  # fmt: skip
+        scene_stage.run(
+            scene_stage.SceneConfig(
+                object=task.object_name,
+                run=shared,
+                objects=task.object_set,
+                yaw_deg=task.yaw_deg,
+                seed=task.scene_seed,
+                extra={"evaluate": {"experiment": task.experiment, "seed": task.seed}},
+            )
+        )
         write_text(shared / TIMING_FILE, json.dumps({"scene": time.perf_counter() - t0}) + "\n")
     return shared
 
@@ -381,17 +417,26 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
     from stages import plan_preshape
 
     if not (run / "preshape.json").is_file():
-        plan_preshape.run(plan_preshape.PlanPreshapeConfig(
-            run=run, models=Path(task.models), method=method, seed=task.scene_seed,
-            paper_faithful=task.paper_faithful))  # fmt: skip
+        plan_preshape.run(
+            plan_preshape.PlanPreshapeConfig(
+                run=run,
+                models=Path(task.models),
+                method=method,
+                seed=task.scene_seed,
+                paper_faithful=task.paper_faithful,
+            )
+        )
 
 
 def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
     from stages import plan_contact
 
     if not (run / "contact.json").is_file():
-        plan_contact.run(plan_contact.PlanContactConfig(
-            run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed))  # fmt: skip
+        plan_contact.run(
+            plan_contact.PlanContactConfig(
+                run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed
+            )
+        )
 
 
 def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
@@ -402,25 +447,36 @@ def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
     if (run / "outcome.json").is_file():
         return
     preshape, contact = read_preshape(run), read_contact(run)
-    usable = (preshape.get("status") in execute.USABLE_PRESHAPE
-              and contact.get("status") in execute.USABLE_CONTACT)  # fmt: skip
+    usable = (
+        preshape.get("status") in execute.USABLE_PRESHAPE
+        and contact.get("status") in execute.USABLE_CONTACT
+    )
     sdf = gate = sdf_name = None
     if usable and pipeline.controller == "ours":
         from stages.planning.sdf_sources import controller_sdf
 
         sdf_name = contact.get("sdf") or task.contact_sdf
-        sdf, _ = controller_sdf(sdf_name, contact, read_scene(run), run, Path(task.models),
-                                task.scene_seed)  # fmt: skip
+        sdf, _ = controller_sdf(
+            sdf_name, contact, read_scene(run), run, Path(task.models), task.scene_seed
+        )
     if usable and pipeline.hc:
         from stages.models.bundle import hc_gate_for_run
 
         gate = hc_gate_for_run(run, Path(task.models))
-    execute.run(execute.ExecuteConfig(
-        run=run, controller=pipeline.controller, seed=task.scene_seed,
-        hc_threshold=task.hc_threshold, sdf=sdf, sdf_name=sdf_name, hc_gate=gate,
-        squeeze=SqueezeConfig(mode=task.squeeze),
-        hc_name="h_c" if gate is not None else None, pictures=task.pictures,
-    ))  # fmt: skip
+    execute.run(
+        execute.ExecuteConfig(
+            run=run,
+            controller=pipeline.controller,
+            seed=task.scene_seed,
+            hc_threshold=task.hc_threshold,
+            sdf=sdf,
+            sdf_name=sdf_name,
+            hc_gate=gate,
+            squeeze=SqueezeConfig(mode=task.squeeze),
+            hc_name="h_c" if gate is not None else None,
+            pictures=task.pictures,
+        )
+    )
 
 
 def run_method(task: SceneTask, method: str) -> None:
@@ -438,8 +494,9 @@ def run_method(task: SceneTask, method: str) -> None:
         _plan_contact(shared, task, task.contact_sdf)
         _copy(shared, run, _with_manifest("contact.json"))
     else:
-        _plan_contact(run, task, task.contact_sdf if pipeline.contact == "main"
-                      else pipeline.contact)  # fmt: skip
+        _plan_contact(
+            run, task, task.contact_sdf if pipeline.contact == "main" else pipeline.contact
+        )
     _execute(run, task, pipeline)
 
 
@@ -465,18 +522,24 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
     outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
     timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
     row: dict[str, Any] = {
-        "experiment": task.experiment, "object": task.object_name,
-        "display_name": task.display_name, "category": task.category, "yaw_deg": task.yaw_deg,
-        "method": method, "seed": task.seed, "scene_seed": task.scene_seed,
+        "experiment": task.experiment,
+        "object": task.object_name,
+        "display_name": task.display_name,
+        "category": task.category,
+        "yaw_deg": task.yaw_deg,
+        "method": method,
+        "seed": task.seed,
+        "scene_seed": task.scene_seed,
         "preshape_method": "b3" if pipeline.preshape == "b3" else "ours",
         "preshape_status": (preshape or {}).get("status"),
         "contact_sdf": (contact or {}).get("sdf"),
         "contact_status": (contact or {}).get("status"),
         "controller": pipeline.controller,
-        "t_scene_s": timing.get("scene"), "t_preshape_s": _total_time(preshape),
+        "t_scene_s": timing.get("scene"),
+        "t_preshape_s": _total_time(preshape),
         "t_contact_s": _total_time(contact),
         "run": str(run.relative_to(task.out)) if run.is_relative_to(task.out) else str(run),
-    }  # fmt: skip
+    }
     if outcome is None:
         message = (error or {}).get("message") or "no outcome.json"
         row.update(outcome_status="error", reason=message, executed=False, success=False)
@@ -485,16 +548,20 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
     tips = outcome.get("fingertips_in_contact") or {}
     executed = status not in ("not_executed", "error", None)
     row.update(
-        outcome_status=status, reason=outcome.get("reason"), executed=executed,
-        success=bool(outcome.get("success")), tips_tactile=tips.get("tactile"),
-        tips_true=tips.get("true"), tips_true_after_squeeze=tips.get("after_squeeze_true"),
+        outcome_status=status,
+        reason=outcome.get("reason"),
+        executed=executed,
+        success=bool(outcome.get("success")),
+        tips_tactile=tips.get("tactile"),
+        tips_true=tips.get("true"),
+        tips_true_after_squeeze=tips.get("after_squeeze_true"),
         tilt_deg=outcome.get("object_tilt_deg"),
         tilted=outcome.get("tilted") if executed else None,
         fell=outcome.get("fell") if executed else None,
         hc_probability=outcome.get("hc_probability"),
         hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
         t_execute_s=_total_time(outcome),
-    )  # fmt: skip
+    )
     return row
 
 
@@ -564,8 +631,9 @@ class _Scheduler:
         pending = list(range(len(tasks)))
         for attempt in range(2):  # a crashed worker breaks the pool: one fresh pool for the rest
             broken: list[int] = []
-            with ProcessPoolExecutor(self.config.workers, mp_context=mp.get_context("spawn"),
-                                     max_tasks_per_child=1) as pool:  # fmt: skip
+            with ProcessPoolExecutor(
+                self.config.workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=1
+            ) as pool:
                 futures = {pool.submit(run_scene, tasks[i]): i for i in pending}
                 for future in as_completed(futures):
                     i = futures[future]
@@ -589,9 +657,12 @@ class _Scheduler:
         except ImportError:
             raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
         if not ray.is_initialized():
-            ray.init(address=self.config.ray_address,
-                     num_cpus=None if self.config.ray_address else max(self.config.workers, 1),
-                     include_dashboard=False, log_to_driver=False)  # fmt: skip
+            ray.init(
+                address=self.config.ray_address,
+                num_cpus=None if self.config.ray_address else max(self.config.workers, 1),
+                include_dashboard=False,
+                log_to_driver=False,
+            )
         remote = ray.remote(max_calls=1)(run_scene)
         futures = {remote.remote(task): i for i, task in enumerate(tasks)}
         pending = list(futures)
@@ -613,9 +684,14 @@ def _dirty() -> str:
     import subprocess
 
     try:
-        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                             cwd=Path(__file__).resolve().parent, capture_output=True, text=True,
-                             timeout=5, check=True)  # fmt: skip
+        out = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
     except (OSError, subprocess.SubprocessError):
         return ""
     return " (+ local changes)" if out.stdout.strip() else ""
@@ -648,8 +724,12 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
     def report_progress() -> None:
         if progress is not None:
             rows = ordered()
-            progress(len(rows), total, sum(bool(r["success"]) for r in rows),
-                     sum(bool(r["executed"]) for r in rows))  # fmt: skip
+            progress(
+                len(rows),
+                total,
+                sum(bool(r["success"]) for r in rows),
+                sum(bool(r["executed"]) for r in rows),
+            )
 
     report_progress()
     log.info("%d scenes, %d to run", len(tasks), len(todo))
@@ -658,20 +738,25 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
         rows_by_task[todo[j]] = rows
         for row in rows:
             if row["outcome_status"] == "error":
-                log.error("%s %s yaw %g: %s", row["method"], row["object"], row["yaw_deg"],
-                          row["reason"])  # fmt: skip
+                log.error(
+                    "%s %s yaw %g: %s", row["method"], row["object"], row["yaw_deg"], row["reason"]
+                )
         write_results(ordered(), results)
         report_progress()
     rows = ordered()
     write_results(rows, results)
     write_manifest(results, "evaluate", config, seed=config.seed)
     meta = {
-        "experiment": config.experiment, "command": config.command,
+        "experiment": config.experiment,
+        "command": config.command,
         "commit": f"{git_commit()}{_dirty()}" if git_commit() else None,
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        "settings": {**settings, "methods": ",".join(tasks[0].methods) if tasks else "",
-                     "poses": len({t.yaw_deg for t in tasks}),
-                     "objects evaluated": len({t.object_name for t in tasks})},
-    }  # fmt: skip
+        "settings": {
+            **settings,
+            "methods": ",".join(tasks[0].methods) if tasks else "",
+            "poses": len({t.yaw_deg for t in tasks}),
+            "objects evaluated": len({t.object_name for t in tasks}),
+        },
+    }
     files = [results] + write_report(rows, out, meta)
     return EvaluateResult(out, rows, files, ran=len(todo))

@@ -201,10 +201,14 @@ def _true_tip_contacts(world, bodies) -> list[bool]:
     from stages.robot.description import SKIN_LINKS
 
     return [
-        any(p.getContactPoints(world.robot, body, linkIndexA=world.link_index[skin],
-                               physicsClientId=world.client) for body in bodies)
+        any(
+            p.getContactPoints(
+                world.robot, body, linkIndexA=world.link_index[skin], physicsClientId=world.client
+            )
+            for body in bodies
+        )
         for skin in SKIN_LINKS
-    ]  # fmt: skip
+    ]
 
 
 def _touching(world, bodies) -> bool:
@@ -234,8 +238,9 @@ def _snapshot(world, aim: np.ndarray) -> np.ndarray:
     views = []
     for eye in ((0.22, 0.22, 0.12), (0.22, -0.22, 0.12)):
         T = look_at(aim + np.array(eye), aim)
-        config = CameraConfig(width=320, height=240, T_world_camera=tuple(map(tuple, T)),
-                              noise=False)  # fmt: skip
+        config = CameraConfig(
+            width=320, height=240, T_world_camera=tuple(map(tuple, T)), noise=False
+        )
         views.append(render(world.client, config).rgb)
     return np.concatenate(views, axis=1)
 
@@ -248,8 +253,7 @@ def _png(array: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-def _tactile_png(arrays: dict, pascal_per_count: float, threshold_counts: int,
-                 title: str) -> bytes:  # fmt: skip
+def _tactile_png(arrays: dict, pascal_per_count: float, threshold_counts: int, title: str) -> bytes:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -265,8 +269,13 @@ def _tactile_png(arrays: dict, pascal_per_count: float, threshold_counts: int,
         fired = np.flatnonzero(arrays["contact"][:, f])
         if fired.size:
             ax.axvline(t[fired[0]], color=line.get_color(), ls=":", lw=0.8)
-    ax.axhline(threshold_counts * pascal_per_count, color="k", ls="--", lw=0.8,
-               label=f"p_c = {threshold_counts * pascal_per_count:.0f} Pa")  # fmt: skip
+    ax.axhline(
+        threshold_counts * pascal_per_count,
+        color="k",
+        ls="--",
+        lw=0.8,
+        label=f"p_c = {threshold_counts * pascal_per_count:.0f} Pa",
+    )
     phases = arrays["phase"]
     for i in np.flatnonzero(np.diff(phases)) + 1:
         ax.axvline(t[i], color="0.7", lw=0.6)
@@ -293,8 +302,9 @@ def _make_controller(cfg: ExecuteConfig, q_pre, q_target, T_world_palm, kinemati
     plan = plan_finger_trajectories(q_pre, q_target, cfg.limits)
     if cfg.controller == "b5":
         return OpenLoopController(plan.waypoints, cfg.closing.settle_steps), plan
-    return VisualTactileController(plan.waypoints, T_world_palm, cfg.sdf, kinematics,
-                                   cfg.closing), plan  # fmt: skip
+    return VisualTactileController(
+        plan.waypoints, T_world_palm, cfg.sdf, kinematics, cfg.closing
+    ), plan
 
 
 # ------------------------------------------------------------------------------------ stage
@@ -312,13 +322,22 @@ def run(config: ExecuteConfig) -> dict[str, Any]:
             existing = json.loads(outcome_path.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError):
             existing = None
-        if (isinstance(existing, dict) and existing.get("schema") == OUTCOME_SCHEMA
-                and existing.get("config") == config_record):  # fmt: skip
+        if (
+            isinstance(existing, dict)
+            and existing.get("schema") == OUTCOME_SCHEMA
+            and existing.get("config") == config_record
+        ):
             log.info("outcome exists for this config: %s", outcome_path)
             return existing
-    outcome: dict[str, Any] = {"status": None, "success": False, "reason": None,
-                               "controller": cfg.controller, "seed": cfg.seed,
-                               "object": scene.get("object"), "config": config_record}  # fmt: skip
+    outcome: dict[str, Any] = {
+        "status": None,
+        "success": False,
+        "reason": None,
+        "controller": cfg.controller,
+        "seed": cfg.seed,
+        "object": scene.get("object"),
+        "config": config_record,
+    }
     reason = _not_usable(preshape, contact)
     if reason is not None:
         outcome.update(status="not_executed", reason=reason)
@@ -330,8 +349,9 @@ def run(config: ExecuteConfig) -> dict[str, Any]:
     return {"schema": OUTCOME_SCHEMA, **outcome}
 
 
-def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
-             contact: dict) -> dict[str, Any]:  # fmt: skip
+def _execute(
+    cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict, contact: dict
+) -> dict[str, Any]:
     from stages.control.loop import run_closing
     from stages.control.squeeze import squeeze_ramp
     from stages.objects.registry import get_object
@@ -372,8 +392,7 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             "rotation_error_deg": rot_err,
         }
         if result["scene_check"]["position_error_m"] > 1e-3 or rot_err > 0.5:
-            log.warning("settled object differs from scene.json's truth: %s",
-                        result["scene_check"])  # fmt: skip
+            log.warning("settled object differs from scene.json's truth: %s", result["scene_check"])
         offset = np.asarray(cfg.object_offset, float)
         if np.any(offset != 0):
             T_moved = T_settled.copy()
@@ -386,10 +405,16 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             if raw is None:
                 world.command(q_hand_cmd, q_arm_cmd)
                 raw = world.control_step()
-            episode.append(world.time, phase, q_hand_cmd, world.hand_joint_positions(),
-                           world.arm_joint_positions(), raw,
-                           np.zeros(4, bool) if contact_flags is None else contact_flags,
-                           _pose7(spawned))  # fmt: skip
+            episode.append(
+                world.time,
+                phase,
+                q_hand_cmd,
+                world.hand_joint_positions(),
+                world.arm_joint_positions(),
+                raw,
+                np.zeros(4, bool) if contact_flags is None else contact_flags,
+                _pose7(spawned),
+            )
             return raw
 
         # 2. the arm along its path, the hand at the preshape
@@ -415,9 +440,12 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
         classifier = ContactClassifier(config=world.tactile.config)
         pose_before = spawned.pose_world_obj()
         closing = run_closing(
-            world, controller, classifier, max_steps=2000,
+            world,
+            controller,
+            classifier,
+            max_steps=2000,
             on_step=lambda cmd, q, raw, flags: tick("close", cmd, raw=raw, contact_flags=flags),
-        )  # fmt: skip
+        )
         pose_after = spawned.pose_world_obj()
         true_tips = _true_tip_contacts(world, bodies)
         tilt = _angle_deg(pose_before[:3, 2], pose_after[:3, 2])
@@ -471,8 +499,11 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
         result["hc_probability"] = probability
         result["hc_threshold"] = cfg.hc_threshold
         if probability is not None and probability < cfg.hc_threshold:
-            result.update(status="rejected", success=False,
-                          reason=f"h_c {probability:.3f} < {cfg.hc_threshold}")  # fmt: skip
+            result.update(
+                status="rejected",
+                success=False,
+                reason=f"h_c {probability:.3f} < {cfg.hc_threshold}",
+            )
         else:
             # the palm straight up along a Cartesian line from the measured configuration
             lift_plan = plan_lift(world.arm_joint_positions(), cfg.lift_height, kin)
@@ -486,8 +517,11 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
             lowest = float(spawned.bounds_world()[0, 2] - sim.table.top_z)
             touching = _touching(world, bodies)
             success = reachable and lowest >= cfg.success_height and touching
-            result["lift"] = {"reachable": reachable, "lowest_point_m": lowest,
-                              "touching": touching}  # fmt: skip
+            result["lift"] = {
+                "reachable": reachable,
+                "lowest_point_m": lowest,
+                "touching": touching,
+            }
             status = "lifted" if success else ("dropped" if reachable else "lift_unreachable")
             result.update(status=status, success=bool(success))
         timing["squeeze_lift"] = time.perf_counter() - t0
@@ -497,19 +531,30 @@ def _execute(cfg: ExecuteConfig, run_dir: Path, scene: dict, preshape: dict,
         biotac = world.tactile.config
 
     arrays = episode.arrays(tare)
-    write_episode(run_dir / EPISODE_FILE, arrays, {
-        "controller": cfg.controller, "seed": cfg.seed, "tare_counts": tare,
-        "threshold_counts": biotac.threshold_counts, "pascal_per_count": biotac.pascal_per_count,
-        "control_rate_hz": rate,
-    })  # fmt: skip
+    write_episode(
+        run_dir / EPISODE_FILE,
+        arrays,
+        {
+            "controller": cfg.controller,
+            "seed": cfg.seed,
+            "tare_counts": tare,
+            "threshold_counts": biotac.threshold_counts,
+            "pascal_per_count": biotac.pascal_per_count,
+            "control_rate_hz": rate,
+        },
+    )
     files = [EPISODE_FILE]
     if cfg.pictures:
         write_bytes(run_dir / "grasp.png", _png(grasp_picture))
         tips = result["fingertips_in_contact"]["tactile"]
-        title = (f"{scene['object'].get('name')} / {cfg.controller}: {result['status']}, "
-                 f"tips in contact (tactile) {tips}")  # fmt: skip
-        write_bytes(run_dir / "tactile.png", _tactile_png(
-            arrays, biotac.pascal_per_count, biotac.threshold_counts, title))  # fmt: skip
+        title = (
+            f"{scene['object'].get('name')} / {cfg.controller}: {result['status']}, "
+            f"tips in contact (tactile) {tips}"
+        )
+        write_bytes(
+            run_dir / "tactile.png",
+            _tactile_png(arrays, biotac.pascal_per_count, biotac.threshold_counts, title),
+        )
         files += ["grasp.png", "tactile.png"]
     result["files"] = files
     timing["total"] = time.perf_counter() - t_start

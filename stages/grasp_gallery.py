@@ -27,16 +27,19 @@ def gallery(object_set: str = "train", n: int = 6, seed: int = 0) -> np.ndarray:
     while len(rows) < n:
         spec = trial_specs(object_set, names, seed, index, 1)[0]
         index += 1
-        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed,
-                           TrialConfig(snapshots=True))  # fmt: skip
+        record = run_trial(
+            spec.object_set, spec.object_name, spec.yaw, spec.seed, TrialConfig(snapshots=True)
+        )
         if "snapshots" not in record:
             continue
         row = Image.fromarray(
             np.concatenate([record["snapshots"]["closed"], record["snapshots"]["lifted"]], axis=1)
         )
-        text = (f"trial {spec.index}: {spec.object_name}  {record['approach']}  "
-                f"{'SUCCESS' if record['label'] else 'failure'}  "
-                f"tips in contact {record['tips_in_contact']}")  # fmt: skip
+        text = (
+            f"trial {spec.index}: {spec.object_name}  {record['approach']}  "
+            f"{'SUCCESS' if record['label'] else 'failure'}  "
+            f"tips in contact {record['tips_in_contact']}"
+        )
         ImageDraw.Draw(row).text((6, 4), text, fill=(0, 0, 0))
         rows.append(np.asarray(row))
     return np.concatenate(rows, axis=0)

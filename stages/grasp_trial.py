@@ -100,21 +100,27 @@ def _tips_in_contact(world, bodies) -> int:
     from stages.robot.description import SKIN_LINKS
 
     return sum(
-        any(p.getContactPoints(world.robot, body, linkIndexA=world.link_index[skin],
-                               physicsClientId=world.client) for body in bodies)
+        any(
+            p.getContactPoints(
+                world.robot, body, linkIndexA=world.link_index[skin], physicsClientId=world.client
+            )
+            for body in bodies
+        )
         for skin in SKIN_LINKS
-    )  # fmt: skip
+    )
 
 
 def _touching(world, bodies) -> bool:
     import pybullet as p
 
-    return any(p.getContactPoints(world.robot, body, physicsClientId=world.client)
-               for body in bodies)  # fmt: skip
+    return any(
+        p.getContactPoints(world.robot, body, physicsClientId=world.client) for body in bodies
+    )
 
 
-def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
-              config: TrialConfig | None = None) -> dict:  # fmt: skip
+def run_trial(
+    object_set: str, object_name: str, yaw: float, seed: int, config: TrialConfig | None = None
+) -> dict:
     """Run one trial; returns a flat record (numpy arrays and scalars, see ``stages.collect``).
 
     ``yaw`` rad about world z; ``seed`` drives the depth noise, the preshape sampler and IK.
@@ -135,20 +141,28 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     model = get_object(object_set, object_name)
-    record: dict = {"object_set": object_set, "object_name": model.name, "yaw": yaw,
-                    "seed": seed, "status": "ok", "label": 0}  # fmt: skip
+    record: dict = {
+        "object_set": object_set,
+        "object_name": model.name,
+        "yaw": yaw,
+        "seed": seed,
+        "status": "ok",
+        "label": 0,
+    }
     with World(robot="full", seed=seed) as world, HandSelfCollision() as self_collision:
         sim = world.config
         world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-        spawned = model.spawn(world.client, model.resting_position(sim.object_xy, sim.table.top_z),
-                              yaw)  # fmt: skip
+        spawned = model.spawn(
+            world.client, model.resting_position(sim.object_xy, sim.table.top_z), yaw
+        )
         world.settle(spawned.body_id)
         T_world_obj = spawned.pose_world_obj()
         target = np.array([*sim.object_xy, sim.table.top_z + 0.5 * model.height])
         frame = render(world.client, CameraConfig.looking_at(target, seed=seed))
         try:
-            perception = perceive(frame.depth, frame.intrinsics, frame.T_world_camera,
-                                  expected_object_xyz=target)  # fmt: skip
+            perception = perceive(
+                frame.depth, frame.intrinsics, frame.T_world_camera, expected_object_xyz=target
+            )
         except PerceptionFailure as failure:
             record.update(status="no_object", message=str(failure))
             return _finish(record, t0)
@@ -173,11 +187,13 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
         table_floor = sim.table.top_z + cfg.clearance
         candidates = [
             c
-            for c in (sample_preshape(perception.T_world_object, perception.size, rng,
-                                      cfg.heuristic) for _ in range(cfg.preshape_attempts))
+            for c in (
+                sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
+                for _ in range(cfg.preshape_attempts)
+            )
             if hand_kin.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_floor
             and self_collision.check(c.q_hand).free
-        ][: cfg.ik_batch]  # fmt: skip
+        ][: cfg.ik_batch]
         preshape = q_arm = None
         if candidates:
             solutions = ik.solve(
@@ -220,8 +236,11 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
             self_collision=self_collision,
         )
         timings["contact"] = time.perf_counter() - t1
-        record.update(solver_status=str(contact.status), q_contact=contact.q,
-                      solver_iterations=contact.iterations)  # fmt: skip
+        record.update(
+            solver_status=str(contact.status),
+            q_contact=contact.q,
+            solver_iterations=contact.iterations,
+        )
 
         # 3. close, squeeze, lift, hold
         t2 = time.perf_counter()
@@ -245,8 +264,11 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
             record["snapshots"] = snapshots
         lowest = spawned.bounds_world()[0, 2] - sim.table.top_z
         touching = _touching(world, spawned.body_ids)
-        record.update(lift_reachable=bool(lift.reachable[0]), lifted_height=float(lowest),
-                      label=int(lowest >= cfg.success_height and touching))  # fmt: skip
+        record.update(
+            lift_reachable=bool(lift.reachable[0]),
+            lifted_height=float(lowest),
+            label=int(lowest >= cfg.success_height and touching),
+        )
         if not lift.reachable[0]:
             record["status"] = "lift_unreachable"
         timings["execute"] = time.perf_counter() - t2
@@ -256,8 +278,13 @@ def run_trial(object_set: str, object_name: str, yaw: float, seed: int,
 
 def _finish(record: dict, t0: float) -> dict:
     record.setdefault("timing", {})["total"] = time.perf_counter() - t0
-    log.debug("trial %s seed %d: %s label %d", record["object_name"], record["seed"],
-              record["status"], record["label"])  # fmt: skip
+    log.debug(
+        "trial %s seed %d: %s label %d",
+        record["object_name"],
+        record["seed"],
+        record["status"],
+        record["label"],
+    )
     return record
 
 

@@ -77,8 +77,12 @@ def run(config: PlanContactConfig) -> dict:
     t0 = time.perf_counter()
     scene = read_scene(run_dir)
     preshape = read_preshape(run_dir)
-    record: dict = {"sdf": config.sdf, "alpha": config.alpha, "preshape_status": preshape["status"],
-                    "table_clearance": config.table_clearance}  # fmt: skip
+    record: dict = {
+        "sdf": config.sdf,
+        "alpha": config.alpha,
+        "preshape_status": preshape["status"],
+        "table_clearance": config.table_clearance,
+    }
     inputs = {"scene": run_dir / "scene.json", "preshape": run_dir / "preshape.json"}
     if preshape["status"] not in EXECUTABLE_PRESHAPES:
         record.update(status="no_preshape", timing={"total": time.perf_counter() - t0})
@@ -87,21 +91,31 @@ def run(config: PlanContactConfig) -> dict:
         T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
         if q0.shape != (16,) or T_world_palm.shape != (4, 4):
             raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
-        sdf, sdf_inputs = build_sdf(config.sdf, scene, run_dir, config.models, config.seed,
-                                    config.table_clearance)  # fmt: skip
+        sdf, sdf_inputs = build_sdf(
+            config.sdf, scene, run_dir, config.models, config.seed, config.table_clearance
+        )
         inputs.update(sdf_inputs)
         t1 = time.perf_counter()
         with HandSelfCollision() as self_collision:
-            result = solve_contact(q0, T_world_palm, sdf, ContactOptions(alpha=config.alpha),
-                                   self_collision=self_collision)  # fmt: skip
-            first = {"status": str(result.status), "iterations": int(result.iterations),
-                     "worst_tip_sdf": float(np.abs(result.sdf_at_fingertips).max())}  # fmt: skip
+            result = solve_contact(
+                q0,
+                T_world_palm,
+                sdf,
+                ContactOptions(alpha=config.alpha),
+                self_collision=self_collision,
+            )
+            first = {
+                "status": str(result.status),
+                "iterations": int(result.iterations),
+                "worst_tip_sdf": float(np.abs(result.sdf_at_fingertips).max()),
+            }
             polished = config.polish and str(result.status) != "converged"
             if polished:  # alpha = 0 from the unconverged result and from the preshape: best
                 zero = ContactOptions(alpha="zero")
-                tries = [solve_contact(start, T_world_palm, sdf, zero,
-                                       self_collision=self_collision)
-                         for start in (result.q, q0)]  # fmt: skip
+                tries = [
+                    solve_contact(start, T_world_palm, sdf, zero, self_collision=self_collision)
+                    for start in (result.q, q0)
+                ]
                 result = min(
                     [result, *tries], key=lambda r: float(np.abs(r.sdf_at_fingertips).max())
                 )
@@ -123,7 +137,7 @@ def run(config: PlanContactConfig) -> dict:
                 "build_sdf": t1 - t0,
                 "solve": solve_time,
                 "total": time.perf_counter() - t0,
-            },  # fmt: skip
+            },
         )
     path = write_json_file(run_dir / CONTACT_FILE, CONTACT_SCHEMA, record)
     write_manifest(path, "plan-contact", config, inputs, config.seed)

@@ -92,8 +92,11 @@ def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
         size = np.asarray(scene["perception"]["size"], dtype=float)
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{run}/scene.json: no perceived object frame and size") from None
-    if T.shape != (4, 4) or size.shape != (3,) or not (np.isfinite(T).all() and
-                                                       np.isfinite(size).all()):  # fmt: skip
+    if (
+        T.shape != (4, 4)
+        or size.shape != (3,)
+        or not (np.isfinite(T).all() and np.isfinite(size).all())
+    ):
         raise InputError(f"{run}/scene.json: perceived object frame or size is malformed")
     return T, size
 
@@ -112,8 +115,13 @@ class _ContactCheck:
         """m; the largest |SDF^| over the four fingertips after the solve."""
         from stages.planning.contact import ContactOptions, solve_contact
 
-        result = solve_contact(q_hand, T_world_palm, self.sdf, ContactOptions(alpha="zero"),
-                               self_collision=self.self_collision)  # fmt: skip
+        result = solve_contact(
+            q_hand,
+            T_world_palm,
+            self.sdf,
+            ContactOptions(alpha="zero"),
+            self_collision=self.self_collision,
+        )
         return float(np.abs(result.sdf_at_fingertips).max())
 
 
@@ -166,8 +174,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     )
     kin = RobotKinematics()
     table_z = World.default_table_top()
-    weights = po.ObjectiveWeights(prior=config.prior_weight,
-                                  table_aware=not config.paper_faithful)  # fmt: skip
+    weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
     objective = po.PreshapeObjective(
         models.h_p,
         models.g,
@@ -179,8 +186,12 @@ def run(config: PlanPreshapeConfig) -> dict:
         result = po.optimise(objective, x0, lower, upper, config.max_iterations)
         x, total, terms = result.x, result.total, result.terms
         order = np.argsort(-total, kind="stable")
-        optimiser = {"iterations": result.iterations, "evaluations": result.evaluations,
-                     "message": result.message, "total_start": result.total0.tolist()}  # fmt: skip
+        optimiser = {
+            "iterations": result.iterations,
+            "evaluations": result.evaluations,
+            "message": result.message,
+            "total_start": result.total0.tolist(),
+        }
     else:  # B3: the draws as they come, no optimisation
         x, terms = x0, po.evaluate(objective, x0)
         total = terms["total"]
@@ -198,9 +209,14 @@ def run(config: PlanPreshapeConfig) -> dict:
     # the lift must be executable from the grasp configuration too (beyond the paper: 11 of 54
     # executed grasps of the first full evaluation could not lift, a joint at its limit)
     lift = plan_lift(ik.q_arm, config.lift_height, kin) if config.lift_height > 0 else None
-    record: dict = {"status": "no_preshape", "method": config.method,
-                    "paper_faithful": config.paper_faithful, "seed": config.seed,
-                    "models": str(models_dir), "candidates": []}  # fmt: skip
+    record: dict = {
+        "status": "no_preshape",
+        "method": config.method,
+        "paper_faithful": config.paper_faithful,
+        "seed": config.seed,
+        "models": str(models_dir),
+        "candidates": [],
+    }
     chosen = fallback = contact_check = None
     checks_left = (
         config.contact_checks if config.method == "ours" and not config.paper_faithful else 0
@@ -216,10 +232,15 @@ def run(config: PlanPreshapeConfig) -> dict:
             return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options)
 
         for rank, k in enumerate(order):
-            entry = {"rank": rank, "sample": int(k), "total": float(total[k]),
-                     "log_hp": float(terms["log_hp"][k]), "log_g": float(terms["log_g"][k]),
-                     "table_penalty": float(terms["table"][k]),
-                     "box_penalty": float(terms["box"][k])}  # fmt: skip
+            entry = {
+                "rank": rank,
+                "sample": int(k),
+                "total": float(total[k]),
+                "log_hp": float(terms["log_hp"][k]),
+                "log_g": float(terms["log_g"][k]),
+                "table_penalty": float(terms["table"][k]),
+                "box_penalty": float(terms["box"][k]),
+            }
             record["candidates"].append(entry)
             if not self_collision.check(q_hands[rank]).free:
                 entry["rejected"] = "self_collision"
@@ -244,8 +265,9 @@ def run(config: PlanPreshapeConfig) -> dict:
             reachable_contact = None
             if checks_left > 0:
                 if contact_check is None:
-                    contact_check = _ContactCheck(run_dir, scene, models_dir, config.seed,
-                                                  self_collision)  # fmt: skip
+                    contact_check = _ContactCheck(
+                        run_dir, scene, models_dir, config.seed, self_collision
+                    )
                 worst = contact_check.worst_tip_sdf(q_hands[rank], T_world_palm[rank])
                 entry["contact_check_worst_sdf_m"] = worst
                 reachable_contact = worst <= config.contact_tolerance
@@ -299,17 +321,22 @@ def run(config: PlanPreshapeConfig) -> dict:
                 "box_penalty": float(terms["box"][k]),
                 "total": float(total[k]),
                 "h_p": math.exp(float(terms["log_hp"][k])),
-            },  # fmt: skip
+            },
         )
-    elif any(c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")
-             for c in record["candidates"]):  # fmt: skip
+    elif any(
+        c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")
+        for c in record["candidates"]
+    ):
         record["status"] = "no_path"
     record["optimiser"] = optimiser
     timing["total"] = time.perf_counter() - t0
     record["timing"] = timing
     path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
-    inputs = {"scene": run_dir / "scene.json", "voxels": run_dir / "voxels.npy",
-              **{name: models_dir / name for name in models.checksums}}  # fmt: skip
+    inputs = {
+        "scene": run_dir / "scene.json",
+        "voxels": run_dir / "voxels.npy",
+        **{name: models_dir / name for name in models.checksums},
+    }
     if contact_check is not None:
         inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
     write_manifest(path_out, "plan-preshape", config, inputs, config.seed)

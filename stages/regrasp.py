@@ -18,8 +18,7 @@ from pathlib import Path
 
 from stages.io.atomic import write_text
 
-SCENE_FILES = ("scene.json", "rgb.png", "depth.png", "cloud.ply", "voxels.npy",
-               "voxels_full.npy")  # fmt: skip
+SCENE_FILES = ("scene.json", "rgb.png", "depth.png", "cloud.ply", "voxels.npy", "voxels_full.npy")
 
 
 def regrasp(
@@ -48,9 +47,15 @@ def regrasp(
     from stages import plan_contact, plan_preshape
 
     run = Path(run)
-    history = [{"attempt": 0, "run": str(run), "status": first_outcome["status"],
-                "success": bool(first_outcome.get("success")),
-                "hc_probability": first_outcome.get("hc_probability")}]  # fmt: skip
+    history = [
+        {
+            "attempt": 0,
+            "run": str(run),
+            "status": first_outcome["status"],
+            "success": bool(first_outcome.get("success")),
+            "hc_probability": first_outcome.get("hc_probability"),
+        }
+    ]
     outcome = first_outcome
     for k in range(1, attempts + 1):
         if outcome["status"] != "rejected":
@@ -60,15 +65,23 @@ def regrasp(
         for name in SCENE_FILES:
             if (run / name).is_file():
                 shutil.copy2(run / name, folder / name)
-        pre = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=folder, models=models,
-                                                                 seed=seed + k))  # fmt: skip
+        pre = plan_preshape.run(
+            plan_preshape.PlanPreshapeConfig(run=folder, models=models, seed=seed + k)
+        )
         con = plan_contact.run(
             plan_contact.PlanContactConfig(run=folder, sdf=sdf_source, models=models, seed=seed + k)
         )
         outcome = execute_attempt(folder, seed + k)
-        history.append({"attempt": k, "run": str(folder), "preshape_status": pre["status"],
-                        "contact_status": con["status"], "status": outcome["status"],
-                        "success": bool(outcome.get("success")),
-                        "hc_probability": outcome.get("hc_probability")})  # fmt: skip
+        history.append(
+            {
+                "attempt": k,
+                "run": str(folder),
+                "preshape_status": pre["status"],
+                "contact_status": con["status"],
+                "status": outcome["status"],
+                "success": bool(outcome.get("success")),
+                "hc_probability": outcome.get("hc_probability"),
+            }
+        )
     write_text(run / "regrasp.json", json.dumps({"attempts": history}, indent=2) + "\n")
     return history

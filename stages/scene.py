@@ -112,12 +112,22 @@ def run(config: SceneConfig) -> SceneResult:
     intr = frame.intrinsics
     scene = {
         "schema": SCENE_SCHEMA,
-        "object": {"set": config.objects, "name": model.name, "yaw_deg": config.yaw_deg,
-                   "category": model.category, "display_name": model.display_name},
+        "object": {
+            "set": config.objects,
+            "name": model.name,
+            "yaw_deg": config.yaw_deg,
+            "category": model.category,
+            "display_name": model.display_name,
+        },
         "seed": config.seed,
         "camera": {
-            "width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy,
-            "cx": intr.cx, "cy": intr.cy, "T_world_camera": frame.T_world_camera.tolist(),
+            "width": intr.width,
+            "height": intr.height,
+            "fx": intr.fx,
+            "fy": intr.fy,
+            "cx": intr.cx,
+            "cy": intr.cy,
+            "T_world_camera": frame.T_world_camera.tolist(),
             "noise": config.noise,
         },
         "perception": {
@@ -135,7 +145,7 @@ def run(config: SceneConfig) -> SceneResult:
             "settle_time": settle_time,
         },
         "extra": config.extra,
-    }  # fmt: skip
+    }
     write_bytes(run_dir / "rgb.png", _png_bytes(frame.rgb))
     depth_mm = np.clip(np.round(frame.depth * 1000.0), 0, 65535).astype(np.uint16)
     write_bytes(run_dir / "depth.png", _png_bytes(depth_mm))

@@ -63,8 +63,13 @@ class TrainAutoencoderConfig:
 
     def resolved(self) -> dict:
         """The settings a resumed run must share (paths and ``restart`` excluded)."""
-        return {"epochs": self.epochs, "batch_size": self.batch_size, "lr": self.lr,
-                "pos_weight": self.pos_weight, "val_fraction": self.val_fraction}  # fmt: skip
+        return {
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "lr": self.lr,
+            "pos_weight": self.pos_weight,
+            "val_fraction": self.val_fraction,
+        }
 
 
 def load_grids(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -88,8 +93,13 @@ def _flip(batch: torch.Tensor, flips: np.ndarray) -> torch.Tensor:
 
 
 @torch.no_grad()
-def evaluate(model: VoxelAutoencoder, partial: np.ndarray, full: np.ndarray, pos_weight: float,
-             batch: int = 128) -> dict[str, float]:  # fmt: skip
+def evaluate(
+    model: VoxelAutoencoder,
+    partial: np.ndarray,
+    full: np.ndarray,
+    pos_weight: float,
+    batch: int = 128,
+) -> dict[str, float]:
     """Mean BCE and IoU (threshold 0.5) of reconstructions of ``partial`` against ``full``."""
     model.eval()
     losses, ious = [], []
@@ -100,23 +110,38 @@ def evaluate(model: VoxelAutoencoder, partial: np.ndarray, full: np.ndarray, pos
         losses.append(float(reconstruction_loss(logits, y, pos_weight)) * len(x))
         ious.append(reconstruction_iou(logits, y).numpy())
     iou = np.concatenate(ious)
-    return {"loss": sum(losses) / len(partial), "iou": float(iou.mean()),
-            "iou_median": float(np.median(iou))}  # fmt: skip
+    return {
+        "loss": sum(losses) / len(partial),
+        "iou": float(iou.mean()),
+        "iou_median": float(np.median(iou)),
+    }
 
 
-def run(config: TrainAutoencoderConfig,
-        progress: Callable[[int, int, dict], None] | None = None) -> Path:  # fmt: skip
+def run(
+    config: TrainAutoencoderConfig, progress: Callable[[int, int, dict], None] | None = None
+) -> Path:
     """Train (or resume) the autoencoder; returns the checkpoint path.
 
     ``progress(epoch, epochs, row)`` is called after every epoch (1-based epoch).
     """
     names, partial, full = load_grids(Path(config.data))
     train_idx, val_idx = split_by_object(names, config.val_fraction, config.seed)
-    split = {"seed": config.seed, "fraction": config.val_fraction,
-             "train_objects": len(set(names[train_idx])), "val_objects": len(set(names[val_idx])),
-             "train_rows": len(train_idx), "val_rows": len(val_idx)}  # fmt: skip
-    training = TrainingRun(config.out, "autoencoder", config.resolved(), {"data": config.data},
-                           config.seed, config.restart)  # fmt: skip
+    split = {
+        "seed": config.seed,
+        "fraction": config.val_fraction,
+        "train_objects": len(set(names[train_idx])),
+        "val_objects": len(set(names[val_idx])),
+        "train_rows": len(train_idx),
+        "val_rows": len(val_idx),
+    }
+    training = TrainingRun(
+        config.out,
+        "autoencoder",
+        config.resolved(),
+        {"data": config.data},
+        config.seed,
+        config.restart,
+    )
     torch.manual_seed(config.seed)
     model = VoxelAutoencoder(LATENT_DIM)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -145,10 +170,15 @@ def run(config: TrainAutoencoderConfig,
             optimiser.step()
             total += loss.item() * len(rows)
         val = evaluate(model, partial[val_idx], full[val_idx], config.pos_weight)
-        row = {"train_loss": total / len(order), "val_loss": val["loss"], "val_iou": val["iou"],
-               "lr": schedule.lr_at(epoch)}  # fmt: skip
-        training.end_epoch(row, {"autoencoder": model}, model_config,
-                           {"autoencoder": optimiser}, split)  # fmt: skip
+        row = {
+            "train_loss": total / len(order),
+            "val_loss": val["loss"],
+            "val_iou": val["iou"],
+            "lr": schedule.lr_at(epoch),
+        }
+        training.end_epoch(
+            row, {"autoencoder": model}, model_config, {"autoencoder": optimiser}, split
+        )
         if progress is not None:
             progress(epoch + 1, config.epochs, row)
     metrics = evaluate(model, partial[val_idx], full[val_idx], config.pos_weight)

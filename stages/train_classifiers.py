@@ -82,11 +82,16 @@ class TrainClassifiersConfig:
     restart: bool = False
 
     def resolved(self) -> dict:
-        return {"epochs": self.epochs, "classifier_batch": self.classifier_batch,
-                "mdn_batch": self.mdn_batch, "lr": self.lr, "weight_decay": self.weight_decay,
-                "pose_encoding": self.pose_encoding,
-                "val_fraction": self.val_fraction,
-                "split_seed": self.split_seed}  # fmt: skip
+        return {
+            "epochs": self.epochs,
+            "classifier_batch": self.classifier_batch,
+            "mdn_batch": self.mdn_batch,
+            "lr": self.lr,
+            "weight_decay": self.weight_decay,
+            "pose_encoding": self.pose_encoding,
+            "val_fraction": self.val_fraction,
+            "split_seed": self.split_seed,
+        }
 
 
 @dataclass
@@ -140,8 +145,10 @@ def load_encoder(path: Path) -> tuple[VoxelAutoencoder, dict]:
 @torch.no_grad()
 def encode_all(model: VoxelAutoencoder, voxels: np.ndarray, batch: int = 256) -> torch.Tensor:
     """(N, 100) latents of (N, 32, 32, 32) grids."""
-    out = [model.encode(torch.as_tensor(voxels[s : s + batch], dtype=torch.float32)[:, None])
-           for s in range(0, len(voxels), batch)]  # fmt: skip
+    out = [
+        model.encode(torch.as_tensor(voxels[s : s + batch], dtype=torch.float32)[:, None])
+        for s in range(0, len(voxels), batch)
+    ]
     return torch.cat(out)
 
 
@@ -162,7 +169,7 @@ def classification_metrics(probability: np.ndarray, label: np.ndarray) -> dict:
         "pr_curve": {
             "precision": np.round(precision, 4).tolist(),
             "recall": np.round(recall, 4).tolist(),
-        },  # fmt: skip
+        },
     }
 
 
@@ -209,8 +216,9 @@ def build_models(latent_dim: int, pose_encoding: str = "rpy") -> dict[str, torch
     }
 
 
-def run(config: TrainClassifiersConfig,
-        progress: Callable[[int, int, dict], None] | None = None) -> Path:  # fmt: skip
+def run(
+    config: TrainClassifiersConfig, progress: Callable[[int, int, dict], None] | None = None
+) -> Path:
     """Train (or resume) h_p, h_c, g and g_pos; returns the checkpoint path."""
     table = load_table(Path(config.data))
     encoder, ae_record = load_encoder(Path(config.autoencoder))
@@ -225,17 +233,26 @@ def run(config: TrainClassifiersConfig,
     }
     if len(subsets["g_pos"][0]) < 2:
         raise InputError(f"{config.data}: fewer than 2 successful grasps to train the B3 prior")
-    split = {"seed": split_seed, "fraction": config.val_fraction,
-             "train_objects": len(set(table.names[train_all])),
-             "val_objects": len(set(table.names[val_all])),
-             **{f"{k}_rows": [len(a), len(b)] for k, (a, b) in subsets.items()}}  # fmt: skip
-    training = TrainingRun(config.out, "classifiers", config.resolved(),
-                           {"data": config.data, "autoencoder": config.autoencoder},
-                           config.seed, config.restart)  # fmt: skip
+    split = {
+        "seed": split_seed,
+        "fraction": config.val_fraction,
+        "train_objects": len(set(table.names[train_all])),
+        "val_objects": len(set(table.names[val_all])),
+        **{f"{k}_rows": [len(a), len(b)] for k, (a, b) in subsets.items()},
+    }
+    training = TrainingRun(
+        config.out,
+        "classifiers",
+        config.resolved(),
+        {"data": config.data, "autoencoder": config.autoencoder},
+        config.seed,
+        config.restart,
+    )
     torch.manual_seed(config.seed)
     latents = encode_all(encoder, table.voxels)
-    data = {k: (_Inputs(table, latents, a), _Inputs(table, latents, b))
-            for k, (a, b) in subsets.items()}  # fmt: skip
+    data = {
+        k: (_Inputs(table, latents, a), _Inputs(table, latents, b)) for k, (a, b) in subsets.items()
+    }
     models = build_models(latent_dim, config.pose_encoding)
     clf_train = data["classifier"][0]
     for name in CLASSIFIERS:
@@ -252,10 +269,13 @@ def run(config: TrainClassifiersConfig,
         "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],
     }
     optimisers = {
-        n: torch.optim.Adam(m.parameters(), lr=config.lr,
-                            weight_decay=config.weight_decay if n in CLASSIFIERS else 0.0)
+        n: torch.optim.Adam(
+            m.parameters(),
+            lr=config.lr,
+            weight_decay=config.weight_decay if n in CLASSIFIERS else 0.0,
+        )
         for n, m in models.items()
-    }  # fmt: skip
+    }
     training.restore(models, optimisers)
     if training.complete:
         log.info("%s is already trained (%d epochs)", config.out, training.start_epoch)
@@ -276,8 +296,9 @@ def run(config: TrainClassifiersConfig,
                 if name in CLASSIFIERS:
                     loss = model.loss(*subset.take(idx, name), subset.label[idx])
                 else:
-                    loss = model.nll_loss(subset.latent[idx], subset.size[idx],
-                                          subset.preshape[idx])  # fmt: skip
+                    loss = model.nll_loss(
+                        subset.latent[idx], subset.size[idx], subset.preshape[idx]
+                    )
                 optimisers[name].zero_grad()
                 loss.backward()
                 optimisers[name].step()
@@ -302,8 +323,10 @@ def run(config: TrainClassifiersConfig,
             ((_probabilities(models[name], train, name) >= 0.5) == train.label.numpy()).mean()
         )
     for name in MDNS:
-        metrics[name] = {"val_nll": _nll(models[name], data[name][1]),
-                         "train_nll": _nll(models[name], data[name][0])}  # fmt: skip
+        metrics[name] = {
+            "val_nll": _nll(models[name], data[name][1]),
+            "train_nll": _nll(models[name], data[name][0]),
+        }
     metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
     curves = {
         "classifier loss": ["h_p_train_loss", "h_c_train_loss"],

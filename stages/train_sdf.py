@@ -202,14 +202,24 @@ class ViewSet:
 
     def thinned(self, stride: int) -> ViewSet:
         """The same views with every ``stride``-th labelled query only."""
-        return ViewSet(self.clouds, np.ascontiguousarray(self.queries[:, ::stride]),
-                       np.ascontiguousarray(self.labels[:, ::stride]), self.scales,
-                       self.names, self.recipe_columns()[::stride])  # fmt: skip
+        return ViewSet(
+            self.clouds,
+            np.ascontiguousarray(self.queries[:, ::stride]),
+            np.ascontiguousarray(self.labels[:, ::stride]),
+            self.scales,
+            self.names,
+            self.recipe_columns()[::stride],
+        )
 
     def subset(self, index: np.ndarray) -> ViewSet:
-        return ViewSet(self.clouds[index], self.queries[index], self.labels[index],
-                       self.scales[index], [self.names[i] for i in index],
-                       self.columns)  # fmt: skip
+        return ViewSet(
+            self.clouds[index],
+            self.queries[index],
+            self.labels[index],
+            self.scales[index],
+            [self.names[i] for i in index],
+            self.columns,
+        )
 
     @classmethod
     def from_labels(cls, examples: Sequence[SDFLabels], names: Sequence[str]) -> ViewSet:
@@ -258,8 +268,9 @@ def _load_cached(path: Path, meta: dict[str, Any], names: list[str]) -> ViewSet 
         with np.load(path, allow_pickle=False) as cache:
             if json.loads(str(cache["meta"])) != meta:
                 return None
-            return ViewSet(cache["clouds"], cache["queries"], cache["labels"],
-                           cache["scales"], names)  # fmt: skip
+            return ViewSet(
+                cache["clouds"], cache["queries"], cache["labels"], cache["scales"], names
+            )
     except (OSError, ValueError, KeyError) as err:
         log.warning("ignoring unreadable label cache %s (%s)", path, err)
         return None
@@ -295,8 +306,14 @@ def build_views(
     log.info("train-sdf: labelled %d views in %.0f s", len(views), time.perf_counter() - start)
     if cache is not None:
         with atomic_path(cache) as tmp, open(tmp, "wb") as handle:
-            np.savez(handle, meta=np.array(json.dumps(meta)), clouds=views.clouds,
-                     queries=views.queries, labels=views.labels, scales=views.scales)  # fmt: skip
+            np.savez(
+                handle,
+                meta=np.array(json.dumps(meta)),
+                clouds=views.clouds,
+                queries=views.queries,
+                labels=views.labels,
+                scales=views.scales,
+            )
     return views
 
 
@@ -322,9 +339,14 @@ def predict_views(model: PointSDF, views: ViewSet) -> np.ndarray:
     return out
 
 
-def sdf_metrics(pred: np.ndarray, labels: np.ndarray, scales: np.ndarray, gain: float,
-                loss: str = "l1", columns: np.ndarray | None = None
-                ) -> dict[str, float]:  # fmt: skip
+def sdf_metrics(
+    pred: np.ndarray,
+    labels: np.ndarray,
+    scales: np.ndarray,
+    gain: float,
+    loss: str = "l1",
+    columns: np.ndarray | None = None,
+) -> dict[str, float]:
     """Metres metrics of tanh outputs ``pred`` (V, Q) against ``labels`` (V, Q); see module doc.
 
     Args:
@@ -366,12 +388,12 @@ def sdf_metrics(pred: np.ndarray, labels: np.ndarray, scales: np.ndarray, gain: 
 def evaluate_views(model: PointSDF, views: ViewSet, loss: str = "l1") -> dict[str, float]:
     """:func:`sdf_metrics` of ``model`` on all labelled queries of ``views`` (pooled)."""
     pred = predict_views(model, views)
-    return sdf_metrics(pred, views.labels, views.scales, model.config.tanh_gain, loss,
-                       views.recipe_columns())  # fmt: skip
+    return sdf_metrics(
+        pred, views.labels, views.scales, model.config.tanh_gain, loss, views.recipe_columns()
+    )
 
 
-def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0
-                 ) -> dict[str, ViewSet]:  # fmt: skip
+def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0) -> dict[str, ViewSet]:
     """Rendered, perceived and labelled partial views of every object of set/folder ``objects``.
 
     Each object is settled on the table at each yaw (degrees) by :func:`stages.scene.run`
@@ -390,8 +412,11 @@ def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0
             examples = []
             for j, yaw in enumerate(yaws_deg):
                 run_dir = Path(tmp) / f"{name}_{j}"
-                scene = run_scene(SceneConfig(object=name, run=run_dir, objects=objects,
-                                              yaw_deg=float(yaw), seed=seed)).scene  # fmt: skip
+                scene = run_scene(
+                    SceneConfig(
+                        object=name, run=run_dir, objects=objects, yaw_deg=float(yaw), seed=seed
+                    )
+                ).scene
                 T = np.asarray(scene["truth"]["T_world_object"], dtype=np.float64)
                 rng = np.random.default_rng([seed, 2, k, j])
                 examples.append(make_sdf_labels(read_cloud(run_dir), mesh, rng, T))
@@ -399,23 +424,33 @@ def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0
     return out
 
 
-def evaluate_objects(model: PointSDF, views: dict[str, ViewSet], loss: str = "l1"
-                     ) -> dict[str, Any]:  # fmt: skip
+def evaluate_objects(
+    model: PointSDF, views: dict[str, ViewSet], loss: str = "l1"
+) -> dict[str, Any]:
     """Per-object metrics (``per_object``: name -> metrics, each object's views pooled) and their
     unweighted mean over objects (``mean``)."""
     per_object = {name: evaluate_views(model, v, loss) for name, v in views.items()}
     keys = next(iter(per_object.values())).keys() if per_object else []
     mean = {k: float(np.mean([m[k] for m in per_object.values()])) for k in keys}
-    return {"per_object": per_object, "mean": mean, "views_per_object": {
-        name: len(v) for name, v in views.items()}}  # fmt: skip
+    return {
+        "per_object": per_object,
+        "mean": mean,
+        "views_per_object": {name: len(v) for name, v in views.items()},
+    }
 
 
 # ---------------------------------------------------------------------------- training
 
 
-def train_epoch(model: PointSDF, optimiser: torch.optim.Optimizer, views: ViewSet,
-                batch_size: int, queries: int, rng: np.random.Generator,
-                loss: str = "l1") -> float:  # fmt: skip
+def train_epoch(
+    model: PointSDF,
+    optimiser: torch.optim.Optimizer,
+    views: ViewSet,
+    batch_size: int,
+    queries: int,
+    rng: np.random.Generator,
+    loss: str = "l1",
+) -> float:
     """One pass over ``views`` in shuffled minibatches; returns the mean step loss.
 
     Every step takes ``batch_size`` views and, per view, ``queries`` of its labels drawn
@@ -462,20 +497,31 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
 
         if not load_object_set(config.eval_objects):  # an unknown set fails now, not at the end
             raise InputError(f"--eval-objects {config.eval_objects}: no objects found")
-    training = TrainingRun(config.out, "pointsdf", config.training_settings(), {"data": data},
-                           config.seed, restart=config.restart)  # fmt: skip
+    training = TrainingRun(
+        config.out,
+        "pointsdf",
+        config.training_settings(),
+        {"data": data},
+        config.seed,
+        restart=config.restart,
+    )
     if training.complete:
         log.info("train-sdf: %s is already complete", config.out)
         return Path(config.out)
-    views = build_views(data, config.seed, labels_cache_path(config.out),
-                        training.inputs["data"]["sha256"])  # fmt: skip
+    views = build_views(
+        data, config.seed, labels_cache_path(config.out), training.inputs["data"]["sha256"]
+    )
     train_idx, val_idx = split_by_object(views.names, config.val_fraction, config.seed)
     train_views, val_views = views.subset(train_idx), views.subset(val_idx)
     epoch_val_views = val_views.thinned(EPOCH_VAL_STRIDE)
-    split = {"train_rows": len(train_idx), "val_rows": len(val_idx),
-             "train_objects": len(set(train_views.names)),
-             "val_objects": len(set(val_views.names)),
-             "fraction": config.val_fraction, "seed": config.seed}  # fmt: skip
+    split = {
+        "train_rows": len(train_idx),
+        "val_rows": len(val_idx),
+        "train_objects": len(set(train_views.names)),
+        "val_objects": len(set(val_views.names)),
+        "fraction": config.val_fraction,
+        "seed": config.seed,
+    }
     torch.manual_seed(config.seed)
     model = PointSDF(config.network)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -487,24 +533,37 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
         rng = training.epoch_rng(epoch)
         lr = schedule.lr_at(epoch)
         set_lr(optimiser, lr)
-        train_loss = train_epoch(model, optimiser, train_views, config.batch_size,
-                                 config.queries, rng, config.loss)  # fmt: skip
+        train_loss = train_epoch(
+            model, optimiser, train_views, config.batch_size, config.queries, rng, config.loss
+        )
         val = evaluate_views(model, epoch_val_views, config.loss)
-        row = {"train_loss": train_loss, "lr": lr, "seconds": time.perf_counter() - tic,
-               **{f"val_{k}": v for k, v in val.items()}}  # fmt: skip
-        training.end_epoch(row, {"pointsdf": model}, model_config,
-                           {"pointsdf": optimiser}, split)  # fmt: skip
-        log.info("train-sdf epoch %d/%d: loss %.4f val near MAE %.2f mm", epoch + 1,
-                 config.epochs, train_loss, 1e3 * val["near_mae_m"])  # fmt: skip
+        row = {
+            "train_loss": train_loss,
+            "lr": lr,
+            "seconds": time.perf_counter() - tic,
+            **{f"val_{k}": v for k, v in val.items()},
+        }
+        training.end_epoch(row, {"pointsdf": model}, model_config, {"pointsdf": optimiser}, split)
+        log.info(
+            "train-sdf epoch %d/%d: loss %.4f val near MAE %.2f mm",
+            epoch + 1,
+            config.epochs,
+            train_loss,
+            1e3 * val["near_mae_m"],
+        )
         if progress is not None:
             progress(epoch + 1, config.epochs, row)
-    metrics: dict[str, Any] = {"validation": evaluate_views(model, val_views, config.loss),
-                               "near_surface_m": NEAR_SURFACE_M}  # fmt: skip
+    metrics: dict[str, Any] = {
+        "validation": evaluate_views(model, val_views, config.loss),
+        "near_surface_m": NEAR_SURFACE_M,
+    }
     if config.eval_objects is not None:
         rendered = render_views(config.eval_objects, config.eval_yaws_deg, config.seed)
-        metrics["eval"] = {"objects": str(config.eval_objects),
-                           "yaws_deg": list(config.eval_yaws_deg),
-                           **evaluate_objects(model, rendered, config.loss)}  # fmt: skip
+        metrics["eval"] = {
+            "objects": str(config.eval_objects),
+            "yaws_deg": list(config.eval_yaws_deg),
+            **evaluate_objects(model, rendered, config.loss),
+        }
     curves = {
         "loss (tanh units)": ["train_loss", "val_loss"],
         "validation error (m)": ["val_mae_m", "val_near_mae_m"],
@@ -516,8 +575,9 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
 # ---------------------------------------------------------------------------- evaluation only
 
 
-def evaluate_checkpoint(model_path: str | Path, objects: str, yaws_deg: Sequence[float],
-                        seed: int = 0, loss: str = "l1") -> dict[str, Any]:  # fmt: skip
+def evaluate_checkpoint(
+    model_path: str | Path, objects: str, yaws_deg: Sequence[float], seed: int = 0, loss: str = "l1"
+) -> dict[str, Any]:
     """The real-mesh evaluation of a finished ``pointsdf.pt`` (``vtgrasp eval-sdf``).
 
     Renders and labels the views of set/folder ``objects`` at ``yaws_deg`` exactly as the end of
@@ -535,7 +595,12 @@ def evaluate_checkpoint(model_path: str | Path, objects: str, yaws_deg: Sequence
     if not yaws_deg or not all(math.isfinite(y) for y in yaws_deg):
         raise InputError(f"--yaws must be finite degrees, got {list(yaws_deg)}")
     rendered = render_views(objects, yaws_deg, seed)
-    return {"checkpoint": str(model_path), "checkpoint_sha256": sha256_file(model_path),
-            "objects": str(objects), "yaws_deg": list(yaws_deg), "seed": seed,
-            "near_surface_m": NEAR_SURFACE_M,
-            **evaluate_objects(model, rendered, loss)}  # fmt: skip
+    return {
+        "checkpoint": str(model_path),
+        "checkpoint_sha256": sha256_file(model_path),
+        "objects": str(objects),
+        "yaws_deg": list(yaws_deg),
+        "seed": seed,
+        "near_surface_m": NEAR_SURFACE_M,
+        **evaluate_objects(model, rendered, loss),
+    }

@@ -56,16 +56,30 @@ def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6,
                 T_op[:3, 3] = [-(size[0] / 2 + 0.03 + rng.normal(0, 0.01)), 0.0, 0.0]
             label = int(top)
             q = rng.uniform(0.0, 0.5, 16)
-            records.append({
-                "trial_index": index, "object_name": f"box_{o:03d}", "yaw": 0.0,
-                "T_world_object_true": T_wo, "T_world_object": T_wo, "size": size,
-                "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
-                "voxels": partial, "voxels_full": full, "T_object_palm": T_op,
-                "q_preshape": q, "q_contact": q + 0.3, "q_final": q + 0.4 * label,
-                "q_arm": np.zeros(7), "label": label, "solver_status": "converged",
-                "status": "ok", "lifted_height": 0.1 * label, "solver_iterations": 3,
-                "timing": {"total": 1.0},
-            })  # fmt: skip
+            records.append(
+                {
+                    "trial_index": index,
+                    "object_name": f"box_{o:03d}",
+                    "yaw": 0.0,
+                    "T_world_object_true": T_wo,
+                    "T_world_object": T_wo,
+                    "size": size,
+                    "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
+                    "voxels": partial,
+                    "voxels_full": full,
+                    "T_object_palm": T_op,
+                    "q_preshape": q,
+                    "q_contact": q + 0.3,
+                    "q_final": q + 0.4 * label,
+                    "q_arm": np.zeros(7),
+                    "label": label,
+                    "solver_status": "converged",
+                    "status": "ok",
+                    "lifted_height": 0.1 * label,
+                    "solver_iterations": 3,
+                    "timing": {"total": 1.0},
+                }
+            )
             index += 1
     writer.append(records)
     writer.close()
@@ -90,8 +104,15 @@ def tiny_models(tmp_path_factory, synthetic_grasps) -> Path:
             data=synthetic_grasps, out=folder / "autoencoder.pt", epochs=2, val_fraction=0.25
         )
     )
-    train_classifiers.run(train_classifiers.TrainClassifiersConfig(
-        data=synthetic_grasps, autoencoder=folder / "autoencoder.pt",
-        out=folder / "classifiers.pt", epochs=40, classifier_batch=16, mdn_batch=16,
-        val_fraction=0.25))  # fmt: skip
+    train_classifiers.run(
+        train_classifiers.TrainClassifiersConfig(
+            data=synthetic_grasps,
+            autoencoder=folder / "autoencoder.pt",
+            out=folder / "classifiers.pt",
+            epochs=40,
+            classifier_batch=16,
+            mdn_batch=16,
+            val_fraction=0.25,
+        )
+    )
     return folder

@@ -33,19 +33,24 @@ def test_file_has_the_documented_schema(straight):
     assert set(np.unique(arrays["label"])) <= {0, 1}
     assert np.all(np.isfinite(arrays["cloud"]))
     # palm pose in the object frame agrees with its 6-vector
-    np.testing.assert_allclose(arrays["palm_pose"][:, :3], arrays["T_object_palm"][:, :3, 3],
-                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        arrays["palm_pose"][:, :3], arrays["T_object_palm"][:, :3, 3], atol=1e-6
+    )
     # the stored preshape joints are joints 0 and 1 of each finger
-    np.testing.assert_allclose(arrays["preshape_joints"],
-                               arrays["q_preshape"][:, [0, 1, 4, 5, 8, 9, 12, 13]])  # fmt: skip
+    np.testing.assert_allclose(
+        arrays["preshape_joints"], arrays["q_preshape"][:, [0, 1, 4, 5, 8, 9, 12, 13]]
+    )
     assert arrays["voxels_full"].sum() > arrays["voxels"].sum() > 0
 
 
 def test_interrupted_then_resumed_equals_straight(straight, tmp_path):
     out = tmp_path / "grasps.h5"
     run(CollectConfig(objects="ycb-like", grasps=2, out=out, seed=5, workers=1, chunk=1))
-    run(CollectConfig(objects="ycb-like", grasps=3, out=out, seed=5, workers=1, chunk=1,
-                      resume=True))  # fmt: skip
+    run(
+        CollectConfig(
+            objects="ycb-like", grasps=3, out=out, seed=5, workers=1, chunk=1, resume=True
+        )
+    )
     a, attrs_a = _arrays(straight)
     b, attrs_b = _arrays(out)
     for name in FIELDS:
@@ -58,8 +63,11 @@ def test_interrupted_then_resumed_equals_straight(straight, tmp_path):
 def test_ray_executor_gives_the_same_grasps(straight, tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "grasps.h5"
-    run(CollectConfig(objects="ycb-like", grasps=2, out=out, seed=5, workers=2, chunk=2,
-                      executor="ray"))  # fmt: skip
+    run(
+        CollectConfig(
+            objects="ycb-like", grasps=2, out=out, seed=5, workers=2, chunk=2, executor="ray"
+        )
+    )
     import ray
 
     ray.shutdown()
@@ -76,8 +84,18 @@ def test_existing_file_without_resume_is_refused(straight, capsys):
 
 
 def test_resume_with_another_seed_is_refused(straight, capsys):
-    argv = ["collect", "--objects", "ycb-like", "--grasps", "4", "--out", str(straight),
-            "--seed", "6", "--resume"]  # fmt: skip
+    argv = [
+        "collect",
+        "--objects",
+        "ycb-like",
+        "--grasps",
+        "4",
+        "--out",
+        str(straight),
+        "--seed",
+        "6",
+        "--resume",
+    ]
     assert main(argv) == 2
     assert "seed" in capsys.readouterr().err
 

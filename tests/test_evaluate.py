@@ -59,23 +59,44 @@ def fake_stages(monkeypatch):
         calls["scene"] += 1
         run = Path(config.run)
         run.mkdir(parents=True, exist_ok=True)
-        write_json_file(run / "scene.json", SCENE_SCHEMA, {
-            "object": {"set": config.objects, "name": config.object, "yaw_deg": config.yaw_deg},
-            "seed": config.seed, "perception": {"size": [0.1, 0.1, 0.2]}})  # fmt: skip
+        write_json_file(
+            run / "scene.json",
+            SCENE_SCHEMA,
+            {
+                "object": {"set": config.objects, "name": config.object, "yaw_deg": config.yaw_deg},
+                "seed": config.seed,
+                "perception": {"size": [0.1, 0.1, 0.2]},
+            },
+        )
         np.save(run / "voxels.npy", np.zeros((32, 32, 32), np.uint8))
 
     def fake_preshape(config):
         calls[f"preshape:{config.method}"] += 1
         status = "ok" if config.method == "ours" else "no_preshape"  # B3 never finds one here
-        write_json_file(Path(config.run) / PRESHAPE_FILE, PRESHAPE_SCHEMA,
-                        {"status": status, "method": config.method, "seed": config.seed,
-                         "palm_pose": [0.0] * 6, "timing": {"total": 1.5}})  # fmt: skip
+        write_json_file(
+            Path(config.run) / PRESHAPE_FILE,
+            PRESHAPE_SCHEMA,
+            {
+                "status": status,
+                "method": config.method,
+                "seed": config.seed,
+                "palm_pose": [0.0] * 6,
+                "timing": {"total": 1.5},
+            },
+        )
 
     def fake_contact(config):
         calls[f"contact:{config.sdf}"] += 1
-        write_json_file(Path(config.run) / CONTACT_FILE, CONTACT_SCHEMA,
-                        {"status": "converged", "sdf": config.sdf, "q_target": [0.1] * 16,
-                         "timing": {"total": 0.5}})  # fmt: skip
+        write_json_file(
+            Path(config.run) / CONTACT_FILE,
+            CONTACT_SCHEMA,
+            {
+                "status": "converged",
+                "sdf": config.sdf,
+                "q_target": [0.1] * 16,
+                "timing": {"total": 0.5},
+            },
+        )
 
     def fake_execute(config):
         calls[f"execute:{config.controller}"] += 1
@@ -84,17 +105,30 @@ def fake_stages(monkeypatch):
         run = Path(config.run)
         pre = json.loads((run / PRESHAPE_FILE).read_text())
         if pre["status"] != "ok":
-            outcome = {"status": "not_executed", "success": False,
-                       "reason": f"preshape status {pre['status']!r}"}  # fmt: skip
+            outcome = {
+                "status": "not_executed",
+                "success": False,
+                "reason": f"preshape status {pre['status']!r}",
+            }
         else:
             p = config.hc_gate(np.zeros(16)) if config.hc_gate is not None else None
             win = config.controller == "ours"
-            outcome = {"status": "lifted" if win else "dropped", "success": win,
-                       "fingertips_in_contact": {"tactile": 4 if win else 2, "true": 3,
-                                                 "after_squeeze_true": 3},
-                       "object_tilt_deg": 2.0 if win else 30.0, "tilted": not win, "fell": False,
-                       "hc_probability": p, "hc_threshold": config.hc_threshold,
-                       "timing": {"total": 9.0}, "sdf": config.sdf_name}  # fmt: skip
+            outcome = {
+                "status": "lifted" if win else "dropped",
+                "success": win,
+                "fingertips_in_contact": {
+                    "tactile": 4 if win else 2,
+                    "true": 3,
+                    "after_squeeze_true": 3,
+                },
+                "object_tilt_deg": 2.0 if win else 30.0,
+                "tilted": not win,
+                "fell": False,
+                "hc_probability": p,
+                "hc_threshold": config.hc_threshold,
+                "timing": {"total": 9.0},
+                "sdf": config.sdf_name,
+            }
         write_json_file(run / "outcome.json", execute.OUTCOME_SCHEMA, outcome)
         return outcome
 
@@ -108,8 +142,15 @@ def fake_stages(monkeypatch):
 
 
 def _config(out, models, **kw):
-    base = dict(out=out, object_names=("spam",), poses=1, models=models, workers=0,
-                contact_sdf="true-mesh", methods=("ours", "b1"))  # fmt: skip
+    base = dict(
+        out=out,
+        object_names=("spam",),
+        poses=1,
+        models=models,
+        workers=0,
+        contact_sdf="true-mesh",
+        methods=("ours", "b1"),
+    )
     return evaluate.EvaluateConfig(**{**base, **kw})
 
 
@@ -135,8 +176,9 @@ def test_one_scene_two_methods_rows_report_and_shared_plans(tmp_path, dummy_mode
     assert ours["t_preshape_s"] == 1.5 and ours["t_execute_s"] == 9.0
     assert ours["t_scene_s"] is not None
     # the scene, ours' preshape and its contact plan are made once and shared by B1
-    assert fake_stages == Counter({"scene": 1, "preshape:ours": 1, "contact:true-mesh": 1,
-                                   "execute:ours": 1, "execute:b1": 1})  # fmt: skip
+    assert fake_stages == Counter(
+        {"scene": 1, "preshape:ours": 1, "contact:true-mesh": 1, "execute:ours": 1, "execute:b1": 1}
+    )
     for method in ("ours", "b1"):
         run = out / "runs" / "spam" / "yaw000" / method
         for name in ("scene.json", "voxels.npy", "preshape.json", "contact.json", "outcome.json"):
@@ -173,8 +215,9 @@ def test_resume_skips_finished_episodes_and_retries_errors(tmp_path, dummy_model
     fake_stages.clear()
     assert evaluate.run(_config(out, dummy_models)).ran == 0 and not fake_stages
     third = evaluate.run(_config(out, dummy_models, methods=("ours", "b1", "b3", "b4")))
-    assert fake_stages == Counter({"preshape:b3": 1, "contact:true-mesh": 1,
-                                   "contact:visible-mesh": 1, "execute:ours": 2})  # fmt: skip
+    assert fake_stages == Counter(
+        {"preshape:b3": 1, "contact:true-mesh": 1, "contact:visible-mesh": 1, "execute:ours": 2}
+    )
     by_method = {r["method"]: r for r in third.rows}
     assert by_method["b3"]["preshape_method"] == "b3"
     assert by_method["b3"]["outcome_status"] == "not_executed"
@@ -189,26 +232,30 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
         evaluate.run(_config(out, dummy_models, seed=1))
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"experiment": "juggling"}, "--experiment"),
-    ({"methods": ("ours", "b9")}, "--methods"),
-    ({"object_names": ("teapot",)}, "unknown object"),
-    ({"objects": "no-such-set"}, "object set"),
-    ({"poses": 0}, "--poses"),
-    ({"contact_sdf": "magic"}, "--contact-sdf"),
-    ({"hc_threshold": 1.5}, "--hc-threshold"),
-    ({"squeeze": "hard"}, "--squeeze must be one of"),
-    ({"executor": "slurm"}, "--executor"),
-    ({"contact_sdf": "pointsdf"}, "pointsdf.pt"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"experiment": "juggling"}, "--experiment"),
+        ({"methods": ("ours", "b9")}, "--methods"),
+        ({"object_names": ("teapot",)}, "unknown object"),
+        ({"objects": "no-such-set"}, "object set"),
+        ({"poses": 0}, "--poses"),
+        ({"contact_sdf": "magic"}, "--contact-sdf"),
+        ({"hc_threshold": 1.5}, "--hc-threshold"),
+        ({"squeeze": "hard"}, "--squeeze must be one of"),
+        ({"executor": "slurm"}, "--executor"),
+        ({"contact_sdf": "pointsdf"}, "pointsdf.pt"),
+    ],
+)
 def test_bad_input_is_refused(tmp_path, dummy_models, change, message):
     with pytest.raises(InputError, match=message):
         evaluate.resolve(_config(tmp_path / "eval", dummy_models, **change))
 
 
 def test_experiments_default_objects_methods_and_poses(tmp_path, dummy_models):
-    tasks, _ = evaluate.resolve(evaluate.EvaluateConfig(
-        out=tmp_path, models=dummy_models, contact_sdf="true-mesh"))  # fmt: skip
+    tasks, _ = evaluate.resolve(
+        evaluate.EvaluateConfig(out=tmp_path, models=dummy_models, contact_sdf="true-mesh")
+    )
     assert len(tasks) == 18 * 3 and tasks[0].methods == ("ours", "b1", "b2", "b3", "b4")
     assert [t.yaw_deg for t in tasks[:3]] == [0.0, 120.0, 240.0]
     assert Counter(t.category for t in tasks) == {"tall": 24, "low_profile": 30}
@@ -251,19 +298,30 @@ def _row(obj, category, method, success, executed=True, tips=4, p=None, tilted=F
 
 def test_report_from_a_hand_made_table(tmp_path):
     rows = [
-        _row("mustard", "tall", "ours", True, p=0.9), _row("mustard", "tall", "ours", False, p=0.2),
+        _row("mustard", "tall", "ours", True, p=0.9),
+        _row("mustard", "tall", "ours", False, p=0.2),
         _row("mustard", "tall", "b1", False, tips=1, tilted=True),
         _row("mustard", "tall", "b5", True, tips=3),
         _row("spam", "low_profile", "ours", False, executed=False),
         _row("spam", "low_profile", "b1", False, executed=False),
-        _row("spam", "low_profile", "b5", False, outcome_status="error", executed=False,
-             reason="RuntimeError: boom"),
-    ]  # fmt: skip
+        _row(
+            "spam",
+            "low_profile",
+            "b5",
+            False,
+            outcome_status="error",
+            executed=False,
+            reason="RuntimeError: boom",
+        ),
+    ]
     write_results(rows, tmp_path / "results.csv")
     rows = read_results(tmp_path / "results.csv")
     assert rows[0]["success"] is True and rows[0]["hc_probability"] == 0.9
-    files = write_report(rows, tmp_path, {"experiment": "contact", "command": "vtgrasp x",
-                                          "commit": "abc", "date": "today"})  # fmt: skip
+    files = write_report(
+        rows,
+        tmp_path,
+        {"experiment": "contact", "command": "vtgrasp x", "commit": "abc", "date": "today"},
+    )
     names = {f.name for f in files}
     assert {"report.md", FIGURES["success"], FIGURES["tips"], FIGURES["hc"]} <= names
     report = (tmp_path / "report.md").read_text()
@@ -348,11 +406,15 @@ def oracle_preshape(monkeypatch):
         model = get_object(scene["object"]["set"], scene["object"]["name"])
         with World(robot="full", seed=0) as world:
             world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-            spawned = model.spawn(world.client, model.resting_position(world.config.object_xy),
-                                  np.radians(scene["object"]["yaw_deg"]))  # fmt: skip
+            spawned = model.spawn(
+                world.client,
+                model.resting_position(world.config.object_xy),
+                np.radians(scene["object"]["yaw_deg"]),
+            )
             world.settle(spawned.body_id)
-            preshape, _ = plan_oracle(world, spawned, model, seed=1,
-                                      config=OracleConfig(approach="top"))  # fmt: skip
+            preshape, _ = plan_oracle(
+                world, spawned, model, seed=1, config=OracleConfig(approach="top")
+            )
         T_perceived = np.asarray(scene["perception"]["T_world_object"])
         if preshape["status"] == "ok":
             T = np.linalg.inv(T_perceived) @ np.asarray(preshape["T_world_palm"])
@@ -367,9 +429,16 @@ def oracle_preshape(monkeypatch):
 @pytest.mark.slow
 def test_real_stages_one_scene(tmp_path, tiny_models, oracle_preshape):
     out = tmp_path / "eval"
-    config = evaluate.EvaluateConfig(out=out, object_names=("pringles",), poses=1,
-                                     models=tiny_models, workers=0, contact_sdf="true-mesh",
-                                     methods=("ours", "b1"), pictures=False)  # fmt: skip
+    config = evaluate.EvaluateConfig(
+        out=out,
+        object_names=("pringles",),
+        poses=1,
+        models=tiny_models,
+        workers=0,
+        contact_sdf="true-mesh",
+        methods=("ours", "b1"),
+        pictures=False,
+    )
     result = evaluate.run(config)
     ours, b1 = result.rows
     assert ours["preshape_status"] == "ok" and ours["contact_status"] in ("converged", "stalled")
@@ -386,9 +455,16 @@ def test_real_stages_one_scene(tmp_path, tiny_models, oracle_preshape):
 @pytest.mark.slow
 def test_process_pool_runs_scenes_in_fresh_workers(tmp_path, tiny_models):
     out = tmp_path / "eval"
-    config = evaluate.EvaluateConfig(out=out, object_names=("domino",), poses=2,
-                                     models=tiny_models, workers=1, contact_sdf="true-mesh",
-                                     methods=("ours", "b3"), pictures=False)  # fmt: skip
+    config = evaluate.EvaluateConfig(
+        out=out,
+        object_names=("domino",),
+        poses=2,
+        models=tiny_models,
+        workers=1,
+        contact_sdf="true-mesh",
+        methods=("ours", "b3"),
+        pictures=False,
+    )
     result = evaluate.run(config)
     assert result.ran == 2 and len(result.rows) == 4
     assert [r["yaw_deg"] for r in result.rows] == [0.0, 0.0, 180.0, 180.0]

@@ -24,11 +24,15 @@ OFFSET = (0.0, 0.01, 0.0)  # the object 1 cm from where the plan expects it
 
 
 def _minimal_run(tmp_path, preshape_status="ok", contact_status="converged"):
-    write_json_file(tmp_path / "scene.json", SCENE_SCHEMA,
-                    {"object": {"set": "ycb-like", "name": "spam"}})  # fmt: skip
+    write_json_file(
+        tmp_path / "scene.json", SCENE_SCHEMA, {"object": {"set": "ycb-like", "name": "spam"}}
+    )
     write_json_file(tmp_path / "preshape.json", PRESHAPE_SCHEMA, {"status": preshape_status})
-    write_json_file(tmp_path / "contact.json", CONTACT_SCHEMA, {"status": contact_status,
-                    "q_target": HAND_OPEN.tolist()})  # fmt: skip
+    write_json_file(
+        tmp_path / "contact.json",
+        CONTACT_SCHEMA,
+        {"status": contact_status, "q_target": HAND_OPEN.tolist()},
+    )
     return tmp_path
 
 
@@ -71,8 +75,9 @@ def planned_run(tmp_path_factory):
         world.reset_joints(q_hand=None, q_arm=np.zeros(7))
         spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
         world.settle(spawned.body_id)
-        preshape, contact = plan_oracle(world, spawned, model, seed=1,
-                                        config=OracleConfig(approach="top"))  # fmt: skip
+        preshape, contact = plan_oracle(
+            world, spawned, model, seed=1, config=OracleConfig(approach="top")
+        )
     assert preshape["status"] == "ok" and contact["status"] == "converged"
     write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
     write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
@@ -97,9 +102,17 @@ def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_pat
     outcomes = {}
     for controller in ("ours", "b5"):
         run = _copy(planned_run, tmp_path, controller)
-        outcomes[controller] = execute.run(execute.ExecuteConfig(
-            run=run, controller=controller, object_offset=OFFSET, sdf=_sdf(run),
-            sdf_name="true-mesh", hc_gate=lambda q: 0.9, hc_name="const"))  # fmt: skip
+        outcomes[controller] = execute.run(
+            execute.ExecuteConfig(
+                run=run,
+                controller=controller,
+                object_offset=OFFSET,
+                sdf=_sdf(run),
+                sdf_name="true-mesh",
+                hc_gate=lambda q: 0.9,
+                hc_name="const",
+            )
+        )
         for name in ("episode.h5", "outcome.json", "grasp.png", "tactile.png"):
             assert (run / name).is_file()
     ours, b5 = outcomes["ours"], outcomes["b5"]
@@ -156,8 +169,9 @@ def test_episodes_are_deterministic_and_reruns_skip(planned_run, tmp_path):
     assert o1["status"] == o2["status"]
     # same config again: the stored outcome comes back without running
     stamp = (tmp_path / "a" / "episode.h5").stat().st_mtime_ns
-    again = execute.run(execute.ExecuteConfig(run=tmp_path / "a", controller="b1", seed=3,
-                                              pictures=False))  # fmt: skip
+    again = execute.run(
+        execute.ExecuteConfig(run=tmp_path / "a", controller="b1", seed=3, pictures=False)
+    )
     assert again["timing"] == o1["timing"]
     assert (tmp_path / "a" / "episode.h5").stat().st_mtime_ns == stamp
 
@@ -165,7 +179,8 @@ def test_episodes_are_deterministic_and_reruns_skip(planned_run, tmp_path):
 @pytest.mark.slow
 def test_the_gate_rejects(planned_run, tmp_path):
     run = _copy(planned_run, tmp_path, "gate")
-    outcome = execute.run(execute.ExecuteConfig(run=run, controller="b2", hc_gate=lambda q: 0.1,
-                                                pictures=False))  # fmt: skip
+    outcome = execute.run(
+        execute.ExecuteConfig(run=run, controller="b2", hc_gate=lambda q: 0.1, pictures=False)
+    )
     assert outcome["status"] == "rejected" and outcome["hc_probability"] == 0.1
     assert "lift" not in outcome

@@ -94,8 +94,9 @@ def test_fingertips_are_not_planned_below_the_table_clearance(tmp_path):
     for name, clearance in (("cut", TABLE_CLEARANCE), ("paper", None)):
         folder = tmp_path / name
         shutil.copytree(run, folder)
-        record = plan_contact.run(plan_contact.PlanContactConfig(
-            run=folder, sdf="true-mesh", table_clearance=clearance))  # fmt: skip
+        record = plan_contact.run(
+            plan_contact.PlanContactConfig(run=folder, sdf="true-mesh", table_clearance=clearance)
+        )
         assert record["table_clearance"] == clearance
         heights[name] = np.asarray(record["fingertip_points"])[:, 2] - table_z
     assert heights["cut"].min() >= TABLE_CLEARANCE - 1e-3

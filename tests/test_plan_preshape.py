@@ -69,8 +69,9 @@ def test_plan_writes_preshape_json_and_is_deterministic(tiny_models, scene_run, 
     for name in ("a", "b"):
         run = tmp_path / name
         shutil.copytree(scene_run, run)
-        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=tiny_models,
-                                                           samples=6, candidates=3))  # fmt: skip
+        plan_preshape.run(
+            plan_preshape.PlanPreshapeConfig(run=run, models=tiny_models, samples=6, candidates=3)
+        )
         runs.append(json.loads((run / "preshape.json").read_text()))
     a, b = runs
     assert a["schema"] == "vtgrasp.preshape/1"
@@ -88,18 +89,23 @@ def test_b3_samples_without_optimising(tiny_models, scene_run, tmp_path, monkeyp
     monkeypatch.setattr(po, "optimise", forbidden)
     run = tmp_path / "b3"
     shutil.copytree(scene_run, run)
-    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(
-        run=run, models=tiny_models, method="b3", samples=4, candidates=2))  # fmt: skip
+    record = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(
+            run=run, models=tiny_models, method="b3", samples=4, candidates=2
+        )
+    )
     assert record["method"] == "b3" and record["optimiser"] is None
 
 
 def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
     with pytest.raises(InputError, match="scene"):
-        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=tmp_path / "none",
-                                                           models=tiny_models))  # fmt: skip
+        plan_preshape.run(
+            plan_preshape.PlanPreshapeConfig(run=tmp_path / "none", models=tiny_models)
+        )
     with pytest.raises(InputError, match="--method"):
-        plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=scene_run, models=tiny_models,
-                                                           method="magic"))  # fmt: skip
+        plan_preshape.run(
+            plan_preshape.PlanPreshapeConfig(run=scene_run, models=tiny_models, method="magic")
+        )
     with pytest.raises(InputError, match="models folder not found"):
         missing = tmp_path / "nomodels"
         plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=scene_run, models=missing))
@@ -153,8 +159,9 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
     run = tmp_path / "fallback"
     shutil.copytree(scene_run, run)
     # two checks fail: the next feasible candidate is taken unchecked
-    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
-                                                                contact_checks=2))  # fmt: skip
+    record = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=2)
+    )
     checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
     assert len(checked) == 2 and len(_FakeCheck.calls) == 2
     chosen = record["candidates"][-1]
@@ -162,14 +169,17 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
     assert chosen["path_status"] == "ok" and chosen["rank"] > checked[1]["rank"]
     # every candidate checked and none reaches: the best-ranked feasible one
     _FakeCheck.calls = []
-    every = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
-                                                               contact_checks=100))  # fmt: skip
+    every = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=100)
+    )
     first = next(c for c in every["candidates"] if "contact_check_worst_sdf_m" in c)
     assert every["status"] == "ok" and first.get("fallback") is True
-    off = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models,
-                                                             contact_checks=0))  # fmt: skip
+    off = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=0)
+    )
     assert off["contact_checks"] == 0
     assert np.allclose(off["T_world_palm"], every["T_world_palm"])  # the same first feasible
-    faithful = plan_preshape.run(plan_preshape.PlanPreshapeConfig(
-        run=run, models=models, paper_faithful=True))  # fmt: skip
+    faithful = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, paper_faithful=True)
+    )
     assert faithful["contact_checks"] == 0

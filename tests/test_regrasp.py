@@ -27,6 +27,13 @@ def test_retries_until_an_attempt_is_not_rejected(tmp_path, monkeypatch):
 
 
 def test_no_retry_after_a_lift(tmp_path):
-    history = regrasp(tmp_path, {"status": "lifted", "success": True}, 3, 0, None, "pointsdf",
-                      lambda folder, seed: (_ for _ in ()).throw(AssertionError))  # fmt: skip
+    history = regrasp(
+        tmp_path,
+        {"status": "lifted", "success": True},
+        3,
+        0,
+        None,
+        "pointsdf",
+        lambda folder, seed: (_ for _ in ()).throw(AssertionError),
+    )
     assert len(history) == 1

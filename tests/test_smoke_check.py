@@ -8,8 +8,16 @@ from stages.evaluation.smoke_check import main, problems
 
 def _row(method: str, **values) -> dict:
     row = {name: None for name, _ in COLUMNS}
-    row.update(object="mustard", yaw_deg=0.0, method=method, outcome_status="dropped",
-               success=False, tips_tactile=2, tips_true=1, hc_probability=0.4)  # fmt: skip
+    row.update(
+        object="mustard",
+        yaw_deg=0.0,
+        method=method,
+        outcome_status="dropped",
+        success=False,
+        tips_tactile=2,
+        tips_true=1,
+        hc_probability=0.4,
+    )
     row.update(values)
     return row
 
@@ -28,8 +36,11 @@ def test_a_complete_folder_passes(tmp_path):
 
 
 def test_each_problem_is_named(tmp_path):
-    rows = [_row("ours", tips_true=5), _row("ours", outcome_status="error", reason="boom"),
-            _row("ours", hc_probability=1.5)]  # fmt: skip
+    rows = [
+        _row("ours", tips_true=5),
+        _row("ours", outcome_status="error", reason="boom"),
+        _row("ours", hc_probability=1.5),
+    ]
     found = problems(_folder(tmp_path, rows, report="ours"), ["ours", "b1"])
     text = "\n".join(found)
     assert "no rows for method b1" in text and "does not mention b1" in text

@@ -23,9 +23,17 @@ def collect_command(
     chunk: int = typer.Option(8, "--chunk", min=1, help="Trials per written chunk."),
 ) -> None:
     """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A)."""
-    config = collect.CollectConfig(objects=objects, grasps=grasps, out=out, seed=seed,
-                                   workers=workers, executor=executor, ray_address=address,
-                                   resume=resume, chunk=chunk)  # fmt: skip
+    config = collect.CollectConfig(
+        objects=objects,
+        grasps=grasps,
+        out=out,
+        seed=seed,
+        workers=workers,
+        executor=executor,
+        ray_address=address,
+        resume=resume,
+        chunk=chunk,
+    )
     start = time.perf_counter()
     columns = (
         TextColumn("[bold]collect"),
@@ -41,8 +49,12 @@ def collect_command(
         def report(n_grasps: int, n_success: int, trials: int) -> None:
             baseline.setdefault("grasps", n_grasps)
             elapsed = max(time.perf_counter() - start, 1e-9)
-            bar.update(task, completed=n_grasps, rate=(n_grasps - baseline["grasps"]) / elapsed,
-                       ratio=n_success / max(n_grasps, 1))  # fmt: skip
+            bar.update(
+                task,
+                completed=n_grasps,
+                rate=(n_grasps - baseline["grasps"]) / elapsed,
+                ratio=n_success / max(n_grasps, 1),
+            )
 
         path = collect.run(config, progress=report)
     typer.echo(f"wrote {path}")

@@ -22,8 +22,12 @@ def demo_command(
         typer.echo(f"  {stage:<14} " + "  ".join(f"{k} {v}" for k, v in summary.items()))
 
     typer.echo(f"vtgrasp demo: {object} at {yaw:g} deg")
-    result = demo.run(demo.DemoConfig(out=out, object=object, objects=objects, yaw_deg=yaw,
-                                      seed=seed, models=models), progress=report)  # fmt: skip
+    result = demo.run(
+        demo.DemoConfig(
+            out=out, object=object, objects=objects, yaw_deg=yaw, seed=seed, models=models
+        ),
+        progress=report,
+    )
     o = result["outcome"]
     tips = o.get("fingertips_in_contact") or {}
     line = f"outcome: {o['status']}"

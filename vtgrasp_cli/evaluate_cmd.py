@@ -55,18 +55,40 @@ def evaluate_command(
 ) -> None:
     """Run an experiment (resumable) -> OUT/results.csv, report.md and PNG plots."""
     config = evaluate.EvaluateConfig(
-        out=out, experiment=experiment, methods=_methods(methods), objects=objects,
-        object_names=tuple(object_names) if object_names else None, poses=poses, models=models,
-        seed=seed, workers=workers, executor=executor, ray_address=address,
-        paper_faithful=paper_faithful, contact_sdf=contact_sdf, hc_threshold=hc_threshold,
-        squeeze=squeeze, pictures=not no_pictures, command=None,
-    )  # fmt: skip
-    flags = [("--experiment", experiment), ("--methods", methods), ("--objects", objects),
-             *(("--object", name) for name in object_names or ()), ("--poses", poses),
-             ("--models", models), ("--seed", seed), ("--workers", workers),
-             ("--executor", executor), ("--address", address), ("--contact-sdf", contact_sdf),
-             ("--hc-threshold", hc_threshold), ("--squeeze", squeeze),
-             ("--out", out)]  # fmt: skip
+        out=out,
+        experiment=experiment,
+        methods=_methods(methods),
+        objects=objects,
+        object_names=tuple(object_names) if object_names else None,
+        poses=poses,
+        models=models,
+        seed=seed,
+        workers=workers,
+        executor=executor,
+        ray_address=address,
+        paper_faithful=paper_faithful,
+        contact_sdf=contact_sdf,
+        hc_threshold=hc_threshold,
+        squeeze=squeeze,
+        pictures=not no_pictures,
+        command=None,
+    )
+    flags = [
+        ("--experiment", experiment),
+        ("--methods", methods),
+        ("--objects", objects),
+        *(("--object", name) for name in object_names or ()),
+        ("--poses", poses),
+        ("--models", models),
+        ("--seed", seed),
+        ("--workers", workers),
+        ("--executor", executor),
+        ("--address", address),
+        ("--contact-sdf", contact_sdf),
+        ("--hc-threshold", hc_threshold),
+        ("--squeeze", squeeze),
+        ("--out", out),
+    ]
     words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]
     words += ["--paper-faithful"] * paper_faithful + ["--no-pictures"] * no_pictures
     config.command = shlex.join(words)

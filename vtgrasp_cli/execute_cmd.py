@@ -68,30 +68,42 @@ def execute_command(
     def attempt(folder: Path, attempt_seed: int) -> dict:
         field = None
         if controller == "ours" and sdf != "none":
-            field, _ = controller_sdf(sdf, read_contact(folder), read_scene(folder), folder,
-                                      models, attempt_seed)  # fmt: skip
+            field, _ = controller_sdf(
+                sdf, read_contact(folder), read_scene(folder), folder, models, attempt_seed
+            )
         gate = hc_gate_for_run(folder, models) if hc else None
-        return execute.run(execute.ExecuteConfig(
-            run=folder, controller=controller, seed=attempt_seed, hc_threshold=hc_threshold,
-            lift_height=lift_height, object_offset=offset, sdf=field,
-            squeeze=SqueezeConfig(mode=squeeze),
-            sdf_name=None if field is None else sdf, hc_gate=gate,
-            hc_name="h_c" if gate is not None else None, pictures=not no_pictures, force=force,
-        ))  # fmt: skip
+        return execute.run(
+            execute.ExecuteConfig(
+                run=folder,
+                controller=controller,
+                seed=attempt_seed,
+                hc_threshold=hc_threshold,
+                lift_height=lift_height,
+                object_offset=offset,
+                sdf=field,
+                squeeze=SqueezeConfig(mode=squeeze),
+                sdf_name=None if field is None else sdf,
+                hc_gate=gate,
+                hc_name="h_c" if gate is not None else None,
+                pictures=not no_pictures,
+                force=force,
+            )
+        )
 
     outcome = attempt(run, seed)
     if regrasp and outcome["status"] == "rejected":
         from stages.regrasp import regrasp as retry
 
-        history = retry(run, outcome, regrasp, seed, models, read_contact(run).get("sdf"),
-                        attempt)  # fmt: skip
+        history = retry(run, outcome, regrasp, seed, models, read_contact(run).get("sdf"), attempt)
         for h in history[1:]:
             typer.echo(f"regrasp {h['attempt']}: {h['status']} (h_c {h['hc_probability']})")
     tips = outcome.get("fingertips_in_contact") or {}
     line = f"{controller}: {outcome['status']}"
     if tips:
-        line += (f", fingertips in contact {tips['tactile']} (tactile) / {tips['true']} (true)"
-                 f", tilt {outcome['object_tilt_deg']:.1f} deg")  # fmt: skip
+        line += (
+            f", fingertips in contact {tips['tactile']} (tactile) / {tips['true']} (true)"
+            f", tilt {outcome['object_tilt_deg']:.1f} deg"
+        )
     if outcome.get("reason"):
         line += f" ({outcome['reason']})"
     typer.echo(f"{line} -> {run}")

@@ -28,9 +28,15 @@ def plan_preshape_command(
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
     from stages import plan_preshape as stage
 
-    config = stage.PlanPreshapeConfig(run=run, models=models, method=method, seed=seed,
-                                      samples=samples, paper_faithful=paper_faithful,
-                                      contact_checks=contact_checks)  # fmt: skip
+    config = stage.PlanPreshapeConfig(
+        run=run,
+        models=models,
+        method=method,
+        seed=seed,
+        samples=samples,
+        paper_faithful=paper_faithful,
+        contact_checks=contact_checks,
+    )
     record = stage.run(config)
     line = f"preshape: {record['status']}"
     if "objective" in record:
@@ -61,9 +67,17 @@ def plan_contact_command(
     """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
     from stages import plan_contact as stage
 
-    record = stage.run(stage.PlanContactConfig(
-        run=run, sdf=sdf, models=models, alpha=alpha, seed=seed, polish=not no_polish,
-        table_clearance=None if paper_faithful else table_clearance))  # fmt: skip
+    record = stage.run(
+        stage.PlanContactConfig(
+            run=run,
+            sdf=sdf,
+            models=models,
+            alpha=alpha,
+            seed=seed,
+            polish=not no_polish,
+            table_clearance=None if paper_faithful else table_clearance,
+        )
+    )
     line = f"contact: {record['status']}"
     if "sdf_at_fingertips" in record:
         worst = max(abs(v) for v in record["sdf_at_fingertips"]) * 1000

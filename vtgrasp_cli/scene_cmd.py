@@ -20,10 +20,13 @@ def scene_command(
     no_noise: bool = typer.Option(False, "--no-noise", help="Render clean depth."),
 ) -> None:
     """Write DIR/scene.json, rgb.png, depth.png, cloud.ply, voxels.npy."""
-    config = scene.SceneConfig(object=object_name, run=run, objects=objects, yaw_deg=yaw,
-                               seed=seed, noise=not no_noise)  # fmt: skip
+    config = scene.SceneConfig(
+        object=object_name, run=run, objects=objects, yaw_deg=yaw, seed=seed, noise=not no_noise
+    )
     result = scene.run(config)
     perceived = result.scene["perception"]
     size = ", ".join(f"{s * 100:.1f}" for s in perceived["size"])
-    typer.echo(f"{result.scene['object']['name']}: {perceived['n_object_points']} object points, "
-               f"size ({size}) cm -> {result.run}")  # fmt: skip
+    typer.echo(
+        f"{result.scene['object']['name']}: {perceived['n_object_points']} object points, "
+        f"size ({size}) cm -> {result.run}"
+    )

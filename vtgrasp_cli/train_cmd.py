@@ -40,9 +40,15 @@ def train_autoencoder_command(
     """Pretrain the voxel autoencoder on 3D reconstruction (Lu et al.); resumes by default."""
     from stages import train_autoencoder as stage
 
-    config = stage.TrainAutoencoderConfig(data=data, out=out, epochs=epochs,
-                                          batch_size=batch_size, val_fraction=val_fraction,
-                                          seed=seed, restart=restart)  # fmt: skip
+    config = stage.TrainAutoencoderConfig(
+        data=data,
+        out=out,
+        epochs=epochs,
+        batch_size=batch_size,
+        val_fraction=val_fraction,
+        seed=seed,
+        restart=restart,
+    )
     bar, report = epoch_progress("autoencoder", epochs, ("train_loss", "val_iou"))
     with bar:
         path = stage.run(config, progress=report)
@@ -64,9 +70,16 @@ def train_classifiers_command(
     """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""
     from stages import train_classifiers as stage
 
-    config = stage.TrainClassifiersConfig(data=data, autoencoder=autoencoder, out=out,
-                                          epochs=epochs, val_fraction=val_fraction, seed=seed,
-                                          split_seed=split_seed, restart=restart)  # fmt: skip
+    config = stage.TrainClassifiersConfig(
+        data=data,
+        autoencoder=autoencoder,
+        out=out,
+        epochs=epochs,
+        val_fraction=val_fraction,
+        seed=seed,
+        split_seed=split_seed,
+        restart=restart,
+    )
     bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))
     with bar:
         path = stage.run(config, progress=report)

@@ -36,10 +36,19 @@ def train_sdf_command(
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
     config = train_sdf.TrainSDFConfig(
-        data=data, out=out, epochs=epochs, batch_size=batch_size, queries=queries, lr=lr,
-        seed=seed, val_fraction=val_fraction, restart=restart, loss=loss,
-        eval_objects=eval_objects, eval_yaws_deg=_yaws(eval_yaws),
-    )  # fmt: skip
+        data=data,
+        out=out,
+        epochs=epochs,
+        batch_size=batch_size,
+        queries=queries,
+        lr=lr,
+        seed=seed,
+        val_fraction=val_fraction,
+        restart=restart,
+        loss=loss,
+        eval_objects=eval_objects,
+        eval_yaws_deg=_yaws(eval_yaws),
+    )
     columns = (
         TextColumn("[bold]train-sdf"),
         BarColumn(),
@@ -47,17 +56,24 @@ def train_sdf_command(
         TextColumn(
             "loss {task.fields[loss]:.4f}  val near-surface MAE {task.fields[near]:.2f} mm"
             "  sign {task.fields[sign]:.1%}"
-        ),  # fmt: skip
+        ),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     )
     with Progress(*columns) as bar:
-        task = bar.add_task("train-sdf", total=epochs, loss=float("nan"), near=float("nan"),
-                            sign=float("nan"))  # fmt: skip
+        task = bar.add_task(
+            "train-sdf", total=epochs, loss=float("nan"), near=float("nan"), sign=float("nan")
+        )
 
         def report(epoch: int, total: int, row: dict[str, float]) -> None:
-            bar.update(task, completed=epoch, total=total, loss=row["train_loss"],
-                       near=1e3 * row["val_near_mae_m"], sign=row["val_sign_acc"])  # fmt: skip
+            bar.update(
+                task,
+                completed=epoch,
+                total=total,
+                loss=row["train_loss"],
+                near=1e3 * row["val_near_mae_m"],
+                sign=row["val_sign_acc"],
+            )
 
         path = train_sdf.run(config, progress=report)
     typer.echo(f"wrote {path}")

@@ -110,10 +110,13 @@ class VisualTactileController(HandController):
         for f in np.flatnonzero(fingers):
             s = finger_slice(f)
             step[s] = -self.config.gamma * (J[f, :, s].T @ g_palm[f])
-        record = {"fingers": np.flatnonzero(fingers).tolist(),
-                  "sdf": answer.values[fingers].tolist(),
-                  "step_norm": [float(np.linalg.norm(step[finger_slice(f)]))
-                                for f in np.flatnonzero(fingers)]}  # fmt: skip
+        record = {
+            "fingers": np.flatnonzero(fingers).tolist(),
+            "sdf": answer.values[fingers].tolist(),
+            "step_norm": [
+                float(np.linalg.norm(step[finger_slice(f)])) for f in np.flatnonzero(fingers)
+            ],
+        }
         return step, record
 
     def step(self, obs: Observation) -> np.ndarray:

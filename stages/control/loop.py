@@ -64,5 +64,6 @@ def run_closing(
         q = world.hand_joint_positions()
         if on_step is not None:
             on_step(command, q, raw, contact)
-    return ClosingRun(k, controller.finger_states(), contact.copy(), contact_step,
-                      np.asarray(compute))  # fmt: skip
+    return ClosingRun(
+        k, controller.finger_states(), contact.copy(), contact_step, np.asarray(compute)
+    )

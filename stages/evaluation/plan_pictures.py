@@ -40,16 +40,20 @@ def plan_row(run: Path) -> np.ndarray:
     with World(robot="full", seed=int(scene["seed"])) as world:  # as vtgrasp scene built it
         world.reset_joints(q_hand=None, q_arm=np.zeros(7))
         sim = world.config
-        spawned = model.spawn(world.client, model.resting_position(sim.object_xy, sim.table.top_z),
-                              np.radians(scene["object"]["yaw_deg"]))  # fmt: skip
+        spawned = model.spawn(
+            world.client,
+            model.resting_position(sim.object_xy, sim.table.top_z),
+            np.radians(scene["object"]["yaw_deg"]),
+        )
         world.settle(spawned.body_id)
         aim = T_true[:3, 3] + np.array([0.0, 0.0, 0.04])
         world.reset_joints(np.asarray(pre["q_hand"]), np.asarray(pre["q_arm"]))
         left = _render(world, aim)
         if "q_target" in con:
             world.reset_joints(np.asarray(con["q_target"]), np.asarray(pre["q_arm"]))
-            shape = p.createVisualShape(p.GEOM_SPHERE, radius=0.004, rgbaColor=[1, 0, 0, 1],
-                                        physicsClientId=world.client)  # fmt: skip
+            shape = p.createVisualShape(
+                p.GEOM_SPHERE, radius=0.004, rgbaColor=[1, 0, 0, 1], physicsClientId=world.client
+            )
             for point in con["contact_points"]:
                 p.createMultiBody(0, -1, shape, list(point), physicsClientId=world.client)
         right = _render(world, aim)
@@ -58,15 +62,20 @@ def plan_row(run: Path) -> np.ndarray:
     name = scene["object"]["display_name"]
     draw.text((6, 4), f"{name}: preshape ({pre['status']}, {pre.get('method')})", fill=(0, 0, 0))
     worst = max(abs(v) for v in con.get("sdf_at_fingertips", [float("nan")])) * 1e3
-    draw.text((366, 4), f"contact plan on {con.get('sdf')} ({con['status']}, worst tip "
-                        f"|SDF^| {worst:.1f} mm)", fill=(0, 0, 0))  # fmt: skip
+    draw.text(
+        (366, 4),
+        f"contact plan on {con.get('sdf')} ({con['status']}, worst tip |SDF^| {worst:.1f} mm)",
+        fill=(0, 0, 0),
+    )
     return np.asarray(row)
 
 
 def main(argv: list[str]) -> int:
     if len(argv) < 2:
-        print("usage: python -m stages.evaluation.plan_pictures OUT.png RUN [RUN ...]",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "usage: python -m stages.evaluation.plan_pictures OUT.png RUN [RUN ...]",
+            file=sys.stderr,
+        )
         return 2
     picture = np.concatenate([plan_row(Path(run)) for run in argv[1:]], axis=0)
     with atomic_path(argv[0]) as tmp:

@@ -43,31 +43,40 @@ def survey(scenes: Path, models: Path) -> dict:
         row = {"scene": scene_dir.name}
         for variant, faithful in (("table-aware", False), ("paper-faithful", True)):
             run = _copy_scene(scene_dir, variant)
-            pre = plan_preshape.run(plan_preshape.PlanPreshapeConfig(
-                run=run, models=models, paper_faithful=faithful))  # fmt: skip
+            pre = plan_preshape.run(
+                plan_preshape.PlanPreshapeConfig(run=run, models=models, paper_faithful=faithful)
+            )
             row[variant] = {"status": pre["status"], "time": pre["timing"]["total"]}
             if not faithful:
                 con = plan_contact.run(plan_contact.PlanContactConfig(run=run, models=models))
                 tips = np.abs(con.get("sdf_at_fingertips", [np.inf] * 4))
-                row["contact"] = {"status": con["status"], "within_5mm": bool(tips.max() < 5e-3),
-                                  "worst_mm": float(tips.max() * 1e3),
-                                  "time": con["timing"].get("solve", np.nan)}  # fmt: skip
+                row["contact"] = {
+                    "status": con["status"],
+                    "within_5mm": bool(tips.max() < 5e-3),
+                    "worst_mm": float(tips.max() * 1e3),
+                    "time": con["timing"].get("solve", np.nan),
+                }
         rows.append(row)
         print(json.dumps(row), flush=True)
     summary: dict = {"scenes": len(rows)}
     for variant in ("table-aware", "paper-faithful"):
         statuses = Counter(r[variant]["status"] for r in rows)
         times = np.array([r[variant]["time"] for r in rows])
-        summary[variant] = {"ok": statuses["ok"], "statuses": dict(statuses),
-                            "time_median_s": float(np.median(times)),
-                            "time_p90_s": float(np.percentile(times, 90))}  # fmt: skip
+        summary[variant] = {
+            "ok": statuses["ok"],
+            "statuses": dict(statuses),
+            "time_median_s": float(np.median(times)),
+            "time_p90_s": float(np.percentile(times, 90)),
+        }
     planned = [r["contact"] for r in rows if r["contact"]["status"] != "no_preshape"]
     solve = np.array([c["time"] for c in planned]) if planned else np.array([np.nan])
-    summary["contact"] = {"planned": len(planned),
-                          "within_5mm": sum(c["within_5mm"] for c in planned),
-                          "statuses": dict(Counter(c["status"] for c in planned)),
-                          "solve_median_s": float(np.median(solve)),
-                          "solve_p90_s": float(np.percentile(solve, 90))}  # fmt: skip
+    summary["contact"] = {
+        "planned": len(planned),
+        "within_5mm": sum(c["within_5mm"] for c in planned),
+        "statuses": dict(Counter(c["status"] for c in planned)),
+        "solve_median_s": float(np.median(solve)),
+        "solve_p90_s": float(np.percentile(solve, 90)),
+    }
     return {"summary": summary, "rows": rows}
 
 

@@ -121,9 +121,13 @@ def not_executed_reason(row: dict) -> str:
 
 def _hc_data(rows: list[dict], method: str) -> tuple[np.ndarray, np.ndarray]:
     """(N,) success labels and (N,) h_c probabilities of a method's labelled executed grasps."""
-    chosen = [r for r in _select(rows, method=method)
-              if r.get("executed") and r.get("hc_probability") is not None
-              and r.get("outcome_status") in LABELLED]  # fmt: skip
+    chosen = [
+        r
+        for r in _select(rows, method=method)
+        if r.get("executed")
+        and r.get("hc_probability") is not None
+        and r.get("outcome_status") in LABELLED
+    ]
     y = np.array([bool(r.get("success")) for r in chosen], dtype=bool)
     p = np.array([float(r["hc_probability"]) for r in chosen], dtype=float)
     return y, p
@@ -174,8 +178,14 @@ def plot_success(rows: list[dict]) -> bytes:
             paper = PAPER_SUCCESS.get(category, {}).get(method)
             if paper is not None:
                 gx = len(objects) + c + offset
-                ax.plot([gx], [paper], "k_", ms=10, mew=2,
-                        label="paper (real robot)" if (m, c) == (0, 0) else None)  # fmt: skip
+                ax.plot(
+                    [gx],
+                    [paper],
+                    "k_",
+                    ms=10,
+                    mew=2,
+                    label="paper (real robot)" if (m, c) == (0, 0) else None,
+                )
     ax.set_xticks(x, [name for name, _ in groups], rotation=60, ha="right", fontsize=8)
     ax.axvline(len(objects) - 0.5, color="0.6", lw=0.8)
     ax.set_ylim(0, 118)
@@ -203,12 +213,18 @@ def plot_tips(rows: list[dict]) -> bytes:
     methods = _methods(rows)
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), dpi=100, sharey=True)
     width = 0.8 / max(len(methods), 1)
-    for ax, key, title in ((axes[0], "tips_tactile", "tactile classifier"),
-                           (axes[1], "tips_true", "true (BioTac skin contacts)")):  # fmt: skip
+    for ax, key, title in (
+        (axes[0], "tips_tactile", "tactile classifier"),
+        (axes[1], "tips_true", "true (BioTac skin contacts)"),
+    ):
         for m, method in enumerate(methods):
             offset = (m - (len(methods) - 1) / 2) * width
-            ax.bar(np.arange(5) + offset, tip_histogram(rows, method, key), width,
-                   label=method_label(method))  # fmt: skip
+            ax.bar(
+                np.arange(5) + offset,
+                tip_histogram(rows, method, key),
+                width,
+                label=method_label(method),
+            )
         ax.set_xticks(range(5))
         ax.set_xlabel("fingertips in contact after closing")
         ax.set_title(title, fontsize=9)
@@ -224,8 +240,13 @@ def hc_summary(rows: list[dict], method: str, threshold: float = 0.5) -> dict[st
     from sklearn.metrics import average_precision_score
 
     y, p = _hc_data(rows, method)
-    out: dict[str, Any] = {"n": int(len(y)), "positives": int(y.sum()), "ap": None,
-                           "precision": None, "recall": None}  # fmt: skip
+    out: dict[str, Any] = {
+        "n": int(len(y)),
+        "positives": int(y.sum()),
+        "ap": None,
+        "precision": None,
+        "recall": None,
+    }
     if len(y) and 0 < y.sum():
         out["ap"] = float(average_precision_score(y, p)) if y.sum() < len(y) else 1.0
         picked = p >= threshold
@@ -249,8 +270,9 @@ def plot_hc(rows: list[dict]) -> bytes | None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(4.8, 4.2), dpi=100)
     for method, precision, recall, ap, n in curves:
-        ax.step(recall, precision, where="post",
-                label=f"{method_label(method)} (AP {ap:.2f}, n={n})")  # fmt: skip
+        ax.step(
+            recall, precision, where="post", label=f"{method_label(method)} (AP {ap:.2f}, n={n})"
+        )
     ax.set_xlabel("recall")
     ax.set_ylabel("precision")
     ax.set_xlim(0, 1.02)
@@ -277,9 +299,13 @@ def _header(rows: list[dict], meta: dict[str, Any]) -> list[str]:
     ]
     for key, value in (meta.get("settings") or {}).items():
         lines.append(f"- {key}: `{value}`")
-    lines += ["", "Simulation (PyBullet) results; paper columns are the real-robot numbers of "
-              "Matak & Hermans (RA-L 2022) §V. Success counts every attempt, plans that could "
-              "not be executed included.", ""]  # fmt: skip
+    lines += [
+        "",
+        "Simulation (PyBullet) results; paper columns are the real-robot numbers of "
+        "Matak & Hermans (RA-L 2022) §V. Success counts every attempt, plans that could "
+        "not be executed included.",
+        "",
+    ]
     return lines
 
 
@@ -307,8 +333,10 @@ def _success_sections(rows: list[dict]) -> list[str]:
         row = [method_label(m)]
         for c in CATEGORIES:
             paper = PAPER_SUCCESS[c].get(m)
-            row += [_fraction(*_successes(_select(mine, category=c))),
-                    "–" if paper is None else f"{paper} %"]  # fmt: skip
+            row += [
+                _fraction(*_successes(_select(mine, category=c))),
+                "–" if paper is None else f"{paper} %",
+            ]
         executed = [r for r in mine if r.get("executed")]
         row += [_fraction(*_successes(mine)), _fraction(*_successes(executed))]
         body.append(row)
@@ -345,9 +373,13 @@ def _not_executed_section(rows: list[dict]) -> list[str]:
 
 def _tips_section(rows: list[dict], experiment: str) -> list[str]:
     methods = _methods(rows)
-    lines = ["## Fingertips in contact after closing", "",
-             "Executed episodes per number of fingertips in contact (tactile classifier / true "
-             "BioTac-skin contacts in the simulator).", ""]  # fmt: skip
+    lines = [
+        "## Fingertips in contact after closing",
+        "",
+        "Executed episodes per number of fingertips in contact (tactile classifier / true "
+        "BioTac-skin contacts in the simulator).",
+        "",
+    ]
     body = []
     for m in methods:
         tactile, true = tip_histogram(rows, m, "tips_tactile"), tip_histogram(rows, m, "tips_true")
@@ -356,14 +388,20 @@ def _tips_section(rows: list[dict], experiment: str) -> list[str]:
     paper = experiment == "contact"
     header = ["method", "executed", "tilted (sim)", "knocked over (sim)"]
     if paper:
-        header += [f"tilted (paper, of {PAPER_CONTACT_EPISODES})",
-                   f"knocked over (paper, of {PAPER_CONTACT_EPISODES})"]  # fmt: skip
+        header += [
+            f"tilted (paper, of {PAPER_CONTACT_EPISODES})",
+            f"knocked over (paper, of {PAPER_CONTACT_EPISODES})",
+        ]
     body = []
     for m in methods:
         executed = [r for r in _select(rows, method=m) if r.get("executed")]
         n = len(executed)
-        cells = [method_label(m), str(n), f"{sum(bool(r.get('tilted')) for r in executed)}",
-                 f"{sum(bool(r.get('fell')) for r in executed)}"]  # fmt: skip
+        cells = [
+            method_label(m),
+            str(n),
+            f"{sum(bool(r.get('tilted')) for r in executed)}",
+            f"{sum(bool(r.get('fell')) for r in executed)}",
+        ]
         if paper:
             cells += [str(PAPER_TILTED.get(m, "–")), str(PAPER_FELL.get(m, "–"))]
         body.append(cells)
@@ -388,8 +426,9 @@ def _hc_section(rows: list[dict]) -> list[str]:
     for m in methods:
         s = hc_summary(rows, m)
         mine = _select(rows, method=m)
-        gated = sum(bool(r.get("success")) and (r.get("hc_probability") or 0.0) >= 0.5
-                    for r in mine)  # fmt: skip
+        gated = sum(
+            bool(r.get("success")) and (r.get("hc_probability") or 0.0) >= 0.5 for r in mine
+        )
         body.append(
             [
                 method_label(m),
@@ -401,8 +440,10 @@ def _hc_section(rows: list[dict]) -> list[str]:
                 _fraction(gated, len(mine)),
             ]
         )
-    lines += _table(["method", "grasps", "successes", "AP", "precision@0.5", "recall@0.5",
-                     "gated success"], body)  # fmt: skip
+    lines += _table(
+        ["method", "grasps", "successes", "AP", "precision@0.5", "recall@0.5", "gated success"],
+        body,
+    )
     return lines
 
 
@@ -429,15 +470,23 @@ def _errors_section(rows: list[dict]) -> list[str]:
     errors = _select(rows, outcome_status="error")
     if not errors:
         return []
-    body = [[r["object"], f"{r.get('yaw_deg'):g}", method_label(r["method"]),
-             (r.get("reason") or "").replace("|", "/")[:200]] for r in errors]  # fmt: skip
+    body = [
+        [
+            r["object"],
+            f"{r.get('yaw_deg'):g}",
+            method_label(r["method"]),
+            (r.get("reason") or "").replace("|", "/")[:200],
+        ]
+        for r in errors
+    ]
     return [f"## Errors ({len(errors)} episodes; rerun to retry them)", ""] + _table(
         ["object", "yaw", "method", "message"], body
     )
 
 
-def render_report(rows: list[dict[str, Any]], meta: dict[str, Any],
-                  figures: dict[str, str | None] | None = None) -> str:  # fmt: skip
+def render_report(
+    rows: list[dict[str, Any]], meta: dict[str, Any], figures: dict[str, str | None] | None = None
+) -> str:
     """The Markdown of ``report.md``.
 
     Args:
@@ -462,15 +511,17 @@ def render_report(rows: list[dict[str, Any]], meta: dict[str, Any],
     if figures.get("hc"):
         lines += [f"![h_c precision-recall]({figures['hc']})", ""]
     elif any(_select(rows, method=m) for m in HC_METHODS):
-        lines += ["(No precision-recall curve: no method with h_c has both successful and "
-                  "failed lifted grasps.)", ""]  # fmt: skip
+        lines += [
+            "(No precision-recall curve: no method with h_c has both successful and "
+            "failed lifted grasps.)",
+            "",
+        ]
     lines += _timing_section(rows)
     lines += _errors_section(rows)
     return "\n".join(lines)
 
 
-def write_report(rows: list[dict[str, Any]], out: str | Path,
-                 meta: dict[str, Any]) -> list[Path]:  # fmt: skip
+def write_report(rows: list[dict[str, Any]], out: str | Path, meta: dict[str, Any]) -> list[Path]:
     """Write the plots and ``report.md`` into folder ``out``; returns the files written."""
     out = Path(out)
     written: list[Path] = []

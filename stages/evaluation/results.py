@@ -135,6 +135,10 @@ def read_results(path: str | Path) -> list[dict[str, Any]]:
         kinds = dict(COLUMNS)
         rows = []
         for i, raw in enumerate(reader, start=2):
-            rows.append({key: _parse(value or "", kinds.get(key, str), f"{path}:{i} {key}")
-                         for key, value in raw.items()})  # fmt: skip
+            rows.append(
+                {
+                    key: _parse(value or "", kinds.get(key, str), f"{path}:{i} {key}")
+                    for key, value in raw.items()
+                }
+            )
     return rows

@@ -48,8 +48,10 @@ def problems(folder: Path, methods: list[str]) -> list[str]:
 
 def main(argv: list[str]) -> int:
     if len(argv) < 2:
-        print("usage: python -m stages.evaluation.smoke_check EVAL_DIR METHOD [METHOD ...]",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "usage: python -m stages.evaluation.smoke_check EVAL_DIR METHOD [METHOD ...]",
+            file=sys.stderr,
+        )
         return 2
     found = problems(Path(argv[0]), argv[1:])
     for line in found:

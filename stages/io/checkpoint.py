@@ -81,8 +81,9 @@ def require_complete(record: dict[str, Any], path: str | Path) -> None:
         )
 
 
-def require_input(record: dict[str, Any], role: str, sha256: str, path: str | Path,
-                  other: str | Path) -> None:  # fmt: skip
+def require_input(
+    record: dict[str, Any], role: str, sha256: str, path: str | Path, other: str | Path
+) -> None:
     """InputError unless checkpoint ``path`` was trained on the file ``other`` (by sha256)."""
     recorded = record.get("inputs", {}).get(role, {}).get("sha256")
     if recorded != sha256:

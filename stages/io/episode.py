@@ -38,13 +38,22 @@ PHASES = ("approach", "tare", "close", "squeeze", "lift", "hold")
 class EpisodeLog:
     """Rows appended once per control step; :meth:`arrays` stacks them."""
 
-    rows: dict[str, list] = field(default_factory=lambda: {
-        "t": [], "phase": [], "q_command": [], "q_measured": [], "q_arm": [], "pdc_raw": [],
-        "contact": [], "object_pose": [],
-    })  # fmt: skip
+    rows: dict[str, list] = field(
+        default_factory=lambda: {
+            "t": [],
+            "phase": [],
+            "q_command": [],
+            "q_measured": [],
+            "q_arm": [],
+            "pdc_raw": [],
+            "contact": [],
+            "object_pose": [],
+        }
+    )
 
-    def append(self, t: float, phase: str, q_command, q_measured, q_arm, pdc_raw, contact,
-               object_pose) -> None:  # fmt: skip
+    def append(
+        self, t: float, phase: str, q_command, q_measured, q_arm, pdc_raw, contact, object_pose
+    ) -> None:
         r = self.rows
         r["t"].append(t)
         r["phase"].append(PHASES.index(phase))
@@ -60,8 +69,14 @@ class EpisodeLog:
 
     def arrays(self, tare_counts: np.ndarray) -> dict[str, np.ndarray]:
         """Stacked datasets, with ``pdc_tared`` = raw - ``tare_counts`` (4,)."""
-        widths = {"q_command": 16, "q_measured": 16, "q_arm": 7, "pdc_raw": 4, "contact": 4,
-                  "object_pose": 7}  # fmt: skip
+        widths = {
+            "q_command": 16,
+            "q_measured": 16,
+            "q_arm": 7,
+            "pdc_raw": 4,
+            "contact": 4,
+            "object_pose": 7,
+        }
         out = {}
         for name, values in self.rows.items():
             if values:

@@ -127,8 +127,7 @@ class GraspWriter:
     short mid-chunk is truncated back to its last committed row on the next open.
     """
 
-    def __init__(self, path: str | Path, object_set: str, seed: int, config: dict,
-                 resume: bool):  # fmt: skip
+    def __init__(self, path: str | Path, object_set: str, seed: int, config: dict, resume: bool):
         self.path = Path(path)
         exists = self.path.exists()
         if exists and not resume:
@@ -148,14 +147,26 @@ class GraspWriter:
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.file = h5py.File(self.path, "w")
-            self.file.attrs.update(schema=GRASPS_SCHEMA, object_set=object_set, seed=seed,
-                                   config=json.dumps(config), trials_done=0, no_preshape=0,
-                                   no_object=0, committed=0)  # fmt: skip
+            self.file.attrs.update(
+                schema=GRASPS_SCHEMA,
+                object_set=object_set,
+                seed=seed,
+                config=json.dumps(config),
+                trials_done=0,
+                no_preshape=0,
+                no_object=0,
+                committed=0,
+            )
             for name, (shape, dtype) in FIELDS.items():
                 compression = "gzip" if name in ("voxels", "voxels_full", "cloud") else None
-                self.file.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
-                                         dtype=dtype, chunks=(64, *shape),
-                                         compression=compression)  # fmt: skip
+                self.file.create_dataset(
+                    name,
+                    shape=(0, *shape),
+                    maxshape=(None, *shape),
+                    dtype=dtype,
+                    chunks=(64, *shape),
+                    compression=compression,
+                )
             self.file.flush()
 
     @property

@@ -75,8 +75,9 @@ class PlanningModels:
         return self.encoder.encode(torch.as_tensor(grid, dtype=torch.float32)[None, None])
 
     @torch.no_grad()
-    def hc_probability(self, voxels: np.ndarray, size: np.ndarray, palm_pose: np.ndarray,
-                       q_hand: np.ndarray) -> float:  # fmt: skip
+    def hc_probability(
+        self, voxels: np.ndarray, size: np.ndarray, palm_pose: np.ndarray, q_hand: np.ndarray
+    ) -> float:
         """h_c's success probability for a closed hand.
 
         Args:
@@ -133,9 +134,15 @@ def load_planning_models(folder: str | Path, pointsdf: bool = False) -> Planning
 
         sdf_model = _frozen(load_pointsdf(folder / POINTSDF_FILE))
         checksums[POINTSDF_FILE] = sha256_file(folder / POINTSDF_FILE)
-    return PlanningModels(folder=folder, encoder=_frozen(encoder), **nets,
-                          lower=np.asarray(bounds["lower"]), upper=np.asarray(bounds["upper"]),
-                          pointsdf=sdf_model, checksums=checksums)  # fmt: skip
+    return PlanningModels(
+        folder=folder,
+        encoder=_frozen(encoder),
+        **nets,
+        lower=np.asarray(bounds["lower"]),
+        upper=np.asarray(bounds["upper"]),
+        pointsdf=sdf_model,
+        checksums=checksums,
+    )
 
 
 def hc_gate_for_run(run: str | Path, models: str | Path | None = None):

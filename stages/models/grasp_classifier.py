@@ -48,11 +48,14 @@ def rpy_matrix(rpy: torch.Tensor) -> torch.Tensor:
     """(B, 3, 3) rotation of URDF roll-pitch-yaw (B, 3) rad: R = Rz(yaw) Ry(pitch) Rx(roll)."""
     r, p, y = rpy.unbind(-1)
     cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
-    return torch.stack([
-        torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-        torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-        torch.stack([-sp, cp * sr, cp * cr], -1),
-    ], dim=-2)  # fmt: skip
+    return torch.stack(
+        [
+            torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+            torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+            torch.stack([-sp, cp * sr, cp * cr], -1),
+        ],
+        dim=-2,
+    )
 
 
 class AffineNormaliser(nn.Module):

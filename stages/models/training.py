@@ -73,8 +73,15 @@ class TrainingRun:
         restart: ignore (overwrite) an existing checkpoint instead of resuming it.
     """
 
-    def __init__(self, out: str | Path, kind: str, config: dict[str, Any],
-                 inputs: dict[str, str | Path], seed: int, restart: bool = False):  # fmt: skip
+    def __init__(
+        self,
+        out: str | Path,
+        kind: str,
+        config: dict[str, Any],
+        inputs: dict[str, str | Path],
+        seed: int,
+        restart: bool = False,
+    ):
         self.out = Path(out)
         self.kind = kind
         self.config = _jsonable(config)
@@ -105,16 +112,18 @@ class TrainingRun:
                 )
         if record["config"] != self.config or int(record["seed"]) != self.seed:
             changed = sorted(
-                k for k in set(record["config"]) | set(self.config)
+                k
+                for k in set(record["config"]) | set(self.config)
                 if record["config"].get(k) != self.config.get(k)
-            ) or ["seed"]  # fmt: skip
+            ) or ["seed"]
             raise InputError(
                 f"{self.out} was trained with other settings ({', '.join(changed)}); "
                 "pass --restart to train from scratch"
             )
 
-    def restore(self, models: dict[str, torch.nn.Module],
-                optimisers: dict[str, torch.optim.Optimizer]) -> None:  # fmt: skip
+    def restore(
+        self, models: dict[str, torch.nn.Module], optimisers: dict[str, torch.optim.Optimizer]
+    ) -> None:
         """Load the resumed checkpoint's weights (and optimiser states while incomplete)."""
         if self._resumed is None:
             return
@@ -146,18 +155,28 @@ class TrainingRun:
             "split": _jsonable(split),
         }
 
-    def end_epoch(self, row: dict[str, float], models: dict[str, torch.nn.Module],
-                  model_config: dict[str, Any], optimisers: dict[str, torch.optim.Optimizer],
-                  split: dict[str, Any]) -> None:  # fmt: skip
+    def end_epoch(
+        self,
+        row: dict[str, float],
+        models: dict[str, torch.nn.Module],
+        model_config: dict[str, Any],
+        optimisers: dict[str, torch.optim.Optimizer],
+        split: dict[str, Any],
+    ) -> None:
         """Record one epoch's metrics and save the checkpoint (incomplete) atomically."""
         self.history.append({k: float(v) for k, v in row.items()})
         save_checkpoint(
             self.out, self._payload(models, model_config, optimisers, split, {}, complete=False)
         )
 
-    def finish(self, metrics: dict[str, Any], models: dict[str, torch.nn.Module],
-               model_config: dict[str, Any], split: dict[str, Any],
-               curves: dict[str, list[str]]) -> Path:  # fmt: skip
+    def finish(
+        self,
+        metrics: dict[str, Any],
+        models: dict[str, torch.nn.Module],
+        model_config: dict[str, Any],
+        split: dict[str, Any],
+        curves: dict[str, list[str]],
+    ) -> Path:
         """Write the complete checkpoint, ``metrics.json``, ``curves.png`` and the manifest.
 
         Args:
@@ -166,9 +185,15 @@ class TrainingRun:
         """
         save_checkpoint(self.out, self._payload(models, model_config, {}, split, metrics, True))
         self.complete = True
-        record = {"kind": self.kind, "checkpoint": self.out.name, "seed": self.seed,
-                  "inputs": self.inputs, "split": _jsonable(split),
-                  "metrics": _jsonable(metrics), "history": self.history}  # fmt: skip
+        record = {
+            "kind": self.kind,
+            "checkpoint": self.out.name,
+            "seed": self.seed,
+            "inputs": self.inputs,
+            "split": _jsonable(split),
+            "metrics": _jsonable(metrics),
+            "history": self.history,
+        }
         write_text(self.metrics_path, json.dumps(record, indent=2) + "\n")
         plot_curves(self.history, curves, self.curves_path, title=self.out.name)
         write_manifest(self.out, f"train-{self.kind}", self.config, self.input_paths, self.seed)
@@ -183,8 +208,9 @@ class TrainingRun:
         return self.out.with_name(self.out.stem + ".curves.png")
 
 
-def plot_curves(history: list[dict[str, float]], panels: dict[str, list[str]], path: Path,
-                title: str) -> Path:  # fmt: skip
+def plot_curves(
+    history: list[dict[str, float]], panels: dict[str, list[str]], path: Path, title: str
+) -> Path:
     """One panel per entry of ``panels`` (its history keys against the epoch), saved as PNG."""
     import matplotlib
 

@@ -72,8 +72,9 @@ def _seed_ompl(ou, seed: int) -> None:
     episode in a fresh worker process); later plans in the same process continue the stream."""
     if _OMPL_SEED:
         if _OMPL_SEED[0] != seed:
-            log.info("OMPL was seeded with %d in this process; seed %d is ignored", _OMPL_SEED[0],
-                     seed)  # fmt: skip
+            log.info(
+                "OMPL was seeded with %d in this process; seed %d is ignored", _OMPL_SEED[0], seed
+            )
         return
     ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
     _OMPL_SEED.append(seed)
@@ -89,8 +90,14 @@ class ArmPathPlanner:
         options: planner settings.
     """
 
-    def __init__(self, world, T_world_box: np.ndarray, size: np.ndarray, q_hand: np.ndarray,
-                 options: ArmPathOptions | None = None):  # fmt: skip
+    def __init__(
+        self,
+        world,
+        T_world_box: np.ndarray,
+        size: np.ndarray,
+        q_hand: np.ndarray,
+        options: ArmPathOptions | None = None,
+    ):
         from scipy.spatial.transform import Rotation
 
         self.world, self.options = world, options or ArmPathOptions()
@@ -108,9 +115,13 @@ class ArmPathPlanner:
             self.boxes[key] = body
         base = {world.link_index[n] for n in ("lbr4_base_link", "lbr4_0_link")}
         self._base_links = base  # they stand on the table
-        self._finger_links = {i for name, i in world.link_index.items()
-                              if name.startswith(FINGER_PREFIXES) and not name.endswith("_1")
-                              and not name.endswith("_0")}  # fmt: skip
+        self._finger_links = {
+            i
+            for name, i in world.link_index.items()
+            if name.startswith(FINGER_PREFIXES)
+            and not name.endswith("_1")
+            and not name.endswith("_0")
+        }
         self.checks = 0
         world.reset_joints(self._q_hand, None)  # the hand keeps the preshape; the arm moves
 
@@ -122,16 +133,18 @@ class ArmPathPlanner:
     def clear_of_table(self, q_arm: np.ndarray) -> bool:
         """True when every robot link above the base keeps ``clearance`` from the table."""
         w, c = self.world, self.world.client
-        p.resetJointStatesMultiDof(w.robot, w.arm_joints, [[float(v)] for v in q_arm],
-                                   physicsClientId=c)  # fmt: skip
+        p.resetJointStatesMultiDof(
+            w.robot, w.arm_joints, [[float(v)] for v in q_arm], physicsClientId=c
+        )
         return w.robot_clear([w.table], self.options.clearance)
 
     def valid(self, q_arm: np.ndarray, box: str = "motion") -> bool:
         """True when the robot at ``q_arm`` (7,) rad clears the table, the box and itself."""
         w, c = self.world, self.world.client
         self.checks += 1
-        p.resetJointStatesMultiDof(w.robot, w.arm_joints, [[float(v)] for v in q_arm],
-                                   physicsClientId=c)  # fmt: skip
+        p.resetJointStatesMultiDof(
+            w.robot, w.arm_joints, [[float(v)] for v in q_arm], physicsClientId=c
+        )
         d = self.options.clearance
         for hit in p.getClosestPoints(w.robot, w.table, d, physicsClientId=c):
             if hit[3] not in self._base_links:

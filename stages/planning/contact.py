@@ -164,9 +164,17 @@ class ContactOptions:
         if not 0.0 < self.backtrack < 1.0:
             raise InputError(f"contact option backtrack must be in (0, 1), got {self.backtrack}")
         non_negative = (
-            self.damping, self.min_damping, self.alpha_scale, self.angle_fade, self.step_tol,
-            self.stall_rtol, self.armijo, self.max_retries, self.max_cuts, self.clearance_margin,
-        )  # fmt: skip
+            self.damping,
+            self.min_damping,
+            self.alpha_scale,
+            self.angle_fade,
+            self.step_tol,
+            self.stall_rtol,
+            self.armijo,
+            self.max_retries,
+            self.max_cuts,
+            self.clearance_margin,
+        )
         if min(non_negative) < 0 or not self.clearance_step > 0:
             raise InputError("contact options: tolerances, damping and counts must be >= 0")
         return self
@@ -543,9 +551,17 @@ class ContactSolver:
                 )
                 values = objective.query_sdf(tips_palm)[0]
             return ContactResult(
-                q.copy(), tips.copy(), tips, normals, values, math.nan, 0,
-                ContactStatus.INFEASIBLE, message, solve_time=time.perf_counter() - start,
-            )  # fmt: skip
+                q.copy(),
+                tips.copy(),
+                tips,
+                normals,
+                values,
+                math.nan,
+                0,
+                ContactStatus.INFEASIBLE,
+                message,
+                solve_time=time.perf_counter() - start,
+            )
 
         if not np.all(np.isfinite(q0)):
             return infeasible(q0, "start joints are not finite")
@@ -637,8 +653,12 @@ class ContactSolver:
         )
         log.debug(
             "contact solve %s after %d iterations (%s): max |SDF(tip)| %.2e m, %.3f s",
-            status, j, message, np.abs(sdf_tips).max(), result.solve_time,
-        )  # fmt: skip
+            status,
+            j,
+            message,
+            np.abs(sdf_tips).max(),
+            result.solve_time,
+        )
         return result
 
     def _free_mask(self, it: _Iterate, grad: np.ndarray) -> np.ndarray:
@@ -854,8 +874,9 @@ def _cap_steps(dx: np.ndarray, group: np.ndarray, max_joint: float, max_point: f
     rad and no auxiliary point more than ``max_point`` m."""
     dq = np.abs(dx[:N_JOINTS]).reshape(N_FINGERS, 4).max(axis=1)
     dp = np.abs(dx[N_JOINTS:]).reshape(N_FINGERS, 3).max(axis=1)
-    scale = np.minimum(1.0, np.minimum(max_joint / np.maximum(dq, 1e-300),
-                                       max_point / np.maximum(dp, 1e-300)))  # fmt: skip
+    scale = np.minimum(
+        1.0, np.minimum(max_joint / np.maximum(dq, 1e-300), max_point / np.maximum(dp, 1e-300))
+    )
     for label in np.unique(group):
         scale[group == label] = scale[group == label].min()
     return dx * _expand(scale)

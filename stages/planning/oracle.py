@@ -101,9 +101,13 @@ def plan_oracle(
         T_back[:3, 3] -= cfg.retreat * chosen.T_world_palm[:3, 0]
         back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)
         arm_path = [back.q_arm[0], q_arm] if back.reachable[0] else [q_arm]
-        contact = solve_contact(chosen.q_hand, chosen.T_world_palm,
-                                MeshSDF(model.surface_mesh(), T_world_obj),
-                                ContactOptions(), self_collision=self_collision)  # fmt: skip
+        contact = solve_contact(
+            chosen.q_hand,
+            chosen.T_world_palm,
+            MeshSDF(model.surface_mesh(), T_world_obj),
+            ContactOptions(),
+            self_collision=self_collision,
+        )
     T_object_palm = np.linalg.inv(T_world_obj) @ chosen.T_world_palm
     preshape = {
         "status": "ok",

@@ -33,8 +33,17 @@ from scipy.optimize import minimize
 from stages.models.grasp_classifier import rpy_matrix
 
 PRESHAPE_DIM = 14
-PROXIMAL_LINKS = ("index_link_0", "index_link_1", "middle_link_0", "middle_link_1", "ring_link_0",
-                  "ring_link_1", "thumb_link_0", "thumb_link_1", "thumb_link_2")  # fmt: skip
+PROXIMAL_LINKS = (
+    "index_link_0",
+    "index_link_1",
+    "middle_link_0",
+    "middle_link_1",
+    "ring_link_0",
+    "ring_link_1",
+    "thumb_link_0",
+    "thumb_link_1",
+    "thumb_link_2",
+)
 """Links whose origins the obstacle-aware term keeps out of the perceived box."""
 PALM_CORNERS = torch.tensor(
     [[x, y, z] for x in (-0.0297, 0.0111) for y in (-0.0565, 0.0565) for z in (-0.095, 0.0)]
@@ -103,8 +112,14 @@ class PreshapeObjective:
         context: the object; weights: the objective's weights.
     """
 
-    def __init__(self, h_p, g, hand_kinematics, context: ObjectContext,
-                 weights: ObjectiveWeights | None = None):  # fmt: skip
+    def __init__(
+        self,
+        h_p,
+        g,
+        hand_kinematics,
+        context: ObjectContext,
+        weights: ObjectiveWeights | None = None,
+    ):
         self.h_p, self.g, self.kin = h_p, g, hand_kinematics
         self.ctx = context
         self.w = weights or ObjectiveWeights()
@@ -198,8 +213,13 @@ def evaluate(objective: PreshapeObjective, x: np.ndarray) -> dict[str, np.ndarra
     return {k: v.numpy() for k, v in t.items()}
 
 
-def optimise(objective: PreshapeObjective, x0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-             max_iterations: int = 60) -> OptimisationResult:  # fmt: skip
+def optimise(
+    objective: PreshapeObjective,
+    x0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_iterations: int = 60,
+) -> OptimisationResult:
     """Maximise J from each row of ``x0`` (B, 14) within ``[lower, upper]`` (14,) by L-BFGS-B."""
     x0 = np.clip(np.asarray(x0, dtype=np.float64), lower, upper)
     b = x0.shape[0]
@@ -214,10 +234,23 @@ def optimise(objective: PreshapeObjective, x0: np.ndarray, lower: np.ndarray, up
         return loss.item(), grad.numpy().ravel()
 
     bounds = list(zip(np.tile(lower, b), np.tile(upper, b), strict=True))
-    res = minimize(f_and_grad, x0.ravel(), jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": max_iterations})  # fmt: skip
+    res = minimize(
+        f_and_grad,
+        x0.ravel(),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"maxiter": max_iterations},
+    )
     x = np.clip(res.x.reshape(b, PRESHAPE_DIM), lower, upper)
     terms = evaluate(objective, x)
-    return OptimisationResult(x0=x0, x=x, total0=evaluate(objective, x0)["total"],
-                              total=terms["total"], terms=terms, iterations=int(res.nit),
-                              evaluations=evaluations, message=str(res.message))  # fmt: skip
+    return OptimisationResult(
+        x0=x0,
+        x=x,
+        total0=evaluate(objective, x0)["total"],
+        total=terms["total"],
+        terms=terms,
+        iterations=int(res.nit),
+        evaluations=evaluations,
+        message=str(res.message),
+    )

@@ -21,8 +21,14 @@ TABLE_CLEARANCE = 0.015
 around the fingertip point, so a fingertip planned lower presses the skin on the table."""
 
 
-def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = None, seed: int = 0,
-              table_clearance: float | None = TABLE_CLEARANCE):  # fmt: skip
+def build_sdf(
+    source: str,
+    scene: dict,
+    run_dir: Path,
+    models: Path | None = None,
+    seed: int = 0,
+    table_clearance: float | None = TABLE_CLEARANCE,
+):
     """The SignedDistance (world frame, m) of ``source`` for a run folder, and its input files.
 
     Args:
@@ -41,8 +47,14 @@ def build_sdf(source: str, scene: dict, run_dir: Path, models: Path | None = Non
     return AboveTableSDF(sdf, World.default_table_top(), table_clearance), inputs
 
 
-def controller_sdf(source: str, contact: dict, scene: dict, run_dir: Path,
-                   models: Path | None = None, seed: int = 0):  # fmt: skip
+def controller_sdf(
+    source: str,
+    contact: dict,
+    scene: dict,
+    run_dir: Path,
+    models: Path | None = None,
+    seed: int = 0,
+):
     """:func:`build_sdf` cut as the contact plan ``contact`` (``contact.json``'s record) was,
     for the controller's gradient step; a plan written before the table cut (no
     ``table_clearance`` recorded) gets the uncut SDF^ it was planned on."""
@@ -66,7 +78,8 @@ def _source_sdf(source: str, scene: dict, run_dir: Path, models: Path | None, se
 
         voxel = scene.get("perception", {}).get("voxel_size")
         return VisibleMeshSDF.from_cloud(read_cloud(run_dir), voxel_size=voxel), {
-            "cloud": run_dir / "cloud.ply"}  # fmt: skip
+            "cloud": run_dir / "cloud.ply"
+        }
     if source == "true-mesh":
         from stages.objects.registry import get_object
         from stages.planning.sdf import MeshSDF

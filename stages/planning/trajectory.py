@@ -90,10 +90,14 @@ def _time_optimal_line(
     v = np.tile([-limits.velocity, limits.velocity], (n, 1))
     a = np.tile([-limits.acceleration, limits.acceleration], (n, 1))
     instance = toppra.algorithm.TOPPRA(
-        [toppra.constraint.JointVelocityConstraint(v),
-         toppra.constraint.JointAccelerationConstraint(a)],
-        path, gridpoints=np.linspace(0.0, 1.0, 201), parametrizer="ParametrizeConstAccel",
-    )  # fmt: skip
+        [
+            toppra.constraint.JointVelocityConstraint(v),
+            toppra.constraint.JointAccelerationConstraint(a),
+        ],
+        path,
+        gridpoints=np.linspace(0.0, 1.0, 201),
+        parametrizer="ParametrizeConstAccel",
+    )
     trajectory = instance.compute_trajectory(0.0, 0.0)
     if trajectory is None:  # pragma: no cover - a straight line with box limits always solves
         raise RuntimeError("toppra found no parametrisation of a finger line")

@@ -99,8 +99,9 @@ class ArmIK:
         ok = (dp <= self.position_tolerance) & (dr <= self.rotation_tolerance)
         distance = (q.reshape(B, self.restarts, 7) - preferred).norm(dim=-1)
         # reached starts ranked by closeness to the preferred configuration, the rest by error
-        score = torch.where(ok, distance, 1e3 + dp / self.position_tolerance
-                            + dr / self.rotation_tolerance)  # fmt: skip
+        score = torch.where(
+            ok, distance, 1e3 + dp / self.position_tolerance + dr / self.rotation_tolerance
+        )
         best = score.argmin(dim=1)
         rows = torch.arange(B)
         q_best = q.reshape(B, self.restarts, 7)[rows, best]

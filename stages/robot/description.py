@@ -224,9 +224,19 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
     def revolute(finger, k, parent, child, xyz, rpy, axis, limits):
         lo, hi = limits[k]
         return Joint(
-            f"{finger}_joint_{k}", "revolute", parent, child, xyz, rpy, axis,
-            lo, hi, HAND_EFFORT, HAND_VELOCITY, HAND_DAMPING,
-        )  # fmt: skip
+            f"{finger}_joint_{k}",
+            "revolute",
+            parent,
+            child,
+            xyz,
+            rpy,
+            axis,
+            lo,
+            hi,
+            HAND_EFFORT,
+            HAND_VELOCITY,
+            HAND_DAMPING,
+        )
 
     for finger in ("index", "middle", "ring"):
         names = [f"{finger}_link_{k}" for k in range(4)]
@@ -246,14 +256,17 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
         ]
         joints += [
             revolute(finger, 0, PALM_LINK, names[0], base_xyz, base_rpy, (0, 0, 1), _FINGER_LIMITS),
-            revolute(finger, 1, names[0], names[1], (0, 0, 0.0164), (0, 0, 0), (0, 1, 0),
-                     _FINGER_LIMITS),
-            revolute(finger, 2, names[1], names[2], (0, 0, 0.054), (0, 0, 0), (0, 1, 0),
-                     _FINGER_LIMITS),
-            revolute(finger, 3, names[2], names[3], (0, 0, 0.0384), (0, 0, 0), (0, 1, 0),
-                     _FINGER_LIMITS),
+            revolute(
+                finger, 1, names[0], names[1], (0, 0, 0.0164), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
+            ),
+            revolute(
+                finger, 2, names[1], names[2], (0, 0, 0.054), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
+            ),
+            revolute(
+                finger, 3, names[2], names[3], (0, 0, 0.0384), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
+            ),
             *biotac_joints,
-        ]  # fmt: skip
+        ]
 
     names = [f"thumb_link_{k}" for k in range(4)]
     biotac_shapes, biotac_links, biotac_joints = _biotac("thumb", names[3], _THUMB_BIOTAC_DZ)
@@ -273,14 +286,24 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
     thumb_xyz, thumb_rpy = _THUMB_BASE
     joints += [
         revolute("thumb", 0, PALM_LINK, names[0], thumb_xyz, thumb_rpy, (-1, 0, 0), _THUMB_LIMITS),
-        revolute("thumb", 1, names[0], names[1], (-0.027, 0.005, 0.0399), (0, 0, 0), (0, 0, 1),
-                 _THUMB_LIMITS),
-        revolute("thumb", 2, names[1], names[2], (0, 0, 0.0177), (0, 0, 0), (0, 1, 0),
-                 _THUMB_LIMITS),
-        revolute("thumb", 3, names[2], names[3], (0, 0, 0.051), (0, 0, 0), (0, 1, 0),
-                 _THUMB_LIMITS),
+        revolute(
+            "thumb",
+            1,
+            names[0],
+            names[1],
+            (-0.027, 0.005, 0.0399),
+            (0, 0, 0),
+            (0, 0, 1),
+            _THUMB_LIMITS,
+        ),
+        revolute(
+            "thumb", 2, names[1], names[2], (0, 0, 0.0177), (0, 0, 0), (0, 1, 0), _THUMB_LIMITS
+        ),
+        revolute(
+            "thumb", 3, names[2], names[3], (0, 0, 0.051), (0, 0, 0), (0, 1, 0), _THUMB_LIMITS
+        ),
         *biotac_joints,
-    ]  # fmt: skip
+    ]
     return links, joints
 
 
@@ -344,17 +367,33 @@ def arm_links_and_joints() -> tuple[list[Link], list[Joint]]:
     for k, (xyz, axis, limit, effort, velocity) in enumerate(_ARM_JOINTS):
         joints.append(
             Joint(
-                f"lbr4_j{k}", "revolute", parents[k], f"lbr4_{k + 1}_link", xyz, (0, 0, 0), axis,
-                -limit, limit, effort, velocity, ARM_DAMPING,
+                f"lbr4_j{k}",
+                "revolute",
+                parents[k],
+                f"lbr4_{k + 1}_link",
+                xyz,
+                (0, 0, 0),
+                axis,
+                -limit,
+                limit,
+                effort,
+                velocity,
+                ARM_DAMPING,
             )
-        )  # fmt: skip
+        )
     fx, fy, fz = _FLANGE_TO_PALM_XYZ
     joints += [
         Joint("lbr4_j7", "fixed", FLANGE_LINK, "lbr4_8_link", (0, 0, 0.005)),
         Joint("hand_mount_joint", "fixed", "lbr4_8_link", "hand_mount", (0, 0, 0)),
-        Joint("palm_mount_joint", "fixed", "hand_mount", PALM_LINK, (fx, fy, fz - 0.005),
-              _FLANGE_TO_PALM_RPY),
-    ]  # fmt: skip
+        Joint(
+            "palm_mount_joint",
+            "fixed",
+            "hand_mount",
+            PALM_LINK,
+            (fx, fy, fz - 0.005),
+            _FLANGE_TO_PALM_RPY,
+        ),
+    ]
     return links, joints
 
 

@@ -12,11 +12,25 @@ from stages.errors import InputError
 from stages.robot.description import arm_joint_limits, hand_joint_limits
 
 HAND_OPEN = np.array(
-    [0.0, 0.3, 0.3, 0.3,  # index: slightly flexed
-     0.0, 0.3, 0.3, 0.3,  # middle
-     0.0, 0.3, 0.3, 0.3,  # ring
-     1.2, 0.3, 0.3, 0.3],  # thumb: rotated to oppose the fingers
-)  # fmt: skip
+    [
+        0.0,
+        0.3,
+        0.3,
+        0.3,  # index: slightly flexed
+        0.0,
+        0.3,
+        0.3,
+        0.3,  # middle
+        0.0,
+        0.3,
+        0.3,
+        0.3,  # ring
+        1.2,
+        0.3,
+        0.3,
+        0.3,
+    ],  # thumb: rotated to oppose the fingers
+)
 """An open hand with the thumb opposed: collision-free, all four BioTacs in view."""
 
 ARM_HOME = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0])

@@ -51,8 +51,12 @@ class LiftPlan:
 def _rotation_error(R_target: torch.Tensor, R: torch.Tensor) -> torch.Tensor:
     """(B, 3) axis * angle of ``R_target @ R^T`` (rad; small-angle vector of the skew part)."""
     E = R_target @ R.transpose(1, 2)
-    skew = torch.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
-                        E[:, 1, 0] - E[:, 0, 1]], dim=1) / 2  # fmt: skip
+    skew = (
+        torch.stack(
+            [E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], dim=1
+        )
+        / 2
+    )
     sin = skew.norm(dim=1, keepdim=True).clamp(max=1.0)
     cos = ((E.diagonal(dim1=1, dim2=2).sum(-1, keepdim=True) - 1) / 2).clamp(-1.0, 1.0)
     angle = torch.atan2(sin, cos)

@@ -61,15 +61,17 @@ class HandSelfCollision:
         self._joint_indices = [index_of[name] for name in HAND_JOINTS]
         parent = {i: info[16] for i, info in enumerate(infos)}
         with_geometry = [
-            i for i in self.link_names
+            i
+            for i in self.link_names
             if p.getCollisionShapeData(self._body, i, physicsClientId=self._client)
-        ]  # fmt: skip
+        ]
         self.pairs: list[tuple[int, int]] = [
             (a, b)
             for a, b in itertools.combinations(with_geometry, 2)
-            if parent.get(b) != a and parent.get(a) != b
+            if parent.get(b) != a
+            and parent.get(a) != b
             and frozenset({self.link_names[a], self.link_names[b]}) not in ALLOWED_COLLISIONS
-        ]  # fmt: skip
+        ]
 
     def close(self) -> None:
         if self._client is not None and p.isConnected(self._client):
@@ -102,9 +104,13 @@ class HandSelfCollision:
         colliding: list[tuple[str, str]] = []
         for a, b in self.pairs:
             points = p.getClosestPoints(
-                self._body, self._body, max_distance, linkIndexA=a, linkIndexB=b,
+                self._body,
+                self._body,
+                max_distance,
+                linkIndexA=a,
+                linkIndexB=b,
                 physicsClientId=self._client,
-            )  # fmt: skip
+            )
             if not points:
                 continue
             d = min(pt[8] for pt in points)

@@ -72,8 +72,9 @@ class BioTacArray:
         """(4,) N: normal force on each skin link from bodies other than the robot."""
         forces = np.zeros(len(self.skin_links))
         for k, link in enumerate(self.skin_links):
-            for contact in p.getContactPoints(bodyA=self.robot, linkIndexA=link,
-                                              physicsClientId=self.client):  # fmt: skip
+            for contact in p.getContactPoints(
+                bodyA=self.robot, linkIndexA=link, physicsClientId=self.client
+            ):
                 if contact[2] != self.robot:
                     forces[k] += contact[9]
         return forces
@@ -88,8 +89,10 @@ class BioTacArray:
         """(4,) int raw P_DC counts now, with noise and quantisation."""
         c = self.config
         noise = self._rng.normal(0.0, c.noise_counts * c.pascal_per_count, len(self.pressure))
-        raw = np.round((np.asarray(c.baseline_counts) * c.pascal_per_count + self.pressure
-                        + noise) / c.pascal_per_count)  # fmt: skip
+        raw = np.round(
+            (np.asarray(c.baseline_counts) * c.pascal_per_count + self.pressure + noise)
+            / c.pascal_per_count
+        )
         return np.clip(raw, 0, c.max_count).astype(int)
 
     def set_tare(self, samples: np.ndarray) -> None:

@@ -63,8 +63,11 @@ class World:
         c, phys = self.client, self.config.physics
         p.setGravity(0, 0, phys.gravity, physicsClientId=c)
         p.setTimeStep(phys.time_step, physicsClientId=c)
-        p.setPhysicsEngineParameter(numSolverIterations=phys.solver_iterations,
-                                    deterministicOverlappingPairs=1, physicsClientId=c)  # fmt: skip
+        p.setPhysicsEngineParameter(
+            numSolverIterations=phys.solver_iterations,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
         self.table = self._make_table()
         self.robot: int | None = None
         self.joint_index: dict[str, int] = {}
@@ -85,12 +88,16 @@ class World:
         t, c = self.config.table, self.client
         half = [s / 2 for s in t.size]
         shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-        visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=t.rgba,
-                                     physicsClientId=c)  # fmt: skip
+        visual = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half, rgbaColor=t.rgba, physicsClientId=c
+        )
         body = p.createMultiBody(
-            0.0, shape, visual, [t.center_xy[0], t.center_xy[1], t.top_z - half[2]],
+            0.0,
+            shape,
+            visual,
+            [t.center_xy[0], t.center_xy[1], t.top_z - half[2]],
             physicsClientId=c,
-        )  # fmt: skip
+        )
         p.changeDynamics(body, -1, lateralFriction=t.lateral_friction, physicsClientId=c)
         return body
 
@@ -98,18 +105,24 @@ class World:
         c = self.client
         if robot == "full":
             self.robot = p.loadURDF(
-                str(data_path("robots", ROBOT_URDF)), [0, 0, self.config.table.top_z],
-                useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION, physicsClientId=c,
-            )  # fmt: skip
+                str(data_path("robots", ROBOT_URDF)),
+                [0, 0, self.config.table.top_z],
+                useFixedBase=True,
+                flags=p.URDF_USE_SELF_COLLISION,
+                physicsClientId=c,
+            )
         elif robot == "hand":
             T = np.eye(4) if T_world_palm is None else np.asarray(T_world_palm, float)
             from scipy.spatial.transform import Rotation
 
             self.robot = p.loadURDF(
-                str(data_path("robots", HAND_URDF)), T[:3, 3].tolist(),
+                str(data_path("robots", HAND_URDF)),
+                T[:3, 3].tolist(),
                 Rotation.from_matrix(T[:3, :3]).as_quat().tolist(),
-                useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION, physicsClientId=c,
-            )  # fmt: skip
+                useFixedBase=True,
+                flags=p.URDF_USE_SELF_COLLISION,
+                physicsClientId=c,
+            )
         else:
             raise ValueError(f"robot must be 'full', 'hand' or None, not {robot!r}")
         self.link_index[ARM_BASE_LINK if robot == "full" else PALM_LINK] = -1  # the base
@@ -120,8 +133,14 @@ class World:
         for pair in ALLOWED_COLLISIONS:
             a, b = sorted(pair)
             if a in self.link_index and b in self.link_index:
-                p.setCollisionFilterPair(self.robot, self.robot, self.link_index[a],
-                                         self.link_index[b], 0, physicsClientId=c)  # fmt: skip
+                p.setCollisionFilterPair(
+                    self.robot,
+                    self.robot,
+                    self.link_index[a],
+                    self.link_index[b],
+                    0,
+                    physicsClientId=c,
+                )
         self.arm_joints = [self.joint_index[n] for n in ARM_JOINTS if n in self.joint_index]
         self.hand_joints = [self.joint_index[n] for n in HAND_JOINTS]
         efforts = [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.hand_joints]
@@ -132,17 +151,22 @@ class World:
         rc = self.config.robot_contact
         skins = [self.link_index[n] for n in SKIN_LINKS]
         for link in [-1, *self.link_index.values()]:
-            p.changeDynamics(self.robot, link, lateralFriction=rc.link_lateral_friction,
-                             physicsClientId=c)  # fmt: skip
+            p.changeDynamics(
+                self.robot, link, lateralFriction=rc.link_lateral_friction, physicsClientId=c
+            )
         for link in skins:
             p.changeDynamics(
-                self.robot, link, lateralFriction=rc.skin_lateral_friction,
+                self.robot,
+                link,
+                lateralFriction=rc.skin_lateral_friction,
                 spinningFriction=rc.skin_spinning_friction,
                 rollingFriction=rc.skin_rolling_friction,
-                frictionAnchor=int(rc.skin_friction_anchor), physicsClientId=c,
-            )  # fmt: skip
-        self.tactile = BioTacArray(c, self.robot, skins, self.config.physics.time_step, tactile,
-                                   seed=seed)  # fmt: skip
+                frictionAnchor=int(rc.skin_friction_anchor),
+                physicsClientId=c,
+            )
+        self.tactile = BioTacArray(
+            c, self.robot, skins, self.config.physics.time_step, tactile, seed=seed
+        )
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
@@ -172,20 +196,26 @@ class World:
         d, c = self.config.drive, self.client
         if q_hand is not None:
             p.setJointMotorControlArray(
-                self.robot, self.hand_joints, p.POSITION_CONTROL,
+                self.robot,
+                self.hand_joints,
+                p.POSITION_CONTROL,
                 targetPositions=np.asarray(q_hand, float).tolist(),
                 forces=self.hand_efforts.tolist(),
                 positionGains=[d.hand_position_gain] * 16,
-                velocityGains=[d.hand_velocity_gain] * 16, physicsClientId=c,
-            )  # fmt: skip
+                velocityGains=[d.hand_velocity_gain] * 16,
+                physicsClientId=c,
+            )
         if q_arm is not None and self.arm_joints:
             p.setJointMotorControlArray(
-                self.robot, self.arm_joints, p.POSITION_CONTROL,
+                self.robot,
+                self.arm_joints,
+                p.POSITION_CONTROL,
                 targetPositions=np.asarray(q_arm, float).tolist(),
                 forces=self.arm_efforts.tolist(),
                 positionGains=[d.arm_position_gain] * 7,
-                velocityGains=[d.arm_velocity_gain] * 7, physicsClientId=c,
-            )  # fmt: skip
+                velocityGains=[d.arm_velocity_gain] * 7,
+                physicsClientId=c,
+            )
 
     def hand_joint_positions(self) -> np.ndarray:
         """(16,) measured hand joints, rad."""

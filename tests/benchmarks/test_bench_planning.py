@@ -18,8 +18,7 @@ def models():
     from stages.resources import data_root
 
     folder = data_root() / "checkpoints"
-    if not all((folder / f).is_file() for f in (AUTOENCODER_FILE, CLASSIFIERS_FILE,
-                                                POINTSDF_FILE)):  # fmt: skip
+    if not all((folder / f).is_file() for f in (AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE)):
         pytest.skip("no shipped checkpoints in data/checkpoints (make checkpoints)")
     torch.set_num_threads(1)
     return folder
@@ -60,9 +59,15 @@ def test_train_classifiers_epoch(benchmark, tmp_path, synthetic_grasps, tiny_mod
     def one_epoch():
         out = tmp_path / "c.pt"
         out.unlink(missing_ok=True)
-        train_classifiers.run(train_classifiers.TrainClassifiersConfig(
-            data=synthetic_grasps, autoencoder=tiny_models / AUTOENCODER_FILE, out=out,
-            epochs=1, val_fraction=0.25))  # fmt: skip
+        train_classifiers.run(
+            train_classifiers.TrainClassifiersConfig(
+                data=synthetic_grasps,
+                autoencoder=tiny_models / AUTOENCODER_FILE,
+                out=out,
+                epochs=1,
+                val_fraction=0.25,
+            )
+        )
 
     benchmark.pedantic(one_epoch, rounds=3, iterations=1)
 
@@ -73,8 +78,11 @@ def test_train_autoencoder_epoch(benchmark, tmp_path, synthetic_grasps):
     def one_epoch():
         out = tmp_path / "a.pt"
         out.unlink(missing_ok=True)
-        train_autoencoder.run(train_autoencoder.TrainAutoencoderConfig(
-            data=synthetic_grasps, out=out, epochs=1, val_fraction=0.25))  # fmt: skip
+        train_autoencoder.run(
+            train_autoencoder.TrainAutoencoderConfig(
+                data=synthetic_grasps, out=out, epochs=1, val_fraction=0.25
+            )
+        )
 
     benchmark.pedantic(one_epoch, rounds=2, iterations=1)
     benchmark.extra_info["grids"] = 60

@@ -58,10 +58,15 @@ def test_pointsdf_train_epoch_64_views(benchmark, views):
     model = PointSDF(config.network)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     rng = np.random.default_rng(0)
-    benchmark.extra_info.update(views=VIEWS, batch_size=config.batch_size,
-                                queries=config.queries, labels=QUERIES_PER_VIEW)  # fmt: skip
-    benchmark.pedantic(train_epoch, args=(model, optimiser, views, config.batch_size,
-                                          config.queries, rng), rounds=3, iterations=1)  # fmt: skip
+    benchmark.extra_info.update(
+        views=VIEWS, batch_size=config.batch_size, queries=config.queries, labels=QUERIES_PER_VIEW
+    )
+    benchmark.pedantic(
+        train_epoch,
+        args=(model, optimiser, views, config.batch_size, config.queries, rng),
+        rounds=3,
+        iterations=1,
+    )
 
 
 def test_pointsdf_field_1000_points_with_gradients(benchmark):

@@ -186,8 +186,7 @@ def test_squeeze_heuristic():
     upper = hand_joint_limits()[:, 1]
     q = squeeze_target(upper - 0.1, SqueezeConfig(mode="joints"))
     assert np.all(q <= upper)
-    assert np.allclose(squeeze_target(HAND_OPEN, SqueezeConfig(mode="joints")),
-                       HAND_OPEN + offsets)  # fmt: skip
+    assert np.allclose(squeeze_target(HAND_OPEN, SqueezeConfig(mode="joints")), HAND_OPEN + offsets)
 
 
 def test_normal_squeeze_pushes_every_tip_along_its_pad_normal():

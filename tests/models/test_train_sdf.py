@@ -32,8 +32,9 @@ from vtgrasp_cli.train_sdf_cmd import train_sdf_command
 NAMES = ["box_0000", "cylinder_0001", "sphere_0002", "capsule_0003", "box_0004", "cylinder_0005"]
 """Cheap primitive objects of the ``train`` set; sphere_0002 and capsule_0003 fall in the 30 %
 validation share for seed 0, the rest in training."""
-TINY = PointSDFConfig(feature_dim=32, encoder_widths=(16, 32), query_embed_dim=16,
-                      decoder_width=32, decoder_layers=2)  # fmt: skip
+TINY = PointSDFConfig(
+    feature_dim=32, encoder_widths=(16, 32), query_embed_dim=16, decoder_width=32, decoder_layers=2
+)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -65,8 +66,9 @@ def write_dataset(path: Path, names: list[str], seed: int = 0) -> Path:
     """A minimal ``grasps.h5`` (the fields train-sdf reads) of synthetic views of ``names``."""
     with h5py.File(path, "w") as f:
         f.attrs.update(schema=GRASPS_SCHEMA, object_set="train", committed=len(names), seed=seed)
-        f.create_dataset("object_name", data=np.array(names, dtype=object),
-                         dtype=h5py.string_dtype())  # fmt: skip
+        f.create_dataset(
+            "object_name", data=np.array(names, dtype=object), dtype=h5py.string_dtype()
+        )
         poses = np.stack([_pose(i) for i in range(len(names))])
         f.create_dataset("T_world_object_true", data=poses)
         clouds = [_view(n, T, seed + i) for i, (n, T) in enumerate(zip(names, poses, strict=True))]
@@ -80,8 +82,9 @@ def dataset(tmp_path_factory) -> Path:
 
 
 def _config(data: Path, out: Path, **kw) -> TrainSDFConfig:
-    base = dict(data=data, out=out, epochs=1, batch_size=2, queries=32, val_fraction=0.3,
-                network=TINY)  # fmt: skip
+    base = dict(
+        data=data, out=out, epochs=1, batch_size=2, queries=32, val_fraction=0.3, network=TINY
+    )
     return TrainSDFConfig(**{**base, **kw})
 
 
@@ -155,8 +158,10 @@ def test_wrong_kind_and_broken_checkpoints_refused(tmp_path):
     wrong = save_checkpoint(tmp_path / "ae.pt", {"kind": "autoencoder", "complete": True})
     with pytest.raises(InputError, match="expected 'pointsdf'"):
         load_pointsdf(wrong)
-    bad = save_checkpoint(tmp_path / "bad.pt", {"kind": "pointsdf", "complete": True,
-                                                "model_config": {}, "models": {}})  # fmt: skip
+    bad = save_checkpoint(
+        tmp_path / "bad.pt",
+        {"kind": "pointsdf", "complete": True, "model_config": {}, "models": {}},
+    )
     with pytest.raises(InputError, match="not a usable PointSDF"):
         load_pointsdf(bad)
     with pytest.raises(InputError, match="not found"):
@@ -185,8 +190,9 @@ def test_bad_dataset_refused(dataset, tmp_path):
 def test_cli_command_reports_bad_input_as_input_error(tmp_path):
     app = typer.Typer()
     app.command()(train_sdf_command)
-    result = CliRunner().invoke(app, ["--data", str(tmp_path / "none.h5"),
-                                      "--out", str(tmp_path / "p.pt")])  # fmt: skip
+    result = CliRunner().invoke(
+        app, ["--data", str(tmp_path / "none.h5"), "--out", str(tmp_path / "p.pt")]
+    )
     assert isinstance(result.exception, InputError)
     assert "grasp dataset not found" in str(result.exception)
 
@@ -216,8 +222,13 @@ def test_uniform_block_metrics_follow_the_recipe_columns():
     assert m["uniform_sign_acc"] == pytest.approx(0.5)  # column 3 wrong, column 2 right
     # inside sets among uniform queries: true {2}, predicted {2, 3}
     assert m["uniform_inside_iou"] == pytest.approx(0.5)
-    views = ViewSet(np.zeros((1, 4, 3), np.float32), np.zeros((1, 3072, 3), np.float32),
-                    np.zeros((1, 3072), np.float32), scale, ["a"])  # fmt: skip
+    views = ViewSet(
+        np.zeros((1, 4, 3), np.float32),
+        np.zeros((1, 3072, 3), np.float32),
+        np.zeros((1, 3072), np.float32),
+        scale,
+        ["a"],
+    )
     assert views.thinned(3).recipe_columns().tolist() == list(range(0, 3072, 3))
 
 
@@ -244,8 +255,17 @@ def test_eval_sdf_measures_a_finished_checkpoint_on_real_meshes(dataset, tmp_pat
         pytest.skip(f"real YCB meshes not found at {SHARED_YCB}")
     model = run(_config(dataset, tmp_path / "p.pt"))
     out = tmp_path / "ycb.json"
-    args = ["eval-sdf", "--model", str(model), "--objects", str(SHARED_YCB), "--yaws", "0",
-            "--out", str(out)]  # fmt: skip
+    args = [
+        "eval-sdf",
+        "--model",
+        str(model),
+        "--objects",
+        str(SHARED_YCB),
+        "--yaws",
+        "0",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     result = json.loads(out.read_text())
     assert len(result["per_object"]) == 4 and result["views_per_object"]["YcbMasterChefCan"] == 1
@@ -257,8 +277,15 @@ def test_eval_sdf_measures_a_finished_checkpoint_on_real_meshes(dataset, tmp_pat
 def test_eval_sdf_bad_input_exits_2_with_one_line(tmp_path, capsys):
     from vtgrasp_cli.app import main
 
-    args = ["eval-sdf", "--model", str(tmp_path / "none.pt"), "--objects", "ycb-like",
-            "--out", str(tmp_path / "x.json")]  # fmt: skip
+    args = [
+        "eval-sdf",
+        "--model",
+        str(tmp_path / "none.pt"),
+        "--objects",
+        "ycb-like",
+        "--out",
+        str(tmp_path / "x.json"),
+    ]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "none.pt" in err[0]

@@ -84,14 +84,17 @@ def test_classifiers_refuse_unfinished_autoencoder(tmp_path, synthetic_grasps):
     with pytest.raises(Stop):
         train_autoencoder.run(_ae(synthetic_grasps, tmp_path / "ae.pt"), progress=stop)
     cfg = train_classifiers.TrainClassifiersConfig(
-        data=synthetic_grasps, autoencoder=tmp_path / "ae.pt", out=tmp_path / "c.pt", epochs=1,
-        val_fraction=0.25)  # fmt: skip
+        data=synthetic_grasps,
+        autoencoder=tmp_path / "ae.pt",
+        out=tmp_path / "c.pt",
+        epochs=1,
+        val_fraction=0.25,
+    )
     with pytest.raises(InputError, match="resume it"):
         train_classifiers.run(cfg)
 
 
-def test_bundle_refuses_classifiers_of_another_autoencoder(tmp_path, synthetic_grasps,
-                                                           tiny_models):  # fmt: skip
+def test_bundle_refuses_classifiers_of_another_autoencoder(tmp_path, synthetic_grasps, tiny_models):
     folder = tmp_path / "models"
     shutil.copytree(tiny_models, folder)
     train_autoencoder.run(_ae(synthetic_grasps, folder / "autoencoder.pt", seed=1, restart=True))

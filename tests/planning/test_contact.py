@@ -82,18 +82,27 @@ def _in_grasp(R: np.ndarray) -> np.ndarray:
 
 
 OBJECTS: dict[str, GraspObject] = {
-    "box_6x6x12": GraspObject(lambda: trimesh.creation.box((0.06, 0.06, 0.12)),
-                              _in_grasp(ACROSS_FINGERS)),
+    "box_6x6x12": GraspObject(
+        lambda: trimesh.creation.box((0.06, 0.06, 0.12)), _in_grasp(ACROSS_FINGERS)
+    ),
     "cylinder_d75_h250": GraspObject(
         lambda: trimesh.creation.cylinder(radius=0.0375, height=0.25, sections=64),
-        _in_grasp(ACROSS_FINGERS)),
-    "sphere_d70": GraspObject(lambda: trimesh.creation.icosphere(subdivisions=4, radius=0.035),
-                              _in_grasp(np.eye(3))),
-}  # fmt: skip
+        _in_grasp(ACROSS_FINGERS),
+    ),
+    "sphere_d70": GraspObject(
+        lambda: trimesh.creation.icosphere(subdivisions=4, radius=0.035), _in_grasp(np.eye(3))
+    ),
+}
 
 
-def random_starts(rng: np.random.Generator, n: int, lower: np.ndarray, upper: np.ndarray,
-                  joint_jitter: float = 0.2, palm_offset: float = 0.02):  # fmt: skip
+def random_starts(
+    rng: np.random.Generator,
+    n: int,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    joint_jitter: float = 0.2,
+    palm_offset: float = 0.02,
+):
     """``n`` starts ``(q0 (16,), T_world_palm (4, 4))``: the two proximal joints of every finger
     uniform within +- ``joint_jitter`` rad of ``HAND_OPEN``; the palm shifted uniformly within
     +- ``palm_offset`` m per axis of its own frame from :data:`T_WORLD_PALM`."""
@@ -136,8 +145,14 @@ def _summary(name: str, results: list[ContactResult], rate: float, label: str) -
     times = np.array([r.solve_time for r in results])
     log.info(
         "%s %s: %.0f %% within %.0f mm, iterations median %d max %d, solve %.3f s mean",
-        label, name, 100 * rate, 1e3 * CONTACT_TOL, np.median(its), its.max(), times.mean(),
-    )  # fmt: skip
+        label,
+        name,
+        100 * rate,
+        1e3 * CONTACT_TOL,
+        np.median(its),
+        its.max(),
+        times.mean(),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -200,10 +215,16 @@ def test_constrained_step_is_the_qp_optimum():
         y = np.insert(z, 5, 0.0)
         return np.sum((J @ y + r) ** 2) + 1e-3 * y @ y
 
-    cons = [{"type": "ineq", "fun": lambda z, k=k: A[k] @ np.insert(z, 5, 0.0) - b[k]}
-            for k in range(2)]  # fmt: skip
-    ref = minimize(cost, np.delete(unconstrained, 5), constraints=cons, method="SLSQP",
-                   options={"ftol": 1e-14, "maxiter": 500})  # fmt: skip
+    cons = [
+        {"type": "ineq", "fun": lambda z, k=k: A[k] @ np.insert(z, 5, 0.0) - b[k]} for k in range(2)
+    ]
+    ref = minimize(
+        cost,
+        np.delete(unconstrained, 5),
+        constraints=cons,
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
     np.testing.assert_allclose(np.delete(dx, 5), ref.x, atol=1e-6)
 
 
@@ -252,8 +273,9 @@ def test_solution_does_not_depend_on_the_world_frame(solver):
     assert in_palm.status is ContactStatus.CONVERGED
     np.testing.assert_allclose(in_world.q, in_palm.q, atol=1e-6)
     R, t = T_WORLD_PALM[:3, :3], T_WORLD_PALM[:3, 3]
-    np.testing.assert_allclose(in_world.fingertip_points, in_palm.fingertip_points @ R.T + t,
-                               atol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(
+        in_world.fingertip_points, in_palm.fingertip_points @ R.T + t, atol=1e-6
+    )
 
 
 def test_solves_are_deterministic(solver):
@@ -269,8 +291,9 @@ def test_wrappers_match_the_solver(solver, checker):
     mesh, T_world_obj = obj.make(), T_WORLD_PALM @ obj.T_palm_object
     opts = ContactOptions(alpha="zero")
     direct = solver.solve(HAND_OPEN, T_WORLD_PALM, MeshSDF(mesh, T_world_obj), opts)
-    on_mesh = solve_on_mesh(mesh, T_WORLD_PALM, HAND_OPEN, T_world_obj, opts,
-                            self_collision=checker)  # fmt: skip
+    on_mesh = solve_on_mesh(
+        mesh, T_WORLD_PALM, HAND_OPEN, T_world_obj, opts, self_collision=checker
+    )
     own = solve_contact(HAND_OPEN, T_WORLD_PALM, MeshSDF(mesh, T_world_obj), opts)
     np.testing.assert_array_equal(on_mesh.q, direct.q)
     np.testing.assert_array_equal(own.q, direct.q)

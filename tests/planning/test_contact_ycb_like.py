@@ -40,8 +40,9 @@ def success_rate(name: str, alpha: str, n: int = N_STARTS, seed: int = 0) -> dic
             start = sample_preshape(T_box, upper - lower, rng)
             result = solver.solve(start.q_hand, start.T_world_palm, sdf)
             ok += bool(result.in_contact(2e-3).all())
-            in_bounds += bool(np.all(result.q >= limits[:, 0] - 1e-9)
-                              and np.all(result.q <= limits[:, 1] + 1e-9))  # fmt: skip
+            in_bounds += bool(
+                np.all(result.q >= limits[:, 0] - 1e-9) and np.all(result.q <= limits[:, 1] + 1e-9)
+            )
             collision_free += solver.self_collision.check(result.q).free
     return {"success": ok / n, "in_bounds": in_bounds / n, "collision_free": collision_free / n}
 

@@ -208,12 +208,14 @@ def test_above_table_sdf_cuts_the_object_at_the_clearance():
     box = trimesh.creation.box(extents=(0.1, 0.1, 0.04))
     box.apply_translation([0.0, 0.0, 0.02])  # resting on the table top z = 0
     sdf = AboveTableSDF(MeshSDF(box), table_z=0.0, clearance=0.015)
-    points = np.array([
-        [0.06, 0.0, 0.005],   # beside the box, low: the plane is nearer than the side face
-        [0.06, 0.0, 0.030],   # beside the box, above the cut: the mesh distance
-        [0.0, 0.0, 0.030],    # inside, above the cut
-        [0.0, 0.0, 0.005],    # inside, below the cut: outside the cut object
-    ])  # fmt: skip
+    points = np.array(
+        [
+            [0.06, 0.0, 0.005],  # beside the box, low: the plane is nearer than the side face
+            [0.06, 0.0, 0.030],  # beside the box, above the cut: the mesh distance
+            [0.0, 0.0, 0.030],  # inside, above the cut
+            [0.0, 0.0, 0.005],  # inside, below the cut: outside the cut object
+        ]
+    )
     answer = sdf.query(points)
     assert answer.values == pytest.approx([0.010, 0.010, -0.010, 0.010], abs=1e-9)
     assert answer.gradients[0] == pytest.approx([0.0, 0.0, -1.0])

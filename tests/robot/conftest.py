@@ -15,8 +15,9 @@ class LoadedRobot:
 
     def __init__(self, filename: str):
         self.client = p.connect(p.DIRECT)
-        self.body = p.loadURDF(str(data_path("robots", filename)), useFixedBase=True,
-                               physicsClientId=self.client)  # fmt: skip
+        self.body = p.loadURDF(
+            str(data_path("robots", filename)), useFixedBase=True, physicsClientId=self.client
+        )
         self.joint, self.link = {}, {}
         for i in range(p.getNumJoints(self.body, physicsClientId=self.client)):
             info = p.getJointInfo(self.body, i, physicsClientId=self.client)
@@ -31,8 +32,9 @@ class LoadedRobot:
 
     def link_pose(self, name: str) -> np.ndarray:
         """(4, 4) pose of a link's URDF frame in the body's base/world frame."""
-        state = p.getLinkState(self.body, self.link[name], computeForwardKinematics=True,
-                               physicsClientId=self.client)  # fmt: skip
+        state = p.getLinkState(
+            self.body, self.link[name], computeForwardKinematics=True, physicsClientId=self.client
+        )
         T = np.eye(4)
         T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         T[:3, 3] = state[4]

@@ -19,8 +19,9 @@ def ik():
 
 def _reachable_poses(kin, n, seed):
     g = torch.Generator().manual_seed(seed)
-    q = kin.arm_lower + (kin.arm_upper - kin.arm_lower) * torch.rand(n, 7, generator=g,
-                                                                     dtype=kin.dtype)  # fmt: skip
+    q = kin.arm_lower + (kin.arm_upper - kin.arm_lower) * torch.rand(
+        n, 7, generator=g, dtype=kin.dtype
+    )
     return kin.palm_pose(q, world=False).numpy()
 
 

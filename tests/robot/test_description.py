@@ -16,10 +16,11 @@ def test_shipped_urdfs_match_the_generator():
 
 def test_robot_has_the_expected_joints_in_order(bullet_robot):
     revolute = [
-        name for name, i in sorted(bullet_robot.joint.items(), key=lambda kv: kv[1])
+        name
+        for name, i in sorted(bullet_robot.joint.items(), key=lambda kv: kv[1])
         if p.getJointInfo(bullet_robot.body, i, physicsClientId=bullet_robot.client)[2]
         == p.JOINT_REVOLUTE
-    ]  # fmt: skip
+    ]
     assert revolute == list(d.ARM_JOINTS + d.HAND_JOINTS)
     for finger in d.FINGERS:
         assert f"{finger}_biotac_surface" in bullet_robot.link

@@ -45,8 +45,9 @@ def test_world_frame_fingertips_follow_the_palm_pose(hand):
     q = _random_hand(hand, 5, seed=2)
     T = torch.eye(4, dtype=hand.dtype).repeat(5, 1, 1)
     angle = torch.tensor(0.7, dtype=hand.dtype)
-    T[:, :2, :2] = torch.stack([torch.stack([angle.cos(), -angle.sin()]),
-                                torch.stack([angle.sin(), angle.cos()])])  # fmt: skip
+    T[:, :2, :2] = torch.stack(
+        [torch.stack([angle.cos(), -angle.sin()]), torch.stack([angle.sin(), angle.cos()])]
+    )
     T[:, :3, 3] = torch.tensor([0.4, -0.2, 0.9], dtype=hand.dtype)
     palm, world = hand.fingertips(q), hand.fingertips(q, T)
     expected = palm.points @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
@@ -66,8 +67,11 @@ def test_jacobians_match_finite_differences(hand):
         plus, minus = hand.fingertips(q + dq), hand.fingertips(q - dq)
         fd_points = (plus.points - minus.points) / (2 * h)
         fd_normals = (plus.normals - minus.normals) / (2 * h)
-        worst = max(worst, (fd_points - J_points[..., j]).abs().max().item(),
-                    (fd_normals - J_normals[..., j]).abs().max().item())  # fmt: skip
+        worst = max(
+            worst,
+            (fd_points - J_points[..., j]).abs().max().item(),
+            (fd_normals - J_normals[..., j]).abs().max().item(),
+        )
     assert worst < 1e-4
     # a fingertip depends only on its own finger's joints
     for f in range(4):

@@ -33,9 +33,11 @@ KNOWN_COLLISIONS = {
     # index curled all the way: its BioTac goes into the palm
     "index_curled_into_palm": (_q(q1=1.71, q2=1.809, q3=1.718), ("palm_link", "index_biotac_skin")),
     # thumb swung across and curled: its tip goes into the palm
-    "thumb_curled_into_palm": (_q(q12=1.496, q13=1.263, q14=1.744, q15=1.819),
-                               ("palm_link", "thumb_biotac_skin")),
-}  # fmt: skip
+    "thumb_curled_into_palm": (
+        _q(q12=1.496, q13=1.263, q14=1.744, q15=1.819),
+        ("palm_link", "thumb_biotac_skin"),
+    ),
+}
 
 
 def test_open_hand_is_collision_free(checker):
@@ -58,8 +60,10 @@ def test_curled_and_crossed_configurations_collide(checker, name):
 
 def test_distance_shrinks_towards_a_collision(checker):
     """The clearance a line search uses decreases monotonically as two fingers close in."""
-    distances = [checker.check(_q(q0=-a, q1=1.0, q4=a, q5=1.0)).min_distance
-                 for a in np.linspace(0.0, 0.5, 6)]  # fmt: skip
+    distances = [
+        checker.check(_q(q0=-a, q1=1.0, q4=a, q5=1.0)).min_distance
+        for a in np.linspace(0.0, 0.5, 6)
+    ]
     assert distances[0] > 0 > distances[-1]
     assert all(b <= a + 1e-9 for a, b in zip(distances, distances[1:], strict=False))
 

@@ -33,8 +33,9 @@ def _press(link: str, point_in_link, joint: int, half_z: float = 0.03, steps: in
     normal = L[:3, 0]
     half = [0.025, 0.03, half_z]
     shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=c)
-    wall = p.createMultiBody(0, shape, -1, (point + normal * (0.0005 + half[0])).tolist(),
-                             physicsClientId=c)  # fmt: skip
+    wall = p.createMultiBody(
+        0, shape, -1, (point + normal * (0.0005 + half[0])).tolist(), physicsClientId=c
+    )
     p.changeDynamics(wall, -1, lateralFriction=0.0, physicsClientId=c)
     world.hand_efforts[joint] = TAU_CAP
     tare = np.array([world.control_step() for _ in range(20)])
@@ -55,8 +56,9 @@ def test_fingertip_press_gives_the_predicted_pdc():
     contacts = p.getContactPoints(world.robot, wall, physicsClientId=c)
     assert contacts and all(ct[3] == world.link_index["index_biotac_skin"] for ct in contacts)
     # the known force: static balance of the capped joint torque about joint 3 (no friction)
-    state = p.getLinkState(world.robot, world.hand_joints[3], computeForwardKinematics=True,
-                           physicsClientId=c)  # fmt: skip
+    state = p.getLinkState(
+        world.robot, world.hand_joints[3], computeForwardKinematics=True, physicsClientId=c
+    )
     origin = np.asarray(state[4])
     axis = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)[:, 1]
     forces = np.array([ct[9] for ct in contacts])
@@ -99,8 +101,7 @@ def test_classifier_fires_after_exactly_ten_samples_over_threshold():
 
 def test_lag_and_quantisation():
     cfg = BioTacConfig(noise_counts=0.0)
-    array = BioTacArray(client=-1, robot=-1, skin_links=[0, 1, 2, 3], time_step=1 / 300,
-                        config=cfg)  # fmt: skip
+    array = BioTacArray(client=-1, robot=-1, skin_links=[0, 1, 2, 3], time_step=1 / 300, config=cfg)
     force = np.array([1.0, 0.0, 0.0, 0.0])
     steps = round(cfg.time_constant * 300)  # one time constant
     for _ in range(steps):
