@@ -60,7 +60,7 @@ lint: $(STAMP) ## ruff check + format check
 
 .PHONY: urdf
 urdf: $(STAMP) ## regenerate data/robots/*.urdf from stages/robot/description.py
-	$(PY) -m stages.robot.description data/robots
+	$(PY) -m stages.robot.urdf_writer data/robots
 
 .PHONY: demo
 demo: $(STAMP) ## the whole pipeline on one object with the shipped checkpoints -> $(OUT)/demo

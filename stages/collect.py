@@ -8,6 +8,7 @@ uninterrupted run with the same seed.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from collections.abc import Callable
@@ -43,6 +44,8 @@ class CollectConfig:
     resume: bool = False
     chunk: int = 8
     """Trials per written chunk."""
+    physics: Path | None = None
+    """Physics config file (TOML / YAML); None: the defaults. Recorded in the file."""
 
 
 @dataclass(frozen=True)
@@ -52,9 +55,18 @@ class TrialSpec:
     object_name: str
     yaw: float
     seed: int
+    physics: str | None = None
+    """Physics config file of the world (None: defaults)."""
 
 
-def trial_specs(object_set: str, names: list[str], seed: int, start: int, count: int):
+def trial_specs(
+    object_set: str,
+    names: list[str],
+    seed: int,
+    start: int,
+    count: int,
+    physics: str | None = None,
+):
     """Specs of trials ``start .. start + count - 1`` (deterministic in ``seed``)."""
     order = np.random.default_rng([seed, 0]).permutation(len(names))
     specs = []
@@ -68,6 +80,7 @@ def trial_specs(object_set: str, names: list[str], seed: int, start: int, count:
                 name,
                 float(rng.uniform(-math.pi, math.pi)),
                 int(rng.integers(1 << 31)),
+                physics,
             )
         )
     return specs
@@ -77,13 +90,15 @@ def run_spec(spec: TrialSpec) -> dict:
     """Run one trial (importable by pool workers and Ray)."""
     import torch
 
-    from stages.grasp_trial import run_trial
+    from stages.collection.trial import run_trial
+    from stages.sim.config import load_sim_config
 
     # one thread per worker: the small batched linear algebra here is 10-70x slower when torch
     # threads compete with the other workers (measured: IK of 24 poses 0.65 s vs 48 s)
     torch.set_num_threads(1)
     try:
-        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed)
+        sim = load_sim_config(None if spec.physics is None else Path(spec.physics))
+        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed, sim=sim)
     except VtgraspError as err:  # e.g. a broken mesh in the set: counted, collection goes on
         record = {
             "status": "error",
@@ -95,45 +110,33 @@ def run_spec(spec: TrialSpec) -> dict:
     return record
 
 
-class _Executor:
-    """Maps ``run_spec`` over a list of specs, keeping their order."""
+def _execution_record(config: CollectConfig) -> dict:
+    """How the trials execute their plans: the episode settings and the physics."""
+    from stages.collection.trial import TrialConfig
+    from stages.io.manifest import jsonable
+    from stages.sim.config import load_sim_config
 
-    def __init__(self, config: CollectConfig):
-        self.kind, self.pool = config.executor, None
-        if config.executor == "ray":
-            try:
-                import ray
-            except ImportError:
-                raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
-            if not ray.is_initialized():
-                ray.init(
-                    address=config.ray_address,
-                    num_cpus=None if config.ray_address else config.workers,
-                    include_dashboard=False,
-                    log_to_driver=False,
-                )
-            self._remote = ray.remote(run_spec)
-        elif config.executor == "local":
-            if config.workers > 1:
-                import multiprocessing as mp
-                from concurrent.futures import ProcessPoolExecutor
+    return {
+        "episode": jsonable(TrialConfig().episode),
+        "physics": load_sim_config(config.physics).record(),
+    }
 
-                self.pool = ProcessPoolExecutor(config.workers, mp_context=mp.get_context("spawn"))
-        else:
-            raise InputError(f"--executor must be 'local' or 'ray', not {config.executor!r}")
 
-    def map(self, specs: list[TrialSpec]) -> list[dict]:
-        if self.kind == "ray":
-            import ray
-
-            return ray.get([self._remote.remote(s) for s in specs])
-        if self.pool is not None:
-            return list(self.pool.map(run_spec, specs))
-        return [run_spec(s) for s in specs]
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown()
+def _check_execution(writer: GraspWriter, execution: dict) -> None:
+    """Record ``execution`` in a new file; refuse to resume a file executed otherwise."""
+    stored = writer.file.attrs.get("execution")
+    if stored is None:
+        if writer.trials_done:
+            log.warning("%s records no execution settings (older file); resuming", writer.path)
+        writer.file.attrs["execution"] = json.dumps(execution)
+        return
+    old = json.loads(stored)
+    changed = [k for k in execution if old.get(k) != execution[k]]
+    if changed:
+        raise InputError(
+            f"{writer.path} was collected with other {' and '.join(changed)} settings; "
+            "cannot resume (use another --out)"
+        )
 
 
 def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None = None) -> Path:
@@ -147,6 +150,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     if config.grasps < 1:
         raise InputError(f"--grasps must be at least 1, got {config.grasps}")
     names = list(load_object_set(config.objects))
+    execution = _execution_record(config)
     writer = GraspWriter(
         config.out,
         config.objects,
@@ -154,13 +158,31 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         {k: str(v) for k, v in asdict(config).items()},
         config.resume,
     )
-    executor = _Executor(config)
+    try:
+        _check_execution(writer, execution)
+    except InputError:
+        writer.close()
+        raise
+    from stages.runtime.parallel import TaskRunner
+
+    # workers = 1 runs the trials in this process (no pool to start)
+    executor = TaskRunner(
+        run_spec,
+        config.workers if config.workers > 1 else 0,
+        config.executor,
+        config.ray_address,
+    )
     if progress is not None:
         progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
     try:
         while writer.n_grasps < config.grasps:
             specs = trial_specs(
-                config.objects, names, config.seed, writer.trials_done, config.chunk
+                config.objects,
+                names,
+                config.seed,
+                writer.trials_done,
+                config.chunk,
+                None if config.physics is None else str(config.physics),
             )
             records = executor.map(specs)
             kept, grasps = [], writer.n_grasps
@@ -177,5 +199,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     finally:
         executor.close()
         writer.close()
-    write_manifest(config.out, "collect", config, seed=config.seed)
+    write_manifest(
+        config.out, "collect", config, seed=config.seed, physics=execution["physics"]
+    )
     return Path(config.out)

@@ -7,7 +7,7 @@ where methods share them, and runs every method's pipeline in its own run folder
     OUT/runs/<object>/yaw<deg>/shared/     scene files; ours' preshape.json and contact.json
     OUT/runs/<object>/yaw<deg>/<method>/   copies of what it shares + its own stage files
 
-Pipelines (:data:`PIPELINES`; ARCHITECTURE §5):
+Methods (:data:`stages.evaluation.methods.METHODS`; ARCHITECTURE §5):
 
 | method | preshape | contact plan | controller | h_c |
 |---|---|---|---|---|
@@ -65,19 +65,20 @@ from typing import Any
 import numpy as np
 
 from stages.errors import InputError
+from stages.evaluation.methods import METHODS
 from stages.evaluation.report import write_report
 from stages.evaluation.results import write_results
 from stages.io.atomic import atomic_path, write_text
+from stages.io.run_files import SCENE_FILES
+from stages.runtime.parallel import EXECUTORS
 
 log = logging.getLogger(__name__)
 
 EXPERIMENTS = ("grasping", "contact")
-METHODS = ("ours", "b1", "b2", "b3", "b4", "b5")
 DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
 DEFAULT_POSES = {"grasping": 3, "contact": 5}
 CONTACT_OBJECTS = ("pringles", "domino", "soft_scrub", "mustard", "wooden_block")
 """Paper §V-C's making-contact objects (ycb-like slugs)."""
-EXECUTORS = ("local", "ray")
 RESULTS_FILE = "results.csv"
 REPORT_FILE = "report.md"
 SETTINGS_FILE = "evaluation.json"
@@ -85,45 +86,8 @@ SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
 SHARED = "shared"
 ERROR_FILE = "error.json"
 TIMING_FILE = "evaluate_timing.json"
-SCENE_FILES = (
-    "scene.json",
-    "scene.json.manifest.json",
-    "rgb.png",
-    "depth.png",
-    "cloud.ply",
-    "voxels.npy",
-    "voxels_full.npy",
-)
 LOW_PROFILE_HEIGHT = 0.10
 """m; objects of a mesh folder (no category) lower than this are low profile (paper §V-D)."""
-
-
-@dataclass(frozen=True)
-class Pipeline:
-    """One method as stages.
-
-    Attributes:
-        preshape: ``shared`` (ours', planned once per scene) or ``b3``.
-        contact: ``shared`` (ours' plan on the main SDF), ``main`` (own plan on the main SDF)
-            or an SDF source of its own (``visible-mesh``).
-        controller: execute's controller.
-        hc: evaluate h_c after the squeeze.
-    """
-
-    preshape: str
-    contact: str
-    controller: str
-    hc: bool
-
-
-PIPELINES = {
-    "ours": Pipeline("shared", "shared", "ours", True),
-    "b1": Pipeline("shared", "shared", "b1", False),
-    "b2": Pipeline("shared", "shared", "b2", False),
-    "b3": Pipeline("b3", "main", "ours", True),
-    "b4": Pipeline("shared", "visible-mesh", "ours", True),
-    "b5": Pipeline("shared", "shared", "b5", False),
-}
 
 
 @dataclass
@@ -162,6 +126,8 @@ class EvaluateConfig:
     (the paper's increments)."""
     pictures: bool = True
     """execute's grasp.png / tactile.png per episode."""
+    physics: Path | None = None
+    """Physics config file of every scene and episode (None: the defaults)."""
     command: str | None = None
     """The command line, for report.md."""
 
@@ -188,6 +154,7 @@ class SceneTask:
     hc_threshold: float
     squeeze: str
     pictures: bool
+    physics: str | None = None
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method
@@ -271,7 +238,14 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "contact_sdf": config.contact_sdf,
         "hc_threshold": config.hc_threshold,
         "squeeze": config.squeeze,
+        "physics": _physics_record(config.physics),
     }
+
+
+def _physics_record(path: Path | None) -> dict[str, Any]:
+    from stages.sim.config import load_sim_config
+
+    return load_sim_config(path).record()
 
 
 def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
@@ -350,6 +324,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     hc_threshold=float(config.hc_threshold),
                     squeeze=config.squeeze,
                     pictures=config.pictures,
+                    physics=None if config.physics is None else str(Path(config.physics).resolve()),
                 )
             )
     return tasks, _settings(config, models_dir)
@@ -407,6 +382,7 @@ def _ensure_scene(task: SceneTask) -> Path:
                 yaw_deg=task.yaw_deg,
                 seed=task.scene_seed,
                 extra={"evaluate": {"experiment": task.experiment, "seed": task.seed}},
+                physics=None if task.physics is None else Path(task.physics),
             )
         )
         write_text(shared / TIMING_FILE, json.dumps({"scene": time.perf_counter() - t0}) + "\n")
@@ -439,41 +415,26 @@ def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
         )
 
 
-def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
+def _execute(run: Path, task: SceneTask, method: str) -> None:
     from stages import execute
     from stages.control.squeeze import SqueezeConfig
-    from stages.io.run_files import read_contact, read_preshape, read_scene
+    from stages.episode.config import EpisodeConfig
 
     if (run / "outcome.json").is_file():
         return
-    preshape, contact = read_preshape(run), read_contact(run)
-    usable = (
-        preshape.get("status") in execute.USABLE_PRESHAPE
-        and contact.get("status") in execute.USABLE_CONTACT
+    episode = EpisodeConfig(
+        controller=METHODS[method].controller,
+        hc_threshold=task.hc_threshold,
+        squeeze=SqueezeConfig(mode=task.squeeze),
     )
-    sdf = gate = sdf_name = None
-    if usable and pipeline.controller == "ours":
-        from stages.planning.sdf_sources import controller_sdf
-
-        sdf_name = contact.get("sdf") or task.contact_sdf
-        sdf, _ = controller_sdf(
-            sdf_name, contact, read_scene(run), run, Path(task.models), task.scene_seed
-        )
-    if usable and pipeline.hc:
-        from stages.models.bundle import hc_gate_for_run
-
-        gate = hc_gate_for_run(run, Path(task.models))
     execute.run(
         execute.ExecuteConfig(
             run=run,
-            controller=pipeline.controller,
+            episode=episode,
             seed=task.scene_seed,
-            hc_threshold=task.hc_threshold,
-            sdf=sdf,
-            sdf_name=sdf_name,
-            hc_gate=gate,
-            squeeze=SqueezeConfig(mode=task.squeeze),
-            hc_name="h_c" if gate is not None else None,
+            sdf="plan",
+            models=Path(task.models),
+            physics=None if task.physics is None else Path(task.physics),
             pictures=task.pictures,
         )
     )
@@ -481,10 +442,10 @@ def _execute(run: Path, task: SceneTask, pipeline: Pipeline) -> None:
 
 def run_method(task: SceneTask, method: str) -> None:
     """Run one method's pipeline on the scene (every stage whose file exists is skipped)."""
-    pipeline = PIPELINES[method]
+    pipeline = METHODS[method]
     shared = _ensure_scene(task)
     run = task.method_dir(method)
-    _copy(shared, run, SCENE_FILES)
+    _copy(shared, run, tuple(n for name in SCENE_FILES for n in _with_manifest(name)))
     if pipeline.preshape == "shared":
         _plan_preshape(shared, task, "ours")
         _copy(shared, run, _with_manifest("preshape.json"))
@@ -497,7 +458,7 @@ def run_method(task: SceneTask, method: str) -> None:
         _plan_contact(
             run, task, task.contact_sdf if pipeline.contact == "main" else pipeline.contact
         )
-    _execute(run, task, pipeline)
+    _execute(run, task, method)
 
 
 def _read(path: Path) -> dict[str, Any] | None:
@@ -517,7 +478,7 @@ def _total_time(record: dict | None) -> float | None:
 def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
     """The results row of one episode, from the files in its run folder (any may be missing)."""
     run = task.method_dir(method)
-    pipeline = PIPELINES[method]
+    pipeline = METHODS[method]
     preshape, contact = _read(run / "preshape.json"), _read(run / "contact.json")
     outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
     timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
@@ -530,7 +491,7 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         "method": method,
         "seed": task.seed,
         "scene_seed": task.scene_seed,
-        "preshape_method": "b3" if pipeline.preshape == "b3" else "ours",
+        "preshape_method": pipeline.preshape_method,
         "preshape_status": (preshape or {}).get("status"),
         "contact_sdf": (contact or {}).get("sdf"),
         "contact_status": (contact or {}).get("status"),
@@ -606,76 +567,6 @@ def _error_rows(task: SceneTask, message: str) -> list[dict[str, Any]]:
 # ------------------------------------------------------------------------------------ executor
 
 
-class _Scheduler:
-    """Runs :func:`run_scene` over tasks and yields ``(index, rows)`` as scenes finish."""
-
-    def __init__(self, config: EvaluateConfig):
-        self.config = config
-
-    def run(self, tasks: list[SceneTask]):
-        if not tasks:
-            return
-        if self.config.executor == "ray":
-            yield from self._ray(tasks)
-        elif self.config.workers == 0:
-            for i, task in enumerate(tasks):
-                yield i, run_scene(task)
-        else:
-            yield from self._pool(tasks)
-
-    def _pool(self, tasks: list[SceneTask]):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        from concurrent.futures.process import BrokenProcessPool
-
-        pending = list(range(len(tasks)))
-        for attempt in range(2):  # a crashed worker breaks the pool: one fresh pool for the rest
-            broken: list[int] = []
-            with ProcessPoolExecutor(
-                self.config.workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=1
-            ) as pool:
-                futures = {pool.submit(run_scene, tasks[i]): i for i in pending}
-                for future in as_completed(futures):
-                    i = futures[future]
-                    try:
-                        yield i, future.result()
-                    except BrokenProcessPool as err:
-                        if attempt == 0:
-                            broken.append(i)
-                        else:
-                            yield i, _error_rows(tasks[i], f"worker died: {err}")
-                    except Exception as err:
-                        yield i, _error_rows(tasks[i], f"{type(err).__name__}: {err}")
-            if not broken:
-                return
-            log.warning("a worker died; running %d unfinished scenes in a new pool", len(broken))
-            pending = sorted(broken)
-
-    def _ray(self, tasks: list[SceneTask]):
-        try:
-            import ray
-        except ImportError:
-            raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
-        if not ray.is_initialized():
-            ray.init(
-                address=self.config.ray_address,
-                num_cpus=None if self.config.ray_address else max(self.config.workers, 1),
-                include_dashboard=False,
-                log_to_driver=False,
-            )
-        remote = ray.remote(max_calls=1)(run_scene)
-        futures = {remote.remote(task): i for i, task in enumerate(tasks)}
-        pending = list(futures)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                i = futures[ref]
-                try:
-                    yield i, ray.get(ref)
-                except Exception as err:  # a worker crash or a task error
-                    yield i, _error_rows(tasks[i], f"{type(err).__name__}: {err}")
-
-
 # ------------------------------------------------------------------------------------ stage
 
 
@@ -734,7 +625,15 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
     report_progress()
     log.info("%d scenes, %d to run", len(tasks), len(todo))
     results = out / RESULTS_FILE
-    for j, rows in _Scheduler(config).run([tasks[i] for i in todo]):
+    from stages.runtime.parallel import TaskRunner
+
+    # every scene in a fresh worker process: OMPL can be seeded once per process
+    runner = TaskRunner(
+        run_scene, config.workers, config.executor, config.ray_address, fresh_process=True
+    )
+    pending = [tasks[i] for i in todo]
+    for j, rows, error in runner.as_completed(pending):
+        rows = rows if error is None else _error_rows(pending[j], error)
         rows_by_task[todo[j]] = rows
         for row in rows:
             if row["outcome_status"] == "error":

@@ -20,6 +20,7 @@ passed), ``no_path`` (no arm path to any passing candidate), ``table_collision``
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import time
@@ -29,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stages.episode.config import LIFT_HEIGHT
 from stages.errors import InputError
 from stages.io.grasp_dataset import palm_pose_vector
 from stages.io.manifest import write_manifest
@@ -39,7 +41,6 @@ from stages.io.run_files import (
     read_voxels,
     write_json_file,
 )
-from stages.robot.lift import LIFT_HEIGHT
 
 log = logging.getLogger(__name__)
 
@@ -101,33 +102,94 @@ def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
     return T, size
 
 
-class _ContactCheck:
-    """Eq. 5 with alpha = 0 on PointSDF from a candidate's hand joints (see
-    :attr:`PlanPreshapeConfig.contact_checks`); PointSDF is loaded once, on first use."""
+@dataclass
+class _Ranked:
+    """The optimiser's (or B3's) preshapes and their ranking.
 
-    def __init__(self, run_dir: Path, scene: dict, models_dir: Path, seed: int, self_collision):
-        from stages.planning.sdf_sources import build_sdf
+    ``x`` (N, 14): palm pose (6, object frame) and preshape joints (8); ``total`` (N,) the
+    objective; ``terms`` its parts, each (N,); ``order`` (N,) sample indices, best first;
+    ``optimiser`` the optimiser's summary for ``preshape.json`` (None for B3).
+    """
 
-        self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
-        self.self_collision = self_collision
+    x: np.ndarray
+    total: np.ndarray
+    terms: dict
+    order: np.ndarray
+    optimiser: dict | None
 
-    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
-        """m; the largest |SDF^| over the four fingertips after the solve."""
-        from stages.planning.contact import ContactOptions, solve_contact
 
-        result = solve_contact(
-            q_hand,
-            T_world_palm,
-            self.sdf,
-            ContactOptions(alpha="zero"),
-            self_collision=self.self_collision,
-        )
-        return float(np.abs(result.sdf_at_fingertips).max())
+def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_object, kin):
+    """Step 1: draw from the prior (g for ours, g_pos for B3) and optimise (ours)."""
+    from stages.planning import preshape_optimiser as po
+    from stages.sim.world import World
+
+    latent = models.encode(voxels)
+    size_t = torch.as_tensor(size, dtype=torch.float32)[None]
+    lower, upper = models.lower, models.upper
+    prior = models.g if config.method == "ours" else models.g_pos
+    generator = torch.Generator().manual_seed(config.seed)
+    x0 = (
+        prior.sample(
+            latent,
+            size_t,
+            config.samples,
+            generator=generator,
+            lower=torch.as_tensor(lower, dtype=torch.float32),
+            upper=torch.as_tensor(upper, dtype=torch.float32),
+        )[0]
+        .double()
+        .numpy()
+    )
+    table_z = World.default_table_top()
+    weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
+    objective = po.PreshapeObjective(
+        models.h_p,
+        models.g,
+        kin.hand,
+        po.ObjectContext(latent, size_t, T_world_object, table_z),
+        weights,
+    )
+    if config.method == "ours":
+        result = po.optimise(objective, x0, lower, upper, config.max_iterations)
+        optimiser = {
+            "iterations": result.iterations,
+            "evaluations": result.evaluations,
+            "message": result.message,
+            "total_start": result.total0.tolist(),
+        }
+        order = np.argsort(-result.total, kind="stable")
+        return _Ranked(result.x, result.total, result.terms, order, optimiser)
+    terms = po.evaluate(objective, x0)  # B3: the draws as they come, no optimisation
+    return _Ranked(x0, terms["total"], terms, np.arange(len(x0)), None)
+
+
+def _objective_terms(ranked: _Ranked, k: int) -> dict:
+    """The objective's parts of sample ``k``, as ``preshape.json`` names them."""
+    terms = ranked.terms
+    return {
+        "total": float(ranked.total[k]),
+        "log_hp": float(terms["log_hp"][k]),
+        "log_g": float(terms["log_g"][k]),
+        "table_penalty": float(terms["table"][k]),
+        "box_penalty": float(terms["box"][k]),
+    }
+
+
+def _contact_budget(config: PlanPreshapeConfig, models_dir: Path) -> int:
+    """Failed contact checks allowed: ``contact_checks`` for ``ours`` with PointSDF, else 0."""
+    from stages.models.bundle import POINTSDF_FILE
+
+    budget = config.contact_checks if config.method == "ours" and not config.paper_faithful else 0
+    if budget and not (models_dir / POINTSDF_FILE).is_file():
+        log.warning("plan-preshape: no %s in %s, contact check off", POINTSDF_FILE, models_dir)
+        budget = 0
+    return budget
 
 
 def run(config: PlanPreshapeConfig) -> dict:
     """Plan and write ``preshape.json`` into the run folder; returns its record."""
     from stages.models.bundle import POINTSDF_FILE, default_models_dir, load_planning_models
+    from stages.planning import preshape_candidates as pc
     from stages.planning import preshape_optimiser as po
     from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
     from stages.robot.arm_ik import ArmIK
@@ -155,53 +217,14 @@ def run(config: PlanPreshapeConfig) -> dict:
 
     # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
     t1 = time.perf_counter()
-    latent = models.encode(voxels)
-    size_t = torch.as_tensor(size, dtype=torch.float32)[None]
-    lower, upper = models.lower, models.upper
-    prior = models.g if config.method == "ours" else models.g_pos
-    generator = torch.Generator().manual_seed(config.seed)
-    x0 = (
-        prior.sample(
-            latent,
-            size_t,
-            config.samples,
-            generator=generator,
-            lower=torch.as_tensor(lower, dtype=torch.float32),
-            upper=torch.as_tensor(upper, dtype=torch.float32),
-        )[0]
-        .double()
-        .numpy()
-    )
     kin = RobotKinematics()
-    table_z = World.default_table_top()
-    weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
-    objective = po.PreshapeObjective(
-        models.h_p,
-        models.g,
-        kin.hand,
-        po.ObjectContext(latent, size_t, T_world_object, table_z),
-        weights,
-    )
-    if config.method == "ours":
-        result = po.optimise(objective, x0, lower, upper, config.max_iterations)
-        x, total, terms = result.x, result.total, result.terms
-        order = np.argsort(-total, kind="stable")
-        optimiser = {
-            "iterations": result.iterations,
-            "evaluations": result.evaluations,
-            "message": result.message,
-            "total_start": result.total0.tolist(),
-        }
-    else:  # B3: the draws as they come, no optimisation
-        x, terms = x0, po.evaluate(objective, x0)
-        total = terms["total"]
-        order = np.arange(len(x))
-        optimiser = None
+    ranked = _rank_preshapes(config, models, voxels, size, T_world_object, kin)
+    x = ranked.x
     timing["optimise"] = time.perf_counter() - t1
 
-    # 2. the first candidate that is collision-free, reachable and has an arm path
+    # 2. the first candidate that passes every check (preshape_candidates) and has an arm path
     t2 = time.perf_counter()
-    order = order[: config.candidates]
+    order = ranked.order[: config.candidates]
     T_object_palm = po.pose_matrix(torch.as_tensor(x[order, :6])).numpy()
     T_world_palm = T_world_object @ T_object_palm
     q_hands = po.hand_joints(torch.as_tensor(x[order, 6:])).numpy()
@@ -217,118 +240,68 @@ def run(config: PlanPreshapeConfig) -> dict:
         "models": str(models_dir),
         "candidates": [],
     }
-    chosen = fallback = contact_check = None
-    checks_left = (
-        config.contact_checks if config.method == "ours" and not config.paper_faithful else 0
-    )
-    if checks_left and not (models_dir / POINTSDF_FILE).is_file():
-        log.warning("plan-preshape: no %s in %s, contact check off", POINTSDF_FILE, models_dir)
-        checks_left = 0
-    record["contact_checks"] = checks_left
+    record["contact_checks"] = budget = _contact_budget(config, models_dir)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
         def make_planner(rank: int) -> ArmPathPlanner:
             options = ArmPathOptions(timeout=config.path_timeout, clearance=config.clearance)
             return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options)
 
-        for rank, k in enumerate(order):
-            entry = {
-                "rank": rank,
-                "sample": int(k),
-                "total": float(total[k]),
-                "log_hp": float(terms["log_hp"][k]),
-                "log_g": float(terms["log_g"][k]),
-                "table_penalty": float(terms["table"][k]),
-                "box_penalty": float(terms["box"][k]),
-            }
-            record["candidates"].append(entry)
-            if not self_collision.check(q_hands[rank]).free:
-                entry["rejected"] = "self_collision"
-                continue
-            if not ik.reachable[rank]:
-                entry["rejected"] = "unreachable"
-                continue
-            if lift is not None and not lift.reachable[rank]:
-                entry["rejected"] = "lift_unreachable"
-                entry["lift_height_reached"] = float(lift.height[rank])
-                continue
-            planner = make_planner(rank)
-            table_hit = not planner.clear_of_table(ik.q_arm[rank])
-            if table_hit and not config.paper_faithful:
-                entry["rejected"] = "table"
-                planner.close()
-                continue
-            if not planner.valid(ik.q_arm[rank], box="goal"):  # as plan() would, but first
-                entry["rejected"] = entry["path_status"] = "goal_invalid"
-                planner.close()
-                continue
-            reachable_contact = None
-            if checks_left > 0:
-                if contact_check is None:
-                    contact_check = _ContactCheck(
-                        run_dir, scene, models_dir, config.seed, self_collision
-                    )
-                worst = contact_check.worst_tip_sdf(q_hands[rank], T_world_palm[rank])
-                entry["contact_check_worst_sdf_m"] = worst
-                reachable_contact = worst <= config.contact_tolerance
-                if not reachable_contact:  # only failed checks use up the budget
-                    checks_left -= 1
-                    entry["rejected"] = "contact_out_of_reach"
-            if reachable_contact is False:
-                planner.close()
-                if fallback is None:
-                    fallback = (rank, k, table_hit)
-                continue
-            path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
-            planner.close()
-            entry["path_status"] = path.status
-            if path.status != "ok":
-                entry["rejected"] = path.status
-                continue
-            chosen = (rank, k, path, table_hit)
-            break
-        if chosen is None and fallback is not None:  # no candidate passed the contact check
-            rank, k, table_hit = fallback
-            planner = make_planner(rank)
-            path = planner.plan(ARM_HOME, ik.q_arm[rank], seed=config.seed)
-            planner.close()
-            entry = record["candidates"][rank]
-            entry["path_status"] = path.status
-            if path.status == "ok":
-                entry["rejected"] = None
-                entry["fallback"] = True
-                chosen = (rank, k, path, table_hit)
-            else:
-                entry["rejected"] = path.status
+        def candidates():
+            for rank, k in enumerate(order):
+                yield pc.Candidate(
+                    rank=rank,
+                    sample=int(k),
+                    q_hand=q_hands[rank],
+                    T_world_palm=T_world_palm[rank],
+                    q_arm=ik.q_arm[rank],
+                    entry={"rank": rank, "sample": int(k), **_objective_terms(ranked, k)},
+                    make_planner=functools.partial(make_planner, rank),
+                )
+
+        contact_filter = pc.ContactReachFilter(
+            lambda: pc.ContactReachCheck(run_dir, scene, models_dir, config.seed, self_collision),
+            budget,
+            config.contact_tolerance,
+        )
+        filters = [
+            pc.SelfCollisionFilter(self_collision),
+            pc.ArmReachFilter(ik.reachable),
+            *([pc.LiftFilter(lift)] if lift is not None else []),
+            pc.TableFilter(reject=not config.paper_faithful),
+            pc.ArmGoalFilter(),
+            contact_filter,
+            pc.ArmPathFilter(ARM_HOME, config.seed),
+        ]
+        selection = pc.select_candidate(candidates(), filters)
     timing["arm"] = time.perf_counter() - t2
+    record["candidates"] = [c.entry for c in selection.tried]
+    chosen = selection.chosen
     if chosen is not None:
-        rank, k, path, table_hit = chosen
-        status = "table_collision" if table_hit else "ok"
+        rank, k = chosen.rank, chosen.sample
+        terms = _objective_terms(ranked, k)
         record.update(
-            status=status,
+            status="table_collision" if chosen.table_hit else "ok",
             T_world_palm=T_world_palm[rank].tolist(),
             T_object_palm=T_object_palm[rank].tolist(),
             palm_pose=palm_pose_vector(T_object_palm[rank]).tolist(),
             preshape_joints=x[k, 6:].tolist(),
             q_hand=q_hands[rank].tolist(),
             q_arm=ik.q_arm[rank].tolist(),
-            arm_path=path.q.tolist(),
-            path_length=path.length,
+            arm_path=chosen.path.q.tolist(),
+            path_length=chosen.path.length,
             objective={
-                "log_hp": float(terms["log_hp"][k]),
-                "log_g": float(terms["log_g"][k]),
-                "table_penalty": float(terms["table"][k]),
-                "box_penalty": float(terms["box"][k]),
-                "total": float(total[k]),
-                "h_p": math.exp(float(terms["log_hp"][k])),
+                "log_hp": terms["log_hp"],
+                "log_g": terms["log_g"],
+                "table_penalty": terms["table_penalty"],
+                "box_penalty": terms["box_penalty"],
+                "total": terms["total"],
+                "h_p": math.exp(terms["log_hp"]),
             },
         )
-    elif any(
-        c.get("rejected") in ("no_path", "goal_invalid", "start_invalid")
-        for c in record["candidates"]
-    ):
+    elif any(v.rejected in pc.PATH_FAILURES for v in selection.verdicts):
         record["status"] = "no_path"
-    record["optimiser"] = optimiser
+    record["optimiser"] = ranked.optimiser
     timing["total"] = time.perf_counter() - t0
     record["timing"] = timing
     path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
@@ -337,7 +310,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         "voxels": run_dir / "voxels.npy",
         **{name: models_dir / name for name in models.checksums},
     }
-    if contact_check is not None:
+    if contact_filter.used:
         inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
     write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
     return record

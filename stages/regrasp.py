@@ -4,49 +4,40 @@ The paper's controller rejects a grasp whose closed hand h_c scores below the th
 stops there. With ``regrasp = N``, a rejected attempt is followed by up to N new attempts,
 each in its own run folder ``DIR/regrasp-k/`` holding a copy of the scene: a new preshape
 (``plan-preshape`` with seed ``seed + k``: new MDN draws, so a different optimum), a new contact
-plan on the same SDF^ source, and a fresh execution (the world is rebuilt from the scene, as if
-the hand had opened and backed off). It stops at the first attempt that is not rejected.
-``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json`` stays the first attempt's.
+plan on the same SDF^ source, and a fresh execution with the same settings (the world is
+rebuilt from the scene, as if the hand had opened and backed off). It stops at the first
+attempt that is not rejected. ``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json``
+stays the first attempt's.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from stages.io.atomic import write_text
+from stages.io.run_files import SCENE_FILES, read_contact
 
-SCENE_FILES = ("scene.json", "rgb.png", "depth.png", "cloud.ply", "voxels.npy", "voxels_full.npy")
+REGRASP_FILE = "regrasp.json"
 
 
-def regrasp(
-    run: Path,
-    first_outcome: dict,
-    attempts: int,
-    seed: int,
-    models: Path | None,
-    sdf_source: str,
-    execute_attempt: Callable[[Path, int], dict],
-) -> list[dict]:
-    """Run up to ``attempts`` new attempts after a rejected ``first_outcome``.
+def regrasp(config, first_outcome: dict) -> list[dict]:
+    """Run up to ``config.regrasp`` new attempts after a rejected ``first_outcome``.
 
     Args:
-        run: the first attempt's run folder (with scene and plans).
+        config: the first attempt's :class:`stages.execute.ExecuteConfig` (its run folder
+            holds the scene and the plans); attempt k plans and executes with ``seed + k``.
         first_outcome: its ``outcome.json`` record.
-        attempts: N, the most new attempts.
-        seed: the first attempt's seed; attempt k plans with ``seed + k``.
-        models: checkpoints folder (None: shipped).
-        sdf_source: SDF^ source of the contact plans (``pointsdf``, ``visible-mesh``, ...).
-        execute_attempt: ``(run_folder, seed) -> outcome`` executes one planned attempt.
 
     Returns:
-        one summary per attempt, the first included.
+        one summary per attempt, the first included (also written to ``regrasp.json``).
     """
-    from stages import plan_contact, plan_preshape
+    from stages import execute, plan_contact, plan_preshape
 
-    run = Path(run)
+    run = Path(config.run)
+    sdf_source = read_contact(run).get("sdf") or "pointsdf"
     history = [
         {
             "attempt": 0,
@@ -57,7 +48,7 @@ def regrasp(
         }
     ]
     outcome = first_outcome
-    for k in range(1, attempts + 1):
+    for k in range(1, config.regrasp + 1):
         if outcome["status"] != "rejected":
             break
         folder = run / f"regrasp-{k}"
@@ -65,13 +56,16 @@ def regrasp(
         for name in SCENE_FILES:
             if (run / name).is_file():
                 shutil.copy2(run / name, folder / name)
+        seed = config.seed + k
         pre = plan_preshape.run(
-            plan_preshape.PlanPreshapeConfig(run=folder, models=models, seed=seed + k)
+            plan_preshape.PlanPreshapeConfig(run=folder, models=config.models, seed=seed)
         )
         con = plan_contact.run(
-            plan_contact.PlanContactConfig(run=folder, sdf=sdf_source, models=models, seed=seed + k)
+            plan_contact.PlanContactConfig(
+                run=folder, sdf=sdf_source, models=config.models, seed=seed
+            )
         )
-        outcome = execute_attempt(folder, seed + k)
+        outcome = execute.execute_once(replace(config, run=folder, seed=seed, regrasp=0))
         history.append(
             {
                 "attempt": k,
@@ -83,5 +77,5 @@ def regrasp(
                 "hc_probability": outcome.get("hc_probability"),
             }
         )
-    write_text(run / "regrasp.json", json.dumps({"attempts": history}, indent=2) + "\n")
+    write_text(run / REGRASP_FILE, json.dumps({"attempts": history}, indent=2) + "\n")
     return history

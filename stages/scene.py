@@ -54,6 +54,8 @@ class SceneConfig:
     """Most simulated seconds to wait for the object to come to rest."""
     extra: dict = field(default_factory=dict)
     """Free-form notes copied into scene.json (e.g. by ``evaluate``)."""
+    physics: Path | None = None
+    """Physics config file (TOML / YAML); None: the defaults. Recorded in scene.json."""
 
 
 @dataclass(frozen=True)
@@ -82,24 +84,25 @@ def _write_npy(path: Path, array: np.ndarray) -> None:
 
 def run(config: SceneConfig) -> SceneResult:
     """Build the world, settle the object, render and perceive; write the run folder."""
+    from stages.episode.scene import place_object
     from stages.objects.registry import get_object
     from stages.perception.perceive import perceive
     from stages.sim.camera import CameraConfig, render
+    from stages.sim.config import load_sim_config
     from stages.sim.world import World
 
     if not math.isfinite(config.yaw_deg):
         raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
     model = get_object(config.objects, config.object)
+    sim_config = load_sim_config(config.physics)
     run_dir = Path(config.run)
     run_dir.mkdir(parents=True, exist_ok=True)
-    with World(robot="full", seed=config.seed) as world:
-        world.reset_joints(q_hand=None, q_arm=np.zeros(7))  # arm straight up: out of the view
+    with World(sim_config, robot="full", seed=config.seed) as world:
         sim = world.config
         xy = sim.object_xy
-        spawned = model.spawn(
-            world.client, model.resting_position(xy, sim.table.top_z), math.radians(config.yaw_deg)
+        spawned, settle_time = place_object(
+            world, model, math.radians(config.yaw_deg), config.settle_time
         )
-        settle_time = world.settle(spawned.body_id, max_time=config.settle_time)
         T_world_obj_true = spawned.pose_world_obj()
         target = np.array([xy[0], xy[1], sim.table.top_z + 0.5 * model.height])
         camera = CameraConfig.looking_at(target, noise=config.noise, seed=config.seed)
@@ -145,6 +148,7 @@ def run(config: SceneConfig) -> SceneResult:
             "settle_time": settle_time,
         },
         "extra": config.extra,
+        "physics": sim_config.record(),
     }
     write_bytes(run_dir / "rgb.png", _png_bytes(frame.rgb))
     depth_mm = np.clip(np.round(frame.depth * 1000.0), 0, 65535).astype(np.uint16)
@@ -153,6 +157,6 @@ def run(config: SceneConfig) -> SceneResult:
     _write_npy(run_dir / "voxels.npy", perception.voxels.astype(np.uint8))
     _write_npy(run_dir / "voxels_full.npy", full.astype(np.uint8))
     scene_path = write_text(run_dir / SCENE_FILE, json.dumps(scene, indent=2) + "\n")
-    write_manifest(scene_path, "scene", config, seed=config.seed)
+    write_manifest(scene_path, "scene", config, seed=config.seed, physics=scene["physics"])
     log.info("scene %s/%s written to %s", config.objects, model.name, run_dir)
     return SceneResult(run_dir, scene)

@@ -18,9 +18,21 @@ from stages.io.run_files import (
     SCENE_SCHEMA,
     write_json_file,
 )
+from stages.episode.config import EpisodeConfig
 from stages.robot.joints import HAND_OPEN
 
 OFFSET = (0.0, 0.01, 0.0)  # the object 1 cm from where the plan expects it
+
+
+def _config(run, controller="ours", **kwargs) -> execute.ExecuteConfig:
+    return execute.ExecuteConfig(run=run, episode=EpisodeConfig(controller=controller), **kwargs)
+
+
+def _gate(monkeypatch, probability: float) -> None:
+    """h_c replaced by a constant (the stage builds its gate with ``hc_gate_for_run``)."""
+    from stages.models import bundle
+
+    monkeypatch.setattr(bundle, "hc_gate_for_run", lambda run, models: lambda q: probability)
 
 
 def _minimal_run(tmp_path, preshape_status="ok", contact_status="converged"):
@@ -56,7 +68,7 @@ def test_missing_or_foreign_inputs_are_input_errors(tmp_path):
     with pytest.raises(InputError, match="schema"):
         execute.run(execute.ExecuteConfig(run=run))
     with pytest.raises(InputError, match="controller"):
-        execute.run(execute.ExecuteConfig(run=run, controller="b9"))
+        execute.run(_config(run, controller="b9"))
 
 
 @pytest.fixture(scope="module")
@@ -84,13 +96,6 @@ def planned_run(tmp_path_factory):
     return run
 
 
-def _sdf(run):
-    from stages.io.run_files import read_scene
-    from stages.planning.sdf_sources import build_sdf
-
-    return build_sdf("true-mesh", read_scene(run), run)[0]
-
-
 def _copy(run, tmp_path, name):
     target = tmp_path / name
     shutil.copytree(run, target)
@@ -98,20 +103,13 @@ def _copy(run, tmp_path, name):
 
 
 @pytest.mark.slow
-def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_path):
+def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_path, monkeypatch):
+    _gate(monkeypatch, 0.9)
     outcomes = {}
     for controller in ("ours", "b5"):
         run = _copy(planned_run, tmp_path, controller)
         outcomes[controller] = execute.run(
-            execute.ExecuteConfig(
-                run=run,
-                controller=controller,
-                object_offset=OFFSET,
-                sdf=_sdf(run),
-                sdf_name="true-mesh",
-                hc_gate=lambda q: 0.9,
-                hc_name="const",
-            )
+            _config(run, controller, object_offset=OFFSET, sdf="true-mesh", hc=True)
         )
         for name in ("episode.h5", "outcome.json", "grasp.png", "tactile.png"):
             assert (run / name).is_file()
@@ -146,9 +144,7 @@ def test_tactile_stop_pushes_no_more_than_open_loop(planned_run, tmp_path):
     for controller in ("ours", "b5"):
         run = _copy(planned_run, tmp_path, controller)
         outcome = execute.run(
-            execute.ExecuteConfig(
-                run=run, controller=controller, object_offset=OFFSET, pictures=False
-            )
+            _config(run, controller, object_offset=OFFSET, sdf="none", pictures=False)
         )
         moved[controller] = (outcome["object_displacement_m"], outcome["object_tilt_deg"])
     assert moved["ours"][0] <= moved["b5"][0] + 2e-3
@@ -160,7 +156,7 @@ def test_episodes_are_deterministic_and_reruns_skip(planned_run, tmp_path):
     results = []
     for name in ("a", "b"):
         run = _copy(planned_run, tmp_path, name)
-        config = execute.ExecuteConfig(run=run, controller="b1", seed=3, pictures=False)
+        config = _config(run, "b1", seed=3, pictures=False)
         results.append((execute.run(config), read_episode(run / "episode.h5")[0]))
     (o1, e1), (o2, e2) = results
     for key in e1:
@@ -169,18 +165,15 @@ def test_episodes_are_deterministic_and_reruns_skip(planned_run, tmp_path):
     assert o1["status"] == o2["status"]
     # same config again: the stored outcome comes back without running
     stamp = (tmp_path / "a" / "episode.h5").stat().st_mtime_ns
-    again = execute.run(
-        execute.ExecuteConfig(run=tmp_path / "a", controller="b1", seed=3, pictures=False)
-    )
+    again = execute.run(_config(tmp_path / "a", "b1", seed=3, pictures=False))
     assert again["timing"] == o1["timing"]
     assert (tmp_path / "a" / "episode.h5").stat().st_mtime_ns == stamp
 
 
 @pytest.mark.slow
-def test_the_gate_rejects(planned_run, tmp_path):
+def test_the_gate_rejects(planned_run, tmp_path, monkeypatch):
+    _gate(monkeypatch, 0.1)
     run = _copy(planned_run, tmp_path, "gate")
-    outcome = execute.run(
-        execute.ExecuteConfig(run=run, controller="b2", hc_gate=lambda q: 0.1, pictures=False)
-    )
+    outcome = execute.run(_config(run, "b2", hc=True, pictures=False))
     assert outcome["status"] == "rejected" and outcome["hc_probability"] == 0.1
     assert "lift" not in outcome

@@ -13,6 +13,7 @@ import torch
 from stages import plan_preshape
 from stages.errors import InputError
 from stages.models.bundle import load_planning_models
+from stages.planning import preshape_candidates
 from stages.planning import preshape_optimiser as po
 
 
@@ -136,7 +137,7 @@ class _FakeCheck:
 def _shipped_models_with_fake_check(monkeypatch, bad):
     from stages.models.bundle import default_models_dir
 
-    monkeypatch.setattr(plan_preshape, "_ContactCheck", _FakeCheck)
+    monkeypatch.setattr(preshape_candidates, "ContactReachCheck", _FakeCheck)
     _FakeCheck.bad, _FakeCheck.calls = set(bad), []
     return default_models_dir()
 

@@ -4,36 +4,45 @@ from __future__ import annotations
 
 import json
 
-from stages import plan_contact, plan_preshape
+from stages import execute, plan_contact, plan_preshape
 from stages.regrasp import regrasp
 
 
-def test_retries_until_an_attempt_is_not_rejected(tmp_path, monkeypatch):
+def _run_folder(tmp_path):
     (tmp_path / "scene.json").write_text("{}")
+    (tmp_path / "contact.json").write_text(
+        json.dumps({"schema": "vtgrasp.contact/1", "sdf": "pointsdf", "status": "converged"})
+    )
+    return tmp_path
+
+
+def test_retries_until_an_attempt_is_not_rejected(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path)
     seeds = []
     monkeypatch.setattr(plan_preshape, "run", lambda c: seeds.append(c.seed) or {"status": "ok"})
     monkeypatch.setattr(plan_contact, "run", lambda c: {"status": "converged"})
     statuses = iter(["rejected", "lifted", "rejected"])
 
-    def attempt(folder, seed):
-        assert (folder / "scene.json").is_file() and folder.parent == tmp_path
+    def attempt(config):
+        assert (config.run / "scene.json").is_file() and config.run.parent == run
+        assert config.regrasp == 0 and config.episode.controller == "ours"
         return {"status": next(statuses), "success": True, "hc_probability": 0.4}
 
-    history = regrasp(tmp_path, {"status": "rejected"}, 5, 10, None, "pointsdf", attempt)
+    monkeypatch.setattr(execute, "execute_once", attempt)
+    config = execute.ExecuteConfig(run=run, seed=10, regrasp=5)
+    history = regrasp(config, {"status": "rejected"})
     assert [h["status"] for h in history] == ["rejected", "rejected", "lifted"]
     assert seeds == [11, 12]
-    record = json.loads((tmp_path / "regrasp.json").read_text())
+    record = json.loads((run / "regrasp.json").read_text())
     assert len(record["attempts"]) == 3 and record["attempts"][2]["run"].endswith("regrasp-2")
 
 
-def test_no_retry_after_a_lift(tmp_path):
-    history = regrasp(
-        tmp_path,
-        {"status": "lifted", "success": True},
-        3,
-        0,
-        None,
-        "pointsdf",
-        lambda folder, seed: (_ for _ in ()).throw(AssertionError),
-    )
+def test_no_retry_after_a_lift(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path)
+
+    def never(config):
+        raise AssertionError("no attempt after a lift")
+
+    monkeypatch.setattr(execute, "execute_once", never)
+    history = regrasp(execute.ExecuteConfig(run=run, regrasp=3), {"status": "lifted"})
     assert len(history) == 1

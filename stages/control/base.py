@@ -15,15 +15,7 @@ from enum import IntEnum
 import numpy as np
 
 from stages.robot.description import hand_joint_limits
-
-N_FINGERS = 4
-JOINTS_PER_FINGER = 4
-FINGER_NAMES = ("index", "middle", "ring", "thumb")
-
-
-def finger_slice(f: int) -> slice:
-    """Columns of finger ``f`` (0-3) in a (16,) hand vector."""
-    return slice(JOINTS_PER_FINGER * f, JOINTS_PER_FINGER * (f + 1))
+from stages.robot.joints import N_FINGERS, finger_slice
 
 
 class FingerState(IntEnum):
@@ -60,6 +52,8 @@ class HandController(ABC):
     :attr:`finished`."""
 
     name: str = "controller"
+    planned = None
+    """The :class:`~stages.control.trajectory.FingerTrajectory` it follows, if it plans one."""
 
     def __init__(self) -> None:
         self.lower, self.upper = hand_joint_limits().T

@@ -18,13 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stages.control.base import (
-    N_FINGERS,
-    FingerState,
-    HandController,
-    Observation,
-    finger_slice,
-)
+from stages.control.base import FingerState, HandController, Observation
+from stages.robot.joints import N_FINGERS, finger_slice
 
 
 @dataclass(frozen=True)
@@ -48,6 +43,14 @@ class VelocityClosingConfig:
     """Steps after a finger's command reached its end before it counts as done."""
     max_steps: int = 600
     """Give up after this many steps (6 s)."""
+
+
+@dataclass(frozen=True)
+class OpenLoopConfig:
+    """B5: the plan open loop."""
+
+    settle_steps: int = 40
+    """Control steps after the plan's last one for the fingers to arrive (as pi's)."""
 
 
 class VelocityClosingController(HandController):
@@ -87,6 +90,16 @@ class VelocityClosingController(HandController):
         self._still = np.zeros(N_FINGERS, dtype=int)
         self._ended_at = np.full(N_FINGERS, -1)
         self._q_previous: np.ndarray | None = None
+
+    @classmethod
+    def stall_stop(cls, setup, config: VelocityClosingConfig) -> VelocityClosingController:
+        """B1 from a :class:`~stages.control.setup.ClosingSetup`."""
+        return cls(setup.q_start, setup.q_target, "stall", config)
+
+    @classmethod
+    def tactile_stop(cls, setup, config: VelocityClosingConfig) -> VelocityClosingController:
+        """B2 from a :class:`~stages.control.setup.ClosingSetup`."""
+        return cls(setup.q_start, setup.q_target, "tactile", config)
 
     def reset(self, q_measured: np.ndarray) -> None:
         self.k = 0
@@ -145,6 +158,14 @@ class OpenLoopController(HandController):
             raise ValueError(f"waypoints must be (K + 1, 16), got {self.waypoints.shape}")
         self.K = len(self.waypoints) - 1
         self.settle_steps = settle_steps
+
+    @classmethod
+    def from_setup(cls, setup, config: OpenLoopConfig) -> OpenLoopController:
+        """B5 on the setup's equal-duration trajectories."""
+        planned = setup.finger_trajectories()
+        controller = cls(planned.waypoints, config.settle_steps)
+        controller.planned = planned
+        return controller
 
     def reset(self, q_measured: np.ndarray) -> None:
         self.k = 0

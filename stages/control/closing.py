@@ -5,7 +5,7 @@ At step k a finger
 - stops (holds the joints measured when it fired) once its tactile classifier fires,
   ``t(tau[k]) >= p_c`` (the classifier latches, so the finger stays stopped);
 - otherwise, for ``k <= K``, follows the equal-duration plan ``Delta q[k]``
-  (:func:`stages.planning.trajectory.plan_finger_trajectories`, K steps);
+  (:func:`stages.control.trajectory.plan_finger_trajectories`, K steps);
 - for ``K < k <= K + k_bar``, moves by ``-gamma grad_q SDF^(phi_p(q))``;
 - after that stands still (``0``), but still stops on a late contact.
 
@@ -23,17 +23,15 @@ gradient steps, so the finger keeps moving to it while the classifier is watched
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stages.control.base import (
-    N_FINGERS,
-    FingerState,
-    HandController,
-    Observation,
-    finger_slice,
-)
-from stages.planning.sdf import SignedDistance
+from stages.control.base import FingerState, HandController, Observation
+from stages.robot.joints import N_FINGERS, finger_slice
+
+if TYPE_CHECKING:
+    from stages.geometry.sdf import SignedDistance
 
 
 @dataclass(frozen=True)
@@ -86,6 +84,15 @@ class VisualTactileController(HandController):
         self.kinematics = kinematics
         self.gradient_steps: list[dict] = []
         """One record per gradient step: k, fingers moved, their SDF^ values and steps."""
+
+    @classmethod
+    def from_setup(cls, setup, config: ClosingConfig) -> VisualTactileController:
+        """pi on the setup's equal-duration trajectories and SDF^ (its gradient step is skipped
+        when the setup has none)."""
+        planned = setup.finger_trajectories()
+        controller = cls(planned.waypoints, setup.T_world_palm, setup.sdf, setup.kinematics, config)
+        controller.planned = planned
+        return controller
 
     def reset(self, q_measured: np.ndarray) -> None:
         self.k = 0

@@ -29,13 +29,11 @@ from typing import Any
 
 import numpy as np
 
+from stages.evaluation.methods import HC_METHODS, METHOD_ORDER
 from stages.io.atomic import write_bytes, write_text
 
-METHOD_ORDER = ("ours", "b1", "b2", "b3", "b4", "b5")
 CATEGORIES = ("tall", "low_profile")
 CATEGORY_NAMES = {"tall": "tall", "low_profile": "low profile"}
-HC_METHODS = ("ours", "b3", "b4")
-"""Methods that close with our controller and gate with h_c (paper Fig. 6)."""
 LABELLED = ("lifted", "dropped")
 """Outcome statuses with a known grasp label (the object was lifted)."""
 

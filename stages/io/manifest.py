@@ -47,13 +47,13 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {k: _jsonable(v) for k, v in dataclasses.asdict(value).items()}
+        return {k: jsonable(v) for k, v in dataclasses.asdict(value).items()}
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, Path):
         return str(value)
     if hasattr(value, "tolist"):
@@ -72,8 +72,11 @@ def write_manifest(
     config: Any,
     inputs: dict[str, str | Path] | None = None,
     seed: int | None = None,
+    physics: dict | None = None,
 ) -> Path:
-    """Write the sidecar of ``artifact``; ``inputs`` maps a role to an input file path."""
+    """Write the sidecar of ``artifact``; ``inputs`` maps a role to an input file path;
+    ``physics`` is the simulated world's resolved physics config (``SimConfig.record()``) for
+    stages that simulate."""
     record = {
         "stage": stage,
         "artifact": Path(artifact).name,
@@ -82,10 +85,12 @@ def write_manifest(
         "vtgrasp_version": __version__,
         "git_commit": git_commit(),
         "seed": seed,
-        "config": _jsonable(config),
+        "config": jsonable(config),
         "inputs": {
             role: {"path": str(path), "sha256": sha256_file(path)}
             for role, path in (inputs or {}).items()
         },
     }
+    if physics is not None:
+        record["physics"] = physics
     return write_text(manifest_path(artifact), json.dumps(record, indent=2) + "\n")

@@ -52,6 +52,10 @@ CONTACT_SCHEMA = "vtgrasp.contact/1"
 SCENE_FILE = "scene.json"
 PRESHAPE_FILE = "preshape.json"
 CONTACT_FILE = "contact.json"
+SCENE_FILES = (SCENE_FILE, "rgb.png", "depth.png", "cloud.ply", "voxels.npy", "voxels_full.npy")
+"""What ``vtgrasp scene`` writes into a run folder (each with its manifest where it has one)."""
+PLAN_FILES = (PRESHAPE_FILE, CONTACT_FILE)
+"""The plans the planning stages add."""
 
 
 def read_json_file(path: str | Path, schema: str, what: str) -> dict[str, Any]:

@@ -22,7 +22,7 @@ feature, passed through a ReLU MLP whose input is fed again half-way (skip conne
 single tanh unit.
 
 :class:`PointSDFField` wraps a trained model and one observed cloud as a
-:class:`~stages.planning.sdf.SignedDistance` in the world frame (metres), which is what the
+:class:`~stages.geometry.sdf.SignedDistance` in the world frame (metres), which is what the
 contact planner and the controller's ``-grad SDF^`` step consume.
 """
 
@@ -36,8 +36,8 @@ import torch
 from torch import nn
 
 from stages.errors import InputError
+from stages.geometry.sdf import DistanceQuery, as_query_points
 from stages.models.sdf_labels import CLOUD_POINTS, SDF_TANH_GAIN, normalise_cloud
-from stages.planning.sdf import DistanceQuery, as_query_points
 
 log = logging.getLogger(__name__)
 

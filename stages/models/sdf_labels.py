@@ -39,7 +39,7 @@ import numpy as np
 import trimesh
 
 from stages.errors import InputError
-from stages.planning.sdf import MeshSDF
+from stages.geometry.sdf import MeshSDF
 
 log = logging.getLogger(__name__)
 

@@ -25,7 +25,7 @@ import torch
 from stages.errors import InputError
 from stages.io.atomic import atomic_path, write_text
 from stages.io.checkpoint import load_checkpoint, save_checkpoint
-from stages.io.manifest import _jsonable, sha256_file, write_manifest
+from stages.io.manifest import jsonable, sha256_file, write_manifest
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,7 @@ class TrainingRun:
     ):
         self.out = Path(out)
         self.kind = kind
-        self.config = _jsonable(config)
+        self.config = jsonable(config)
         self.inputs = {
             role: {"path": str(p), "sha256": sha256_file(p)} for role, p in inputs.items()
         }
@@ -148,11 +148,11 @@ class TrainingRun:
             "epoch": len(self.history),
             "complete": complete,
             "models": {name: m.state_dict() for name, m in models.items()},
-            "model_config": _jsonable(model_config),
+            "model_config": jsonable(model_config),
             "optimisers": {} if complete else {n: o.state_dict() for n, o in optimisers.items()},
             "history": self.history,
-            "metrics": _jsonable(metrics),
-            "split": _jsonable(split),
+            "metrics": jsonable(metrics),
+            "split": jsonable(split),
         }
 
     def end_epoch(
@@ -190,8 +190,8 @@ class TrainingRun:
             "checkpoint": self.out.name,
             "seed": self.seed,
             "inputs": self.inputs,
-            "split": _jsonable(split),
-            "metrics": _jsonable(metrics),
+            "split": jsonable(split),
+            "metrics": jsonable(metrics),
             "history": self.history,
         }
         write_text(self.metrics_path, json.dumps(record, indent=2) + "\n")

@@ -3,8 +3,8 @@
 Every object is an :class:`ObjectModel`: a name, mass, category, true surface mesh (object
 frame, metres) and ``spawn(client_id, position_xyz, yaw)`` into a PyBullet client, returning a
 :class:`SpawnedObject` handle. Sets are reached through :func:`load_object_set` and
-:func:`get_object` (``ycb-like``, ``train``, or a folder). Friction and contact settings live in
-:class:`ContactParams`.
+:func:`get_object` (``ycb-like``, ``train``, or a folder). Friction and compliance are not the
+objects': they are :class:`ContactParams` of the physics config (``SimConfig.object_contact``).
 """
 
 from stages.objects.contact import DEFAULT_CONTACT, ContactParams

@@ -25,7 +25,7 @@ import numpy as np
 import pybullet as p
 import trimesh
 
-from stages.objects.contact import DEFAULT_CONTACT, ContactParams
+from stages.objects.contact import ContactParams, apply_contact
 from stages.objects.mass import MassProperties
 from stages.objects.model import ObjectModel, SpawnedObject
 from stages.objects.parts import Part
@@ -110,7 +110,6 @@ class ChainObject(ObjectModel):
         layout: ChainLayout,
         display_name: str | None = None,
         category: str | None = None,
-        contact: ContactParams = DEFAULT_CONTACT,
         rgba: Sequence[float] = (0.55, 0.55, 0.6, 1.0),
         meta: dict[str, Any] | None = None,
     ) -> None:
@@ -119,7 +118,6 @@ class ChainObject(ObjectModel):
         self.display_name = display_name or name
         self.category = category
         self.mass = float(mass)
-        self.contact = contact
         self.meta = dict(meta or {})
         self.layout = layout
         self.rgba = tuple(float(c) for c in rgba)
@@ -190,15 +188,17 @@ class ChainObject(ObjectModel):
         *,
         orientation_xyzw: Sequence[float] | None = None,
         visual: bool = True,
+        contact: ContactParams | None = None,
     ) -> SpawnedObject:
         quat = orientation_xyzw if orientation_xyzw is not None else yaw_quaternion(yaw)
+        params = self._contact(contact)
         T_world_obj = to_matrix(position_xyz, quat)
         urdf = self.urdf_path(visual)
         bodies = []
         for T_obj_link in self._T_obj_links:
             pos, q = from_matrix(T_world_obj @ T_obj_link)
             body = load_body(client_id, urdf, pos, q)
-            self.contact.apply(client_id, body, -1)
+            apply_contact(params, client_id, body, -1)
             bodies.append(body)
         half = 0.5 * self.layout.pitch
         T_com_link = np.linalg.inv(self._T_link_com)

@@ -12,8 +12,9 @@ collision is the V-HACD file when the URDF names one (PyBullet makes one hull pe
 else the convex hull of the scan; the inertia is that of the collision hulls at uniform density.
 Mass: the URDF's ``<mass>`` when given, else the YCB list mass when the folder is a known YCB
 object (by id or alias in ``data/objects/ycb_like.yaml``), else ``DEFAULT_DENSITY`` x hull volume.
-The URDF's ``<contact>`` friction and ``<inertia>`` are ignored: friction comes from
-``stages.objects.contact`` like every other object, and those inertias are not physical.
+The URDF's ``<contact>`` friction and ``<inertia>`` are ignored: friction comes from the physics
+config (``SimConfig.object_contact``) like every other object, and those inertias are not
+physical.
 
 URDF mesh scales: YCB scans are metric, and the eleramp pack shrinks 002_master_chef_can by 0.7
 (reference ``biotac_ycb_contact_facts.md`` §2, "Scaled meshes"), so by default a scale is applied

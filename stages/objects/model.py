@@ -28,7 +28,7 @@ import numpy as np
 import pybullet as p
 import trimesh
 
-from stages.objects.contact import DEFAULT_CONTACT, ContactParams
+from stages.objects.contact import ContactParams, apply_contact, default_contact
 from stages.objects.mass import MassProperties
 from stages.objects.parts import Part, parts_bounds
 from stages.objects.poses import from_matrix, invert, to_matrix, yaw_quaternion
@@ -112,8 +112,10 @@ class ObjectModel(ABC):
     """A graspable object: identity, mass, true surface, and how to put it in a PyBullet world.
 
     Subclasses set ``name`` (CLI slug), ``set_name``, ``display_name`` (paper's name),
-    ``category`` ("tall", "low_profile" or None for training objects), ``mass`` (kg),
-    ``contact`` (:class:`ContactParams`) and ``meta`` (provenance: source, YCB id, ...).
+    ``category`` ("tall", "low_profile" or None for training objects), ``mass`` (kg) and
+    ``meta`` (provenance: source, YCB id, ...). Friction and compliance are not the model's: they
+    come from the physics config (``SimConfig.object_contact``, keyed by ``name``), applied by
+    :meth:`stages.sim.world.World.spawn_object` or passed to :meth:`spawn` as ``contact``.
     """
 
     name: str
@@ -121,7 +123,6 @@ class ObjectModel(ABC):
     display_name: str
     category: str | None
     mass: float
-    contact: ContactParams
     meta: dict[str, Any]
 
     @abstractmethod
@@ -153,14 +154,21 @@ class ObjectModel(ABC):
         *,
         orientation_xyzw: Sequence[float] | None = None,
         visual: bool = True,
+        contact: ContactParams | None = None,
     ) -> SpawnedObject:
         """Create the object in PyBullet client ``client_id``.
 
         ``position_xyz`` (3,) m: world position of the object-frame origin. The object frame is
         rotated by ``yaw`` rad about world +z (upright), unless ``orientation_xyzw`` gives its
         full world orientation. ``visual=False`` skips visual shapes (faster, nothing to render).
+        ``contact``: the friction and compliance of every body; ``None`` takes this object's
+        contact under the default :class:`~stages.sim.config.SimConfig` (a world with its own
+        config spawns through :meth:`stages.sim.world.World.spawn_object` instead).
         Use :meth:`resting_position` to place it on a support.
         """
+
+    def _contact(self, contact: ContactParams | None) -> ContactParams:
+        return default_contact(self.name, self.mass) if contact is None else contact
 
     @cached_property
     def bounds(self) -> np.ndarray:
@@ -220,7 +228,6 @@ class RigidObject(ObjectModel):
         mass_mesh: Callable[[], trimesh.Trimesh] | None = None,
         display_name: str | None = None,
         category: str | None = None,
-        contact: ContactParams = DEFAULT_CONTACT,
         rgba: Sequence[float] = (0.7, 0.7, 0.7, 1.0),
         meta: dict[str, Any] | None = None,
     ) -> None:
@@ -231,7 +238,6 @@ class RigidObject(ObjectModel):
         self.display_name = display_name or name
         self.category = category
         self.mass = float(mass)
-        self.contact = contact
         self.meta = dict(meta or {})
         self.collision = tuple(collision)
         self.visual = tuple(visual) if visual is not None else self.collision
@@ -288,10 +294,11 @@ class RigidObject(ObjectModel):
         *,
         orientation_xyzw: Sequence[float] | None = None,
         visual: bool = True,
+        contact: ContactParams | None = None,
     ) -> SpawnedObject:
         quat = orientation_xyzw if orientation_xyzw is not None else yaw_quaternion(yaw)
         body = load_body(client_id, self.urdf_path(visual), position_xyz, quat)
-        self.contact.apply(client_id, body, -1)
+        apply_contact(self._contact(contact), client_id, body, -1)
         log.debug(
             "spawned %s/%s as body %d in client %d", self.set_name, self.name, body, client_id
         )

@@ -2,9 +2,10 @@
 
 A spec lists objects with a CLI slug ``name``, the paper's ``display_name``, a YCB id and
 aliases (folder names of real scans, e.g. ``YcbMasterChefCan``), a ``category``, a mass in grams,
-the YCB listing in mm, a ``shape`` kind with its ``size_mm`` parameters, an optional ``contact``
-override and a colour. Lengths become metres and masses kilograms here; nothing downstream sees
-millimetres.
+the YCB listing in mm, a ``shape`` kind with its ``size_mm`` parameters and a colour. An entry's
+``contact`` mapping is read but not simulated: object friction and compliance come from the
+physics config (``SimConfig.object_contact.overrides``, by object name). Lengths become metres
+and masses kilograms here; nothing downstream sees millimetres.
 """
 
 from __future__ import annotations
@@ -27,9 +28,11 @@ SHAPES = ("box", "cylinder", "bottle", "oval_bottle", "cup", "bowl", "pitcher", 
 class ObjectSpec:
     """One object of a spec file, in SI units.
 
-    ``size``: the shape's parameters, lengths in metres (lists and nested mappings kept; counts
-    such as ``links`` and ratios such as ``bottom_ratio`` left as numbers). ``listed``: the YCB
-    listing in metres. ``contact``: overrides (``stiffness_n_per_m``, ``damping_ratio``).
+        ``size``: the shape's parameters, lengths in metres (lists and nested mappings kept; counts
+        such as ``links`` and ratios such as ``bottom_ratio`` left as numbers). ``listed``: the YCB
+        listing in metres. ``contact``: the file's contact notes (``stiffness_n_per_m``,
+    ``damping_ratio``); not used by the simulation, whose object contact is
+    ``SimConfig.object_contact``.
     """
 
     name: str

@@ -16,7 +16,6 @@ import trimesh
 
 from stages.errors import InputError
 from stages.objects.chain import ChainLayout, ChainObject
-from stages.objects.contact import DEFAULT_CONTACT, ContactParams
 from stages.objects.model import ObjectModel, RigidObject
 from stages.objects.parts import Part
 from stages.objects.shell import RevolvedShell
@@ -75,14 +74,6 @@ def build(spec: ObjectSpec) -> ObjectModel:
 # ------------------------------------------------------------------------------ helpers
 
 
-def _contact(spec: ObjectSpec) -> ContactParams:
-    if "stiffness_n_per_m" in spec.contact:
-        return DEFAULT_CONTACT.softened(
-            spec.contact["stiffness_n_per_m"], spec.mass, spec.contact.get("damping_ratio", 1.0)
-        )
-    return DEFAULT_CONTACT
-
-
 def _meta(spec: ObjectSpec) -> dict:
     return {
         "ycb_id": spec.ycb_id,
@@ -103,7 +94,6 @@ def _rigid(
         surface=surface,
         display_name=spec.display_name,
         category=spec.category,
-        contact=_contact(spec),
         rgba=spec.rgba,
         meta=_meta(spec),
     )
@@ -266,7 +256,6 @@ def _chain(spec: ObjectSpec) -> ObjectModel:
         layout=layout,
         display_name=spec.display_name,
         category=spec.category,
-        contact=_contact(spec),
         rgba=spec.rgba,
         meta=_meta(spec),
     )

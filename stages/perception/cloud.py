@@ -1,7 +1,7 @@
 """Point clouds from depth images: back-projection to the world frame, cropping, resampling.
 
 Depth images hold z (m) per pixel with 0 for a missing pixel (see
-:mod:`stages.perception.pinhole`); clouds are (N, 3) float64 arrays in metres, in the frame their
+:mod:`stages.geometry.pinhole`); clouds are (N, 3) float64 arrays in metres, in the frame their
 name carries (``cloud_world``, ``p_obj``).
 """
 
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from stages.errors import InputError
-from stages.perception.pinhole import CameraIntrinsics
-from stages.perception.rigid import check_pose
+from stages.geometry.pinhole import CameraIntrinsics
+from stages.geometry.rigid import as_rigid_transform
 
 log = logging.getLogger(__name__)
 
@@ -110,7 +110,7 @@ def depth_to_cloud(
         indices (row * W + column) they came from, in row-major order.
     """
     d = check_depth(depth, intrinsics)
-    T = check_pose(T_world_camera, "T_world_camera")
+    T = as_rigid_transform(T_world_camera, "T_world_camera")
     pixels = np.flatnonzero(d > 0)
     if len(pixels) == 0:
         raise InputError("depth image has no valid pixels (all 0)")

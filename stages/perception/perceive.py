@@ -16,10 +16,10 @@ from typing import Literal
 import numpy as np
 import trimesh
 
+from stages.geometry.pinhole import CameraIntrinsics
+from stages.geometry.rigid import invert, transform_points
 from stages.perception.cloud import Workspace, depth_to_cloud, resample_cloud
 from stages.perception.object_frame import FrameMode, object_frame
-from stages.perception.pinhole import CameraIntrinsics
-from stages.perception.rigid import invert, transform_points
 from stages.perception.segmentation import SegmentationConfig, segment_object
 from stages.perception.voxels import (
     GRID_DIM,

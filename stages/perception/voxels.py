@@ -27,8 +27,8 @@ import numpy as np
 import trimesh
 
 from stages.errors import InputError
+from stages.geometry.rigid import as_rigid_transform, invert, transform_points
 from stages.perception.cloud import check_points
-from stages.perception.rigid import check_pose, invert, transform_points
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +53,7 @@ class VoxelGrid:
     inner_dim: int = INNER_DIM
 
     def __post_init__(self) -> None:
-        check_pose(self.T_world_object, "voxel grid T_world_object")
+        as_rigid_transform(self.T_world_object, "voxel grid T_world_object")
         if not np.isfinite(self.voxel_size) or self.voxel_size <= 0:
             raise InputError(f"voxel size must be positive and finite, got {self.voxel_size}")
         if self.dim % 2 or self.inner_dim % 2 or not 0 < self.inner_dim <= self.dim:

@@ -2,7 +2,7 @@
 
 ``plan-contact`` plans on one of them and ``execute`` follows the same one's gradient in the
 controller's step (paper Eq. 6), so both build it here. Beyond the paper, each is cut at
-:data:`TABLE_CLEARANCE` above the table (:class:`stages.planning.sdf.AboveTableSDF`) unless
+:data:`TABLE_CLEARANCE` above the table (:class:`stages.geometry.sdf.AboveTableSDF`) unless
 ``table_clearance`` is None (``--paper-faithful``).
 """
 
@@ -41,7 +41,7 @@ def build_sdf(
     sdf, inputs = _source_sdf(source, scene, run_dir, models, seed)
     if table_clearance is None:
         return sdf, inputs
-    from stages.planning.sdf import AboveTableSDF
+    from stages.geometry.sdf import AboveTableSDF
     from stages.sim.world import World
 
     return AboveTableSDF(sdf, World.default_table_top(), table_clearance), inputs
@@ -81,8 +81,8 @@ def _source_sdf(source: str, scene: dict, run_dir: Path, models: Path | None, se
             "cloud": run_dir / "cloud.ply"
         }
     if source == "true-mesh":
+        from stages.geometry.sdf import MeshSDF
         from stages.objects.registry import get_object
-        from stages.planning.sdf import MeshSDF
 
         obj = scene["object"]
         T_true = np.asarray(scene["truth"]["T_world_object"], dtype=float)

@@ -2,7 +2,7 @@
 
 B4 runs our pipeline with ``SDF^`` taken from a mesh of the partial view instead of PointSDF:
 marching cubes over the visible points, then the signed distance of that mesh. This module builds
-that :class:`~stages.planning.sdf.SignedDistance` from the perceived object cloud (world frame).
+that :class:`~stages.geometry.sdf.SignedDistance` from the perceived object cloud (world frame).
 
 How the mesh is made (:meth:`VisibleMeshSDF.from_cloud`):
 
@@ -35,7 +35,7 @@ sheet, backwards; a finger planned "behind" the object touches the back face of 
 the real object. In front of the visible side the values are the true distance to the surface
 less ``shell`` (a point 2 cm in front reads about 2 cm - 1 mm).
 
-Signed distances (``backend``): ``"igl"`` (default) is :class:`~stages.planning.sdf.MeshSDF` on
+Signed distances (``backend``): ``"igl"`` (default) is :class:`~stages.geometry.sdf.MeshSDF` on
 the marching-cubes mesh (libigl AABB tree, winding-number sign; exact on this watertight mesh);
 ``"trimesh"`` is what the paper's baseline used: ``trimesh.proximity.ProximityQuery.on_surface``
 for the closest point and ``mesh.contains`` (ray tests) for the sign, i.e. the computation inside
@@ -61,8 +61,8 @@ from scipy.spatial import cKDTree
 from skimage import measure
 
 from stages.errors import InputError
+from stages.geometry.sdf import ON_SURFACE, DistanceQuery, MeshSDF, as_query_points
 from stages.perception.voxels import INNER_DIM
-from stages.planning.sdf import ON_SURFACE, DistanceQuery, MeshSDF, as_query_points
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +89,7 @@ class VisibleMeshSDF:
     """Signed distance to the marching-cubes mesh of a partial view (baseline B4's ``SDF^``).
 
     Build it with :meth:`from_cloud`; :meth:`query` follows the
-    :class:`~stages.planning.sdf.SignedDistance` protocol (world frame, m, positive outside the
+    :class:`~stages.geometry.sdf.SignedDistance` protocol (world frame, m, positive outside the
     shell). See the module docstring for the mesh and for what the hidden back reads.
 
     Attributes:

@@ -1,12 +1,16 @@
-"""The robot description: KUKA LBR4 + mount + right Allegro v4 + BioTac tips, as URDF.
+"""The robot description: KUKA LBR4 + mount + right Allegro v4 + BioTac tips (the facts).
 
-Every number here is a fact from ``shared/reference/allegro_right_kinematics.yaml`` (keys S1-S7, M)
-or ``shared/reference/kuka_arm_kinematics.yaml`` (keys K1-K5, M); the source key is named next to
+Names (joints, links, skins), joint limits, link geometry and masses. Every number here is a fact
+from ``shared/reference/allegro_right_kinematics.yaml`` (keys S1-S7, M) or
+``shared/reference/kuka_arm_kinematics.yaml`` (keys K1-K5, M); the source key is named next to
 it. Collision geometry is made of primitives only (boxes, capsules, cylinders, spheres), and the
 visual geometry is the same primitives, so FK, self-collision and simulation see one robot.
+Joint damping and motor effort caps are physics settings, not facts of the description: they are
+in :class:`stages.sim.config.SimConfig` (``joints``, ``drive``) and applied at load by
+:class:`stages.sim.world.World`.
 
-Run ``python -m stages.robot.description data/robots`` (``make urdf``) to regenerate the two
-shipped files; a test checks they are up to date:
+:mod:`stages.robot.urdf_writer` writes the two shipped files (``make urdf``); a test checks they
+are up to date:
 
 - ``lbr4_allegro_biotac.urdf``: arm on a fixed base, flange mount, hand (23 actuated joints).
 - ``allegro_biotac_hand.urdf``: the hand alone, root ``palm_link`` (floating palm).
@@ -20,9 +24,7 @@ outward skin normal (the paper's fingertip point phi_p^i).
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -118,9 +120,8 @@ class Joint:
     axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     lower: float = 0.0
     upper: float = 0.0
-    effort: float = 0.0
     velocity: float = 0.0
-    damping: float = 0.0
+    """rad/s, the joint's speed limit."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -133,12 +134,8 @@ _SKIN = (0.95, 0.62, 0.12, 1.0)
 _MOUNT = (0.6, 0.6, 0.62, 1.0)
 _KUKA = (0.95, 0.45, 0.05, 1.0)
 
-# Allegro joints: effort cap 0.7 N*m (pybullet_grasp_probe.md: >= 0.7 N*m holds a 0.6 kg
-# object; S1's 15 N*m is not a motor spec), velocity 7 rad/s (S1), damping 0.05 and no joint
-# friction (probe pitfall 6: S1's damping 3-10 blew PyBullet up at 1/240 s).
-HAND_EFFORT = 0.7
+# Allegro joints: velocity limit 7 rad/s (S1). Effort cap and damping: SimConfig.
 HAND_VELOCITY = 7.0
-HAND_DAMPING = 0.05
 
 # Raw joint limits (S1 .xacro before its 0.1 rad safety margin), rad.
 _FINGER_LIMITS = ((-0.57, 0.57), (-0.296, 1.71), (-0.274, 1.809), (-0.327, 1.718))
@@ -233,9 +230,7 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
             axis,
             lo,
             hi,
-            HAND_EFFORT,
             HAND_VELOCITY,
-            HAND_DAMPING,
         )
 
     for finger in ("index", "middle", "ring"):
@@ -310,17 +305,17 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
 # --------------------------------------------------------------------------------------------
 # the arm and the mount (kuka_arm_kinematics.yaml, LL4MA model K1a)
 
-# (joint origin in parent, axis, limit, effort N*m, velocity rad/s) for lbr4_j0..j6 (K1a)
+# (joint origin in parent, axis, limit rad, velocity rad/s) for lbr4_j0..j6 (K1a); the effort
+# caps (K1a) and joint damping (K3) are in SimConfig
 _ARM_JOINTS = (
-    ((0, 0, 0.103), (0, 0, 1), 2.879, 176, 1.91),
-    ((0, -0.002, 0.208), (0, -1, 0), 2.007, 176, 1.91),
-    ((0, 0, 0.1915), (0, 0, 1), 2.879, 100, 2.234),
-    ((0, 0.002, 0.2085), (0, 1, 0), 2.007, 100, 2.234),
-    ((0, 0, 0.1915), (0, 0, 1), 2.879, 100, 3.56),
-    ((0, 0, 0.199), (0, -1, 0), 2.007, 38, 3.211),
-    ((0, 0, 0.078), (0, 0, 1), 2.879, 38, 3.21),
+    ((0, 0, 0.103), (0, 0, 1), 2.879, 1.91),
+    ((0, -0.002, 0.208), (0, -1, 0), 2.007, 1.91),
+    ((0, 0, 0.1915), (0, 0, 1), 2.879, 2.234),
+    ((0, 0.002, 0.2085), (0, 1, 0), 2.007, 2.234),
+    ((0, 0, 0.1915), (0, 0, 1), 2.879, 3.56),
+    ((0, 0, 0.199), (0, -1, 0), 2.007, 3.211),
+    ((0, 0, 0.078), (0, 0, 1), 2.879, 3.21),
 )
-ARM_DAMPING = 0.5  # N*m*s/rad, as pybullet_data's iiwa (K3); K1a's 5 is for Gazebo
 
 # Flange -> palm with the Optoforce F/T sensor (K1d chain, composite M; the -0.00079 rad residual
 # pitch of 1.57-vs-1.5708 is dropped, ideal value 0).
@@ -364,7 +359,7 @@ def arm_links_and_joints() -> tuple[list[Link], list[Joint]]:
         Joint("lbr4_base_joint", "fixed", ARM_BASE_LINK, "lbr4_0_link", (0.0015, -0.0015, 0.019))
     ]
     parents = ["lbr4_0_link", *(f"lbr4_{k}_link" for k in range(1, 7))]
-    for k, (xyz, axis, limit, effort, velocity) in enumerate(_ARM_JOINTS):
+    for k, (xyz, axis, limit, velocity) in enumerate(_ARM_JOINTS):
         joints.append(
             Joint(
                 f"lbr4_j{k}",
@@ -376,9 +371,7 @@ def arm_links_and_joints() -> tuple[list[Link], list[Joint]]:
                 axis,
                 -limit,
                 limit,
-                effort,
                 velocity,
-                ARM_DAMPING,
             )
         )
     fx, fy, fz = _FLANGE_TO_PALM_XYZ
@@ -413,130 +406,7 @@ def arm_joint_limits() -> np.ndarray:
     return joint_limits(arm_links_and_joints()[1], ARM_JOINTS)
 
 
-# --------------------------------------------------------------------------------------------
-# URDF writing
+if __name__ == "__main__":  # the old entry point of `make urdf`; the writer is its own module now
+    from stages.robot.urdf_writer import main
 
-
-def _fmt(values) -> str:
-    return " ".join(f"{float(v):.10g}" for v in values)
-
-
-def _shape_mesh(shape: Shape):
-    """trimesh primitive of ``shape`` placed in the link frame (for mass properties)."""
-    import trimesh
-
-    if shape.kind == "box":
-        mesh = trimesh.creation.box(extents=shape.dims)
-    elif shape.kind == "capsule":
-        mesh = trimesh.creation.capsule(height=shape.dims[1], radius=shape.dims[0], count=[24, 24])
-    elif shape.kind == "cylinder":
-        mesh = trimesh.creation.cylinder(radius=shape.dims[0], height=shape.dims[1], sections=48)
-    else:
-        mesh = trimesh.creation.icosphere(subdivisions=3, radius=shape.dims[0])
-    transform = np.eye(4)
-    transform[:3, :3] = Rotation.from_euler("xyz", shape.rpy).as_matrix()
-    transform[:3, 3] = shape.xyz
-    mesh.apply_transform(transform)
-    return mesh
-
-
-def mass_properties(link: Link) -> tuple[np.ndarray, np.ndarray]:
-    """Centre of mass (3,) m and inertia about it (3, 3) kg m^2, in the link frame.
-
-    Solid primitives of uniform density carrying the link's mass; overlaps count twice, which is
-    fine at this accuracy. Frame links get a tiny isotropic inertia.
-    """
-    if not link.shapes:
-        return np.zeros(3), np.eye(3) * 1e-9
-    import trimesh
-
-    mesh = trimesh.util.concatenate([_shape_mesh(s) for s in link.shapes])
-    mesh.density = link.mass / mesh.volume
-    return np.asarray(mesh.center_mass), np.asarray(mesh.moment_inertia)
-
-
-def _geometry_xml(shape: Shape) -> str:
-    if shape.kind == "box":
-        geo = f'<box size="{_fmt(shape.dims)}"/>'
-    elif shape.kind == "sphere":
-        geo = f'<sphere radius="{_fmt(shape.dims)}"/>'
-    else:
-        radius, length = shape.dims
-        geo = f'<{shape.kind} radius="{radius:.10g}" length="{length:.10g}"/>'
-    return f'<origin xyz="{_fmt(shape.xyz)}" rpy="{_fmt(shape.rpy)}"/><geometry>{geo}</geometry>'
-
-
-def _link_xml(link: Link) -> str:
-    com, inertia = mass_properties(link)
-    lines = [f'  <link name="{link.name}">']
-    lines.append(
-        f'    <inertial><origin xyz="{_fmt(com)}" rpy="0 0 0"/><mass value="{link.mass:.10g}"/>'
-        f'<inertia ixx="{inertia[0, 0]:.6e}" ixy="{inertia[0, 1]:.6e}" ixz="{inertia[0, 2]:.6e}" '
-        f'iyy="{inertia[1, 1]:.6e}" iyz="{inertia[1, 2]:.6e}" izz="{inertia[2, 2]:.6e}"/>'
-        "</inertial>"
-    )
-    for shape in link.shapes:
-        lines.append(
-            f'    <visual>{_geometry_xml(shape)}<material name="{link.name}_colour">'
-            f'<color rgba="{_fmt(link.rgba)}"/></material></visual>'
-        )
-        lines.append(f"    <collision>{_geometry_xml(shape)}</collision>")
-    lines.append("  </link>")
-    return "\n".join(lines)
-
-
-def _joint_xml(joint: Joint) -> str:
-    lines = [
-        f'  <joint name="{joint.name}" type="{joint.kind}">',
-        f'    <parent link="{joint.parent}"/><child link="{joint.child}"/>',
-        f'    <origin xyz="{_fmt(joint.xyz)}" rpy="{_fmt(joint.rpy)}"/>',
-    ]
-    if joint.kind == "revolute":
-        lines.append(f'    <axis xyz="{_fmt(joint.axis)}"/>')
-        lines.append(
-            f'    <limit lower="{joint.lower:.10g}" upper="{joint.upper:.10g}" '
-            f'effort="{joint.effort:.10g}" velocity="{joint.velocity:.10g}"/>'
-        )
-        lines.append(f'    <dynamics damping="{joint.damping:.10g}" friction="0"/>')
-    lines.append("  </joint>")
-    return "\n".join(lines)
-
-
-def build_urdf(name: str, links: list[Link], joints: list[Joint]) -> str:
-    """URDF text of a robot made of ``links`` and ``joints``."""
-    header = (
-        '<?xml version="1.0"?>\n'
-        "<!-- Generated by stages/robot/description.py from the facts in shared/reference/;\n"
-        "     do not edit by hand: run `make urdf`. Units m, kg, rad. -->\n"
-        f'<robot name="{name}">'
-    )
-    body = [_link_xml(link) for link in links] + [_joint_xml(joint) for joint in joints]
-    return "\n".join([header, *body, "</robot>"]) + "\n"
-
-
-def hand_urdf() -> str:
-    """URDF of the hand alone (root ``palm_link``)."""
-    return build_urdf("allegro_right_biotac", *hand_links_and_joints())
-
-
-def robot_urdf() -> str:
-    """URDF of LBR4 + mount + hand (root ``lbr4_base_link``)."""
-    arm_links, arm_joints = arm_links_and_joints()
-    hand_links, hand_joints = hand_links_and_joints()
-    return build_urdf("lbr4_allegro_right_biotac", arm_links + hand_links, arm_joints + hand_joints)
-
-
-def write_urdfs(folder: Path) -> list[Path]:
-    """Write both URDFs into ``folder``; returns their paths."""
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for filename, text in ((HAND_URDF, hand_urdf()), (ROBOT_URDF, robot_urdf())):
-        path = folder / filename
-        path.write_text(text)
-        written.append(path)
-    return written
-
-
-if __name__ == "__main__":
-    for written_path in write_urdfs(Path(sys.argv[1] if len(sys.argv) > 1 else "data/robots")):
-        print(written_path)
+    main()

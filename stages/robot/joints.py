@@ -38,6 +38,20 @@ ARM_HOME = np.array([0.0, 0.5, 0.0, -1.2, 0.0, 0.9, 0.0])
 
 LIMIT_TOLERANCE = 1e-9  # rad
 
+N_FINGERS = 4
+"""Fingers of the Allegro hand, in the order index, middle, ring, thumb."""
+JOINTS_PER_FINGER = 4
+FINGER_NAMES = ("index", "middle", "ring", "thumb")
+
+SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11, 14, 15)
+"""Joints the paper's squeeze closes further (§IV-C): all but the first of each finger and the
+last two of the thumb."""
+
+
+def finger_slice(f: int) -> slice:
+    """Columns of finger ``f`` (0-3) in a (16,) hand vector."""
+    return slice(JOINTS_PER_FINGER * f, JOINTS_PER_FINGER * (f + 1))
+
 
 def parse_joint_vector(text: str) -> np.ndarray:
     """Parse ``"0.1,0.2,..."`` (commas and/or spaces) into a float array."""

@@ -16,7 +16,7 @@ mixed pixels at edges). Tolgyessy et al., "Evaluation of the Azure Kinect and it
 Kinect V1 and Kinect V2", Sensors 21(2):413, 2021, confirm both bounds up to 3.5 m.
 
 Frames: ``T_world_camera`` (4, 4) maps camera-frame points to the world, camera frame in the
-OpenCV convention of :mod:`stages.perception.pinhole` (x right, y down, z forward). PyBullet's
+OpenCV convention of :mod:`stages.geometry.pinhole` (x right, y down, z forward). PyBullet's
 view matrix is the OpenGL one (y up, looking down -z); :func:`view_matrix` converts.
 
 PyBullet quirks handled here:
@@ -42,8 +42,8 @@ import numpy as np
 import pybullet as p
 
 from stages.errors import InputError
-from stages.perception.pinhole import CameraIntrinsics
-from stages.perception.rigid import check_pose
+from stages.geometry.pinhole import CameraIntrinsics
+from stages.geometry.rigid import as_rigid_transform
 
 __all__ = [
     "CameraConfig",
@@ -233,7 +233,7 @@ class CameraConfig:
         """T_world_camera (4, 4) float64 from ``T_world_camera`` or else eye/target/up."""
         if self.T_world_camera is not None:
             T = np.asarray(self.T_world_camera, dtype=float)
-            check_pose(T, "camera T_world_camera")
+            as_rigid_transform(T, "camera T_world_camera")
             return T
         if self.eye is None or self.target is None:
             raise InputError(
@@ -323,7 +323,7 @@ def default_camera_pose(
 def view_matrix(T_world_camera: np.ndarray) -> list[float]:
     """PyBullet view matrix (16 floats, column-major OpenGL) of an OpenCV-frame camera pose."""
     T = np.asarray(T_world_camera, dtype=float)
-    check_pose(T, "camera T_world_camera")
+    as_rigid_transform(T, "camera T_world_camera")
     T_gl = T @ np.diag([1.0, -1.0, -1.0, 1.0])  # OpenGL camera: y up, looking along -z
     return np.linalg.inv(T_gl).flatten(order="F").tolist()
 

@@ -3,14 +3,19 @@
 Frames: world z up; the table top is the plane z = ``table.top_z`` (0 by default); the robot base
 (``lbr4_base_link``) stands on it at the world origin, facing +x, where the object's test location
 is. Control: joint position targets at 100 Hz, each held for ``steps_per_control`` physics steps
-(PyBullet's PD position motors with the URDF effort caps); the BioTac model is advanced at every
-physics step and sampled once per control step.
+(PyBullet's PD position motors with the config's effort caps); the BioTac model is advanced at
+every physics step and sampled once per control step.
+
+Every physics number comes from the world's :class:`SimConfig`: the URDFs carry geometry, inertia
+and limits only, and :class:`World` sets joint damping, frictions, effort caps and drive gains at
+load; :meth:`World.spawn_object` gives an object its contact from ``config.object_contact``.
 """
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
@@ -28,6 +33,9 @@ from stages.robot.description import (
 )
 from stages.sim.config import SimConfig
 from stages.sim.tactile import BioTacArray, BioTacConfig
+
+if TYPE_CHECKING:
+    from stages.objects.model import ObjectModel, SpawnedObject
 
 log = logging.getLogger(__name__)
 
@@ -143,11 +151,19 @@ class World:
                 )
         self.arm_joints = [self.joint_index[n] for n in ARM_JOINTS if n in self.joint_index]
         self.hand_joints = [self.joint_index[n] for n in HAND_JOINTS]
-        efforts = [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.hand_joints]
-        self.hand_efforts = np.asarray(efforts) * self.config.drive.hand_effort_scale
-        self.arm_efforts = np.asarray(
-            [p.getJointInfo(self.robot, j, physicsClientId=c)[10] for j in self.arm_joints]
-        )
+        joints, drive = self.config.joints, self.config.drive
+        for group, damping in (
+            (self.hand_joints, joints.hand_damping),
+            (self.arm_joints, joints.arm_damping),
+        ):
+            for j in group:
+                p.changeDynamics(self.robot, j, jointDamping=damping, physicsClientId=c)
+        # the client caches joint info at load: refresh it so getJointInfo reports the damping
+        p.syncBodyInfo(physicsClientId=c)
+        self.hand_efforts = np.full(len(self.hand_joints), drive.hand_effort)
+        """(16,) N*m motor caps of the hand joints (the ``forces`` of :meth:`command`)."""
+        self.arm_efforts = np.asarray(drive.arm_effort[: len(self.arm_joints)], float)
+        """(7,) N*m motor caps of the arm joints; (0,) without the arm."""
         rc = self.config.robot_contact
         skins = [self.link_index[n] for n in SKIN_LINKS]
         for link in [-1, *self.link_index.values()]:
@@ -178,6 +194,24 @@ class World:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    # ----------------------------------------------------------------------------- objects
+
+    def spawn_object(
+        self,
+        model: ObjectModel,
+        yaw: float = 0.0,
+        xy: tuple[float, float] | None = None,
+        *,
+        visual: bool = True,
+    ) -> SpawnedObject:
+        """Put ``model`` upright on the table, ``yaw`` rad about world +z, its object-frame
+        origin at ``xy`` (2,) m (default ``config.object_xy``), 1 mm above the top; its friction
+        and compliance are ``config.object_contact.for_object(model.name, model.mass)``."""
+        xy = self.config.object_xy if xy is None else xy
+        position = model.resting_position(xy, self.config.table.top_z)
+        contact = self.config.object_contact.for_object(model.name, model.mass)
+        return model.spawn(self.client, position, yaw, visual=visual, contact=contact)
 
     # ----------------------------------------------------------------------------- robot state
 

@@ -12,9 +12,9 @@ import torch
 import trimesh
 
 from stages.errors import InputError
+from stages.geometry.sdf import SignedDistance
 from stages.models.pointsdf import PointSDF, PointSDFConfig, PointSDFField
 from stages.models.sdf_labels import make_sdf_labels, sample_surface
-from stages.planning.sdf import SignedDistance
 
 log = logging.getLogger(__name__)
 

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 
 from stages.errors import InputError
+from stages.geometry.sdf import MeshSDF
 from stages.models.sdf_labels import (
     CLOUD_POINTS,
     EXTENT_MARGIN,
@@ -20,7 +21,6 @@ from stages.models.sdf_labels import (
     make_sdf_labels,
     sample_surface,
 )
-from stages.planning.sdf import MeshSDF
 
 EXTENTS = np.array([0.06, 0.10, 0.16])  # m, a box about the size of a YCB food box
 T_WORLD_MESH = np.array(

@@ -20,7 +20,7 @@ import pybullet as p
 import pytest
 import trimesh
 
-from stages.perception.rigid import transform_points
+from stages.geometry.rigid import transform_points
 from stages.sim.camera import CameraConfig, CameraFrame, render
 
 TABLE_TOP = 0.75

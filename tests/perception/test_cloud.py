@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from stages.errors import InputError
+from stages.geometry.pinhole import CameraIntrinsics
+from stages.geometry.rigid import invert, transform_points
 from stages.perception.cloud import Workspace, depth_to_cloud, resample_cloud
-from stages.perception.pinhole import CameraIntrinsics
-from stages.perception.rigid import invert, transform_points
 
 INTR = CameraIntrinsics.from_fov(64, 48, 75.0, 65.0)
 

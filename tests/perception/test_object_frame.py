@@ -8,8 +8,8 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
+from stages.geometry.rigid import transform_points
 from stages.perception.object_frame import align_axes_to_world, object_frame
-from stages.perception.rigid import transform_points
 
 
 def box_cloud(extents, T_world_box: np.ndarray, n: int = 20_000, seed: int = 0) -> np.ndarray:

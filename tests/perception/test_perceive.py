@@ -14,8 +14,8 @@ import pytest
 from scipy import ndimage
 
 from stages.errors import InputError
+from stages.geometry.rigid import transform_points
 from stages.perception.perceive import PerceptionConfig, perceive
-from stages.perception.rigid import transform_points
 
 log = logging.getLogger(__name__)
 

@@ -10,7 +10,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
-from stages.perception.rigid import transform_points
+from stages.geometry.rigid import transform_points
 from stages.perception.voxels import VoxelGrid, occupancy_from_mesh, occupancy_from_points
 
 

@@ -1,4 +1,5 @@
-"""The shipped URDFs: up to date with the generator, loadable, physically sane."""
+"""The shipped URDFs: up to date with the generator, loadable, physically sane; geometry,
+inertia and limits only (damping and effort caps are the physics config's)."""
 
 from __future__ import annotations
 
@@ -7,11 +8,20 @@ import pybullet as p
 
 from stages.resources import data_path
 from stages.robot import description as d
+from stages.robot import urdf_writer as w
 
 
 def test_shipped_urdfs_match_the_generator():
-    assert data_path("robots", d.HAND_URDF).read_text() == d.hand_urdf(), "run `make urdf`"
-    assert data_path("robots", d.ROBOT_URDF).read_text() == d.robot_urdf(), "run `make urdf`"
+    assert data_path("robots", d.HAND_URDF).read_text() == w.hand_urdf(), "run `make urdf`"
+    assert data_path("robots", d.ROBOT_URDF).read_text() == w.robot_urdf(), "run `make urdf`"
+
+
+def test_urdfs_carry_no_damping_and_no_effort_caps(bullet_robot):
+    text = data_path("robots", d.ROBOT_URDF).read_text()
+    assert "<dynamics" not in text and text.count('effort="0"') == 23
+    for i in bullet_robot.joint.values():
+        info = p.getJointInfo(bullet_robot.body, i, physicsClientId=bullet_robot.client)
+        assert info[6] == 0.0 and info[7] == 0.0 and info[10] == 0.0  # damping, friction, cap
 
 
 def test_robot_has_the_expected_joints_in_order(bullet_robot):
@@ -42,7 +52,7 @@ def test_every_link_has_positive_mass_and_a_valid_inertia():
     total_hand = 0.0
     for link in arm_links + hand_links:
         assert link.mass > 0
-        _, inertia = d.mass_properties(link)
+        _, inertia = w.mass_properties(link)
         eig = np.linalg.eigvalsh(inertia)
         assert np.all(eig > 0), link.name
         # triangle inequality of principal moments (a physical rigid body)

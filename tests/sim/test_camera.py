@@ -10,8 +10,8 @@ import pybullet as p
 import pytest
 
 from stages.errors import InputError
-from stages.perception.pinhole import CameraIntrinsics
-from stages.perception.rigid import transform_points
+from stages.geometry.pinhole import CameraIntrinsics
+from stages.geometry.rigid import transform_points
 from stages.sim.camera import (
     CameraConfig,
     DepthNoiseModel,

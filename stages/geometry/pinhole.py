@@ -15,7 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# the exception tree sits below every floor (it imports nothing); see stages.geometry.rigid
 from stages.errors import InputError
+
+__all__ = ["CameraIntrinsics"]
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Planning survey (issue 6): plan-preshape and plan-contact over many scenes, no execution.
 
-``python -m stages.evaluation.planning_survey SCENES_DIR MODELS_DIR OUT.json`` plans, for every
+``python -m stages.planning_survey SCENES_DIR MODELS_DIR OUT.json`` plans, for every
 run folder under SCENES_DIR that holds a ``scene.json``, a preshape with the table-aware
 objective (default) and with ``--paper-faithful``, and a contact plan on PointSDF from the
 table-aware preshape. Each plan goes into its own copy of the run folder

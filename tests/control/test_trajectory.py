@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stages.errors import InputError
-from stages.planning.trajectory import FingerLimits, plan_finger_trajectories
+from stages.control.trajectory import FingerLimits, plan_finger_trajectories
 from stages.robot.joints import HAND_OPEN
 
 RATE = 100.0

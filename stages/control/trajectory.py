@@ -23,9 +23,8 @@ import numpy as np
 
 from stages.errors import InputError
 from stages.robot.description import hand_joint_limits
+from stages.robot.joints import JOINTS_PER_FINGER
 
-N_FINGERS = 4
-JOINTS_PER_FINGER = 4
 MIN_MOTION = 1e-6
 """rad; a finger whose joints move less than this stands still (duration 0)."""
 

@@ -1,0 +1,215 @@
+"""One data-collection grasp trial (paper §V-A): heuristic preshape, Eq. 5 on the true mesh
+(cut 15 mm above the table, as plan-contact's SDF^), then the one episode engine
+(:func:`stages.episode.engine.run_episode`) with the paper's collection closing: the plan open
+loop, no touch sensing (controller ``b5``), and ``execute``'s default squeeze, lift, hold and
+judge. A label is therefore exactly what ``vtgrasp execute --controller b5`` gives that plan.
+
+The trial is a pure function of ``(object, yaw, seed, config)`` so that ``collect`` can run it in
+a process pool or on Ray and get identical records. Expected failures (no reachable preshape,
+the solver fails, the object slips) are part of the record, never exceptions.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stages.episode.config import EpisodeConfig
+from stages.errors import PerceptionFailure
+from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
+
+log = logging.getLogger(__name__)
+
+CLOUD_POINTS = 1000  # fixed size of the stored partial cloud (PointSDF's input size)
+COLLECTION_CONTROLLER = "b5"
+"""The paper collects "using the true mesh of the object and no tactile feedback" (§V-A): the
+contact plan is executed open loop."""
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Planning settings of a trial and the episode that executes it."""
+
+    preshape_attempts: int = 64
+    """Heuristic preshapes drawn; those that keep the hand above the table go to IK."""
+    ik_batch: int = 16
+    """At most this many of them are solved for (one batched IK)."""
+    clearance: float = 0.004
+    """m; the preshape must keep the robot this far from the table and the object."""
+    heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
+    episode: EpisodeConfig = field(
+        default_factory=lambda: EpisodeConfig(controller=COLLECTION_CONTROLLER)
+    )
+    """How the plan is executed (no h_c gate in collection)."""
+    snapshots: bool = False
+    """Also return pictures after closing and after the hold (``record["snapshots"]``)."""
+
+
+def run_trial(
+    object_set: str,
+    object_name: str,
+    yaw: float,
+    seed: int,
+    config: TrialConfig | None = None,
+    sim=None,
+) -> dict:
+    """Run one trial; returns a flat record (numpy arrays and scalars, see ``stages.collect``).
+
+    ``yaw`` rad about world z; ``seed`` drives the depth noise, the preshape sampler, IK and
+    the BioTac noise; ``sim``: the :class:`stages.sim.config.SimConfig` (None: defaults).
+    """
+    from stages.episode.engine import EpisodePlan, run_episode
+    from stages.episode.scene import place_object
+    from stages.geometry.sdf import AboveTableSDF, MeshSDF
+    from stages.objects.registry import get_object
+    from stages.perception.perceive import perceive
+    from stages.planning.contact import ContactOptions, solve_contact
+    from stages.planning.sdf_sources import TABLE_CLEARANCE
+    from stages.robot.arm_ik import ArmIK
+    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.lift import plan_lift
+    from stages.robot.self_collision import HandSelfCollision
+    from stages.sim.camera import CameraConfig, render
+    from stages.sim.world import World
+
+    cfg = config or TrialConfig()
+    rng = np.random.default_rng(seed)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    model = get_object(object_set, object_name)
+    record: dict = {
+        "object_set": object_set,
+        "object_name": model.name,
+        "yaw": yaw,
+        "seed": seed,
+        "status": "ok",
+        "label": 0,
+    }
+    with World(sim, robot="full", seed=seed) as world, HandSelfCollision() as self_collision:
+        sim = world.config
+        spawned, _ = place_object(world, model, yaw)
+        T_world_obj = spawned.pose_world_obj()
+        target = np.array([*sim.object_xy, sim.table.top_z + 0.5 * model.height])
+        frame = render(world.client, CameraConfig.looking_at(target, seed=seed))
+        try:
+            perception = perceive(
+                frame.depth, frame.intrinsics, frame.T_world_camera, expected_object_xyz=target
+            )
+        except PerceptionFailure as failure:
+            record.update(status="no_object", message=str(failure))
+            return _finish(record, t0)
+        mesh_world = model.surface_mesh().apply_transform(T_world_obj)
+        record.update(
+            T_world_object_true=T_world_obj,
+            T_world_object=perception.T_world_object,
+            size=perception.size,
+            cloud=perception.resampled_object_cloud(CLOUD_POINTS, seed=seed),
+            voxels=perception.voxels.astype(np.uint8),
+            voxels_full=perception.full_voxels(mesh_world, mesh_frame="world").astype(np.uint8),
+        )
+        timings["perceive"] = time.perf_counter() - t0
+
+        # 1. a reachable, collision-free heuristic preshape on the perceived bounding box
+        kin = RobotKinematics()
+        hand_kin = kin.hand
+        ik = ArmIK(kin, restarts=12)
+        obstacles = [world.table, *spawned.body_ids]
+        # candidates that keep the hand above the table and free of itself, then one batched
+        # IK for all of them; the first reachable one clear of the table and object is used
+        table_floor = sim.table.top_z + cfg.clearance
+        candidates = [
+            c
+            for c in (
+                sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
+                for _ in range(cfg.preshape_attempts)
+            )
+            if hand_kin.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_floor
+            and self_collision.check(c.q_hand).free
+        ][: cfg.ik_batch]
+        preshape = q_arm = None
+        if candidates:
+            solutions = ik.solve(
+                np.stack([c.T_world_palm for c in candidates]),
+                seed=int(rng.integers(1 << 31)),
+                q_preferred=np.zeros(7),
+            )
+            # the lift must be executable too (as plan-preshape checks)
+            lifts = plan_lift(solutions.q_arm, cfg.episode.lift_height, kin)
+            for k, candidate in enumerate(candidates):
+                if not (solutions.reachable[k] and lifts.reachable[k]):
+                    continue
+                world.reset_joints(candidate.q_hand, solutions.q_arm[k])
+                if world.robot_clear(obstacles, cfg.clearance):
+                    preshape, q_arm = candidate, solutions.q_arm[k]
+                    break
+        timings["preshape"] = time.perf_counter() - t0 - timings["perceive"]
+        if preshape is None:
+            record.update(status="no_preshape", timing=timings)
+            return _finish(record, t0)
+        record.update(
+            T_world_palm=preshape.T_world_palm,
+            T_object_palm=np.linalg.inv(perception.T_world_object) @ preshape.T_world_palm,
+            q_preshape=preshape.q_hand,
+            q_arm=q_arm,
+            approach=preshape.approach,
+        )
+
+        # 2. Eq. 5 with alpha = 0 on the true mesh, cut 15 mm above the table as plan-contact
+        # does: uncut, the true mesh drew all four tips of low objects onto the bottom edge
+        t1 = time.perf_counter()
+        contact = solve_contact(
+            preshape.q_hand,
+            preshape.T_world_palm,
+            AboveTableSDF(MeshSDF(mesh_world), sim.table.top_z, TABLE_CLEARANCE),
+            ContactOptions(alpha="zero"),
+            self_collision=self_collision,
+        )
+        timings["contact"] = time.perf_counter() - t1
+        record.update(
+            solver_status=str(contact.status),
+            q_contact=contact.q,
+            solver_iterations=contact.iterations,
+        )
+
+        # 3. the episode: the robot stands at the preshape (placed there, clear of everything:
+        # the arm path does not change the grasp; the planning stages plan it with RRT-Connect)
+        t2 = time.perf_counter()
+        episode_cfg = cfg.episode
+        if cfg.snapshots:
+            from dataclasses import replace
+
+            episode_cfg = replace(episode_cfg, snapshots=("closed", "lifted"))
+        plan = EpisodePlan(preshape.q_hand, q_arm[None, :], contact.q, preshape.T_world_palm)
+        episode = run_episode(world, spawned, plan, episode_cfg, kinematics=kin)
+    outcome = episode.record
+    lift = outcome.get("lift", {})
+    record.update(
+        q_final=episode.q_final,
+        tips_in_contact=outcome["fingertips_in_contact"]["after_squeeze_true"],
+        lift_reachable=bool(lift.get("reachable", False)),
+        lifted_height=float(lift.get("lowest_point_m", 0.0)),
+        label=int(outcome["success"]),
+        episode_status=outcome["status"],
+    )
+    if outcome["status"] == "lift_unreachable":
+        record["status"] = "lift_unreachable"
+    if cfg.snapshots:
+        record["snapshots"] = episode.pictures
+    timings["execute"] = time.perf_counter() - t2
+    record["timing"] = timings
+    return _finish(record, t0)
+
+
+def _finish(record: dict, t0: float) -> dict:
+    record.setdefault("timing", {})["total"] = time.perf_counter() - t0
+    log.debug(
+        "trial %s seed %d: %s label %d",
+        record["object_name"],
+        record["seed"],
+        record["status"],
+        record["label"],
+    )
+    return record

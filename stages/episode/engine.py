@@ -1,0 +1,262 @@
+"""One grasp episode on a world whose object has settled: approach, tare, close, squeeze, gate,
+lift, hold, judge (paper §IV-C, §V-D).
+
+1. **approach**: the robot is put at the first waypoint of ``arm_path`` (K, 7) rad with the hand
+   at the preshape and follows the path (smoothstep in arc length) to its end, then stands
+   ``arm_settle_time``; touching the object at the start or end of it is recorded;
+2. **tare**: ``tare_samples`` P_DC samples at rest are averaged into the BioTac tare;
+3. **close** with the controller named in :data:`stages.control.registry.CONTROLLERS`, at the
+   control rate, the tactile classifier t(.) fed every step;
+4. **squeeze** (:mod:`stages.control.squeeze`: every fingertip ``depth`` along its pad normal by
+   default, or the paper's +0.7 / +0.5 rad), held ``squeeze.hold``;
+5. **gate**: the in-hand classifier h_c on the measured joints, when one is given; below
+   ``hc_threshold`` the episode ends ``rejected``;
+6. **lift** the palm straight up ``lift_height`` along a Cartesian line
+   (:func:`stages.robot.lift.plan_lift`) and **hold** ``hold_time``; judged by
+   :func:`stages.episode.judge.judge_lift`.
+
+The engine knows nothing about files: the stage that calls it (``execute``, ``collect``) builds
+the world, the SDF^ and the h_c gate from its own pure-data config and stores what it needs of
+the :class:`EpisodeResult`. Units: m, rad, s; frames: world (z up).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from stages.episode.config import EpisodeConfig
+from stages.episode.contacts import skin_contacts, touching
+from stages.episode.judge import judge_lift
+from stages.geometry.interpolation import along_arc_length, along_waypoints
+from stages.io.episode import EpisodeLog
+
+MAX_CLOSING_STEPS = 2000
+"""Control steps (20 s) after which any closing is stopped."""
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """What is executed: ``q_preshape`` (16,) rad, ``arm_path`` (K, 7) rad ending at the
+    preshape (K = 1: the arm is placed there), ``q_target`` (16,) rad the contact plan, and
+    ``T_world_palm`` (4, 4) the planned palm pose (None: not compared)."""
+
+    q_preshape: np.ndarray
+    arm_path: np.ndarray
+    q_target: np.ndarray
+    T_world_palm: np.ndarray | None = None
+
+
+@dataclass
+class EpisodeResult:
+    """``record``: the JSON-ready outcome (keys documented in :mod:`stages.execute`);
+    ``log``: the 100 Hz time series; ``tare_counts`` (4,); ``pictures``: name -> (H, W, 3)
+    uint8 (with ``snapshots``); ``q_final`` (16,) rad measured after the squeeze."""
+
+    record: dict[str, Any]
+    log: EpisodeLog
+    tare_counts: np.ndarray
+    pictures: dict[str, np.ndarray]
+    q_final: np.ndarray
+
+    @property
+    def success(self) -> bool:
+        return bool(self.record.get("success"))
+
+
+def _pose7(spawned) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    T = spawned.pose_world_obj()
+    return np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0))
+    return math.degrees(math.acos(c))
+
+
+def run_episode(
+    world,
+    spawned,
+    plan: EpisodePlan,
+    config: EpisodeConfig,
+    *,
+    sdf=None,
+    hc_gate: Callable[[np.ndarray], float] | None = None,
+    kinematics=None,
+) -> EpisodeResult:
+    """Execute ``plan`` on ``world`` (a full-robot :class:`stages.sim.world.World`) holding the
+    settled object ``spawned``.
+
+    ``sdf``: SDF^ (world frame) for a controller that needs it (None: its gradient step is
+    skipped); ``hc_gate``: measured hand joints (16,) rad -> h_c probability (None: no gate,
+    recorded as null); ``kinematics``: a :class:`stages.robot.kinematics.RobotKinematics` to
+    reuse (built when None).
+    """
+    from stages.control.loop import run_closing
+    from stages.control.registry import get_controller
+    from stages.control.setup import ClosingSetup
+    from stages.control.squeeze import squeeze_ramp
+    from stages.robot.description import PALM_LINK
+    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.lift import plan_lift
+    from stages.sim.tactile import ContactClassifier
+
+    cfg = config
+    spec = get_controller(cfg.controller)
+    kin = kinematics if kinematics is not None else RobotKinematics()
+    rate = world.config.control_rate_hz
+    dt = 1.0 / rate
+    timing: dict[str, float] = {}
+    result: dict[str, Any] = {}
+    pictures: dict[str, np.ndarray] = {}
+    episode = EpisodeLog()
+    bodies = list(spawned.body_ids)
+    q_pre = np.asarray(plan.q_preshape, float)
+    arm_path = np.asarray(plan.arm_path, float)
+
+    def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None):
+        if raw is None:
+            world.command(q_hand_cmd, q_arm_cmd)
+            raw = world.control_step()
+        episode.append(
+            world.time,
+            phase,
+            q_hand_cmd,
+            world.hand_joint_positions(),
+            world.arm_joint_positions(),
+            raw,
+            np.zeros(4, bool) if contact_flags is None else contact_flags,
+            _pose7(spawned),
+        )
+        return raw
+
+    # 1. the arm along its path, the hand at the preshape; 2. tare
+    t0 = time.perf_counter()
+    world.reset_joints(q_pre, arm_path[0])
+    start_touch = touching(world, bodies)
+    for q_arm in along_arc_length(arm_path, cfg.arm_speed, rate):
+        tick("approach", q_pre, q_arm)
+    for _ in range(round(cfg.arm_settle_time * rate)):
+        tick("approach", q_pre, arm_path[-1])
+    samples = [tick("tare", q_pre, arm_path[-1]) for _ in range(cfg.tare_samples)]
+    world.tactile.set_tare(np.asarray(samples))
+    T_world_palm = world.link_pose(PALM_LINK).matrix()
+    if plan.T_world_palm is not None:
+        T_plan = np.asarray(plan.T_world_palm, float)
+        result["palm_error_m"] = float(np.linalg.norm(T_world_palm[:3, 3] - T_plan[:3, 3]))
+    result["touching_before_closing"] = bool(start_touch or touching(world, bodies))
+    timing["approach"] = time.perf_counter() - t0
+
+    # 3. close
+    t0 = time.perf_counter()
+    setup = ClosingSetup(
+        q_start=q_pre,
+        q_target=np.asarray(plan.q_target, float),
+        T_world_palm=T_world_palm,
+        limits=cfg.limits,
+        rate_hz=rate,
+        sdf=sdf if spec.needs_sdf else None,
+        kinematics=kin.hand,
+    )
+    controller = spec.build(setup, spec.make_config(cfg.controller_options))
+    planned = controller.planned
+    classifier = ContactClassifier(config=world.tactile.config)
+    pose_before = spawned.pose_world_obj()
+    closing = run_closing(
+        world,
+        controller,
+        classifier,
+        max_steps=MAX_CLOSING_STEPS,
+        on_step=lambda cmd, q, raw, flags: tick("close", cmd, raw=raw, contact_flags=flags),
+    )
+    pose_after = spawned.pose_world_obj()
+    true_tips = skin_contacts(world, bodies)
+    tilt = _angle_deg(pose_before[:3, 2], pose_after[:3, 2])
+    result["closing"] = {
+        "steps": closing.steps,
+        "duration_s": closing.steps * dt,
+        "finger_states": closing.states,
+        "contact_step": closing.contact_step.tolist(),
+        "planned_steps": None if planned is None else planned.steps,
+        "planned_duration_s": None if planned is None else planned.duration,
+        "gradient_steps": getattr(controller, "gradient_steps", []),
+        "compute_time_mean_s": float(closing.compute_time.mean()),
+        "compute_time_max_s": float(closing.compute_time.max()),
+    }
+    result["fingertips_in_contact"] = {
+        "tactile": int(closing.contact.sum()),
+        "tactile_fingers": closing.contact.tolist(),
+        "true": int(sum(true_tips)),
+        "true_fingers": true_tips,
+    }
+    result["object_tilt_deg"] = tilt
+    result["tilted"] = tilt > cfg.tilt_threshold_deg
+    result["fell"] = tilt > cfg.fell_threshold_deg
+    result["object_displacement_m"] = float(np.linalg.norm(pose_after[:3, 3] - pose_before[:3, 3]))
+    aim = 0.5 * (pose_after[:3, 3] + T_world_palm[:3, 3])
+    if "closed" in cfg.snapshots:
+        from stages.episode.pictures import snapshot
+
+        pictures["closed"] = snapshot(world, aim)
+    timing["close"] = time.perf_counter() - t0
+
+    # 4. squeeze, 5. gate, 6. lift, hold, judge
+    t0 = time.perf_counter()
+    q_closed = controller.command.copy()
+    ramp = squeeze_ramp(q_closed, rate, cfg.squeeze)
+    for q_cmd in ramp:
+        tick("squeeze", q_cmd, raw=None)
+    q_squeezed = ramp[-1]
+    for _ in range(round(cfg.squeeze.hold * rate)):
+        tick("squeeze", q_squeezed)
+    q_measured = world.hand_joint_positions()
+    result["q_after_squeeze"] = q_measured.tolist()
+    result["fingertips_in_contact"]["after_squeeze_true"] = int(sum(skin_contacts(world, bodies)))
+    result["object_tilt_after_squeeze_deg"] = _angle_deg(
+        pose_before[:3, 2], spawned.pose_world_obj()[:3, 2]
+    )
+    probability = None if hc_gate is None else float(hc_gate(q_measured.copy()))
+    result["hc_probability"] = probability
+    result["hc_threshold"] = cfg.hc_threshold
+    if probability is not None and probability < cfg.hc_threshold:
+        result.update(
+            status="rejected",
+            success=False,
+            reason=f"h_c {probability:.3f} < {cfg.hc_threshold}",
+        )
+    else:
+        # the palm straight up along a Cartesian line from the measured configuration
+        lift_plan = plan_lift(world.arm_joint_positions(), cfg.lift_height, kin)
+        reachable = bool(lift_plan.reachable[0])
+        lift_path = lift_plan.q_arm[0]
+        if lift_plan.height[0] > 0:  # as high as the arm reaches
+            for q_arm in along_waypoints(lift_path, max(1, round(cfg.lift_time * rate))):
+                tick("lift", q_squeezed, q_arm)
+        for _ in range(round(cfg.hold_time * rate)):
+            tick("hold", q_squeezed, lift_path[-1])
+        lowest = float(spawned.bounds_world()[0, 2] - world.config.table.top_z)
+        held = touching(world, bodies)
+        status, success = judge_lift(reachable, lowest, held, cfg.success_height)
+        result["lift"] = {"reachable": reachable, "lowest_point_m": lowest, "touching": held}
+        result.update(status=status, success=success)
+    if "lifted" in cfg.snapshots:
+        from stages.episode.pictures import snapshot
+
+        pictures["lifted"] = snapshot(world, aim)
+    timing["squeeze_lift"] = time.perf_counter() - t0
+    result["object_final_position"] = spawned.pose_world_obj()[:3, 3].tolist()
+    result["timing"] = timing
+    return EpisodeResult(
+        record=result,
+        log=episode,
+        tare_counts=world.tactile.tare_counts.copy(),
+        pictures=pictures,
+        q_final=q_measured,
+    )

@@ -1,0 +1,356 @@
+"""Feasibility of ranked preshape candidates: a chain of named filters (``plan-preshape``).
+
+Each candidate (a ranked preshape with its batched IK solution) goes through the filters in
+order; the first filter that rejects it gives its one rejection reason, and the first candidate
+that passes every filter is chosen. The filters ``plan-preshape`` uses, in its order:
+
+================================  =========================================================
+filter                            rejection reason (``preshape.json`` ``rejected``)
+================================  =========================================================
+:class:`SelfCollisionFilter`      ``self_collision``: the hand collides with itself
+:class:`ArmReachFilter`           ``unreachable``: no IK solution for the palm pose
+:class:`LiftFilter`               ``lift_unreachable``: the arm cannot then lift the palm
+:class:`TableFilter`              ``table``: the robot at the goal touches the table
+:class:`ArmGoalFilter`            ``goal_invalid``: the arm goal is in collision
+:class:`ContactReachFilter`       ``contact_out_of_reach``: Eq. 5 (alpha = 0) on PointSDF
+                                  leaves a fingertip off the surface (deferred, see below)
+:class:`ArmPathFilter`            the arm path status: ``no_path``, ``start_invalid``, ...
+================================  =========================================================
+
+A filter may *defer* its rejection: when no candidate passes, the first deferred candidate is
+tried again through the filters after the one that deferred it, and taken (``fallback``) if it
+passes them. Each candidate's record (``entry``) gets ``rejected`` (absent when chosen, None
+when chosen as the fallback) and what the filters measured (``lift_height_reached``,
+``contact_check_worst_sdf_m``, ``path_status``).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from stages.planning.arm_path import ArmPath, ArmPathPlanner
+    from stages.robot.lift import LiftPlan
+    from stages.robot.self_collision import HandSelfCollision
+
+log = logging.getLogger(__name__)
+
+PATH_FAILURES = ("no_path", "goal_invalid", "start_invalid")
+"""Rejection reasons that make a plan without a chosen candidate a ``no_path`` (not a
+``no_preshape``)."""
+
+
+@dataclass
+class Candidate:
+    """One ranked preshape under test. Frames: world.
+
+    ``entry`` is the candidate's record in ``preshape.json`` (the filters and the chain add to
+    it); ``planner`` is an arm path planner for this candidate's hand joints, made on first use
+    and closed by the chain when the candidate's filters are done.
+    """
+
+    rank: int
+    """Position in the ranking (0 = best); indexes the batched IK and lift results."""
+    sample: int
+    """Index of the preshape among the optimiser's results."""
+    q_hand: np.ndarray
+    """(16,) rad, hand joints of the preshape."""
+    T_world_palm: np.ndarray
+    """(4, 4) palm pose."""
+    q_arm: np.ndarray
+    """(7,) rad, the IK solution for ``T_world_palm`` (meaningless when unreachable)."""
+    entry: dict
+    make_planner: Callable[[], ArmPathPlanner]
+    table_hit: bool = False
+    """The robot at ``q_arm`` touches the table (set by :class:`TableFilter`)."""
+    path: ArmPath | None = None
+    """The arm path to ``q_arm`` (set by :class:`ArmPathFilter`)."""
+    _planner: ArmPathPlanner | None = field(default=None, repr=False)
+
+    @property
+    def planner(self) -> ArmPathPlanner:
+        """The candidate's arm path planner (made on first use)."""
+        if self._planner is None:
+            self._planner = self.make_planner()
+        return self._planner
+
+    def close(self) -> None:
+        """Close the planner if one was made (a later use makes a fresh one)."""
+        if self._planner is not None:
+            self._planner.close()
+            self._planner = None
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """Why a filter rejected a candidate: ``reason`` (the ``rejected`` string), ``details``
+    added to the candidate's record after it, and whether the candidate may still be taken as
+    the fallback (``deferred``)."""
+
+    reason: str
+    details: dict = field(default_factory=dict)
+    deferred: bool = False
+
+
+class CandidateFilter(Protocol):
+    """A feasibility check: None when the candidate passes, else a :class:`Rejection`."""
+
+    name: str
+
+    def __call__(self, candidate: Candidate) -> Rejection | None: ...
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The outcome for one tried candidate: ``rejected`` is None when it was chosen; ``by``
+    names the filter that rejected it."""
+
+    rank: int
+    sample: int
+    rejected: str | None
+    by: str | None = None
+    fallback: bool = False
+
+
+@dataclass
+class Selection:
+    """The result of :func:`select_candidate`: the chosen candidate (or None), every candidate
+    tried (in rank order, up to the chosen one) and one :class:`Verdict` per tried candidate."""
+
+    chosen: Candidate | None
+    tried: list[Candidate]
+    verdicts: list[Verdict]
+
+
+# ------------------------------------------------------------------------------------------
+# the filters
+
+
+class SelfCollisionFilter:
+    """Rejects a preshape whose hand joints put the hand in self-collision."""
+
+    name = "self_collision"
+
+    def __init__(self, checker: HandSelfCollision):
+        self.checker = checker
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        if not self.checker.check(candidate.q_hand).free:
+            return Rejection("self_collision")
+        return None
+
+
+class ArmReachFilter:
+    """Rejects a palm pose without an IK solution (``reachable`` (N,) bool over the ranks)."""
+
+    name = "arm_reach"
+
+    def __init__(self, reachable: np.ndarray):
+        self.reachable = reachable
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        if not self.reachable[candidate.rank]:
+            return Rejection("unreachable")
+        return None
+
+
+class LiftFilter:
+    """Rejects a grasp configuration from which the arm cannot lift the palm straight up by the
+    planned height (``lift``: batched over the ranks; records the height reached, m)."""
+
+    name = "lift"
+
+    def __init__(self, lift: LiftPlan):
+        self.lift = lift
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        if not self.lift.reachable[candidate.rank]:
+            height = float(self.lift.height[candidate.rank])
+            return Rejection("lift_unreachable", {"lift_height_reached": height})
+        return None
+
+
+class TableFilter:
+    """Notes whether the robot at the arm goal touches the table (``candidate.table_hit``) and,
+    with ``reject``, rejects it (``ours``; the paper's planner keeps it, and its grasp is later
+    recorded as a table collision)."""
+
+    name = "table"
+
+    def __init__(self, reject: bool = True):
+        self.reject = reject
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        candidate.table_hit = not candidate.planner.clear_of_table(candidate.q_arm)
+        if candidate.table_hit and self.reject:
+            return Rejection("table")
+        return None
+
+
+class ArmGoalFilter:
+    """Rejects an arm goal in collision (with the goal's box inflation), as the path planner
+    would, before a contact check or a path is spent on it."""
+
+    name = "arm_goal"
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        if not candidate.planner.valid(candidate.q_arm, box="goal"):
+            return Rejection("goal_invalid", {"path_status": "goal_invalid"})
+        return None
+
+
+class WorstTipCheck(Protocol):
+    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float: ...
+
+
+class ContactReachFilter:
+    """Rejects (deferred) a preshape whose fingertips do not all reach the estimated surface:
+    Eq. 5 with alpha = 0 from its hand joints, and the worst fingertip |SDF^| (m, recorded)
+    above ``tolerance`` m. Only failed checks use up the ``budget``; once it is spent, or with
+    a budget of 0, every candidate passes unchecked. ``make_check`` builds the check (PointSDF)
+    on first use."""
+
+    name = "contact_reach"
+
+    def __init__(self, make_check: Callable[[], WorstTipCheck], budget: int, tolerance: float):
+        self.make_check = make_check
+        self.budget = budget
+        self.tolerance = tolerance
+        self.check: WorstTipCheck | None = None
+
+    @property
+    def used(self) -> bool:
+        """Whether the check was built (so its inputs were read)."""
+        return self.check is not None
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        if self.budget <= 0:
+            return None
+        if self.check is None:
+            self.check = self.make_check()
+        worst = self.check.worst_tip_sdf(candidate.q_hand, candidate.T_world_palm)
+        candidate.entry["contact_check_worst_sdf_m"] = worst
+        if worst <= self.tolerance:
+            return None
+        self.budget -= 1
+        return Rejection("contact_out_of_reach", deferred=True)
+
+
+class ArmPathFilter:
+    """Plans the arm path from ``q_start`` (7,) rad to the candidate's arm goal (RRT-Connect,
+    ``seed``); rejects with the path status unless it is ``ok`` (recorded as ``path_status``)."""
+
+    name = "arm_path"
+
+    def __init__(self, q_start: np.ndarray, seed: int):
+        self.q_start = q_start
+        self.seed = seed
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        path = candidate.planner.plan(self.q_start, candidate.q_arm, seed=self.seed)
+        candidate.path = path
+        candidate.entry["path_status"] = path.status
+        if path.status != "ok":
+            return Rejection(path.status)
+        return None
+
+
+class ContactReachCheck:
+    """Eq. 5 with alpha = 0 on PointSDF from a candidate's hand joints (the check of
+    :class:`ContactReachFilter`); PointSDF is loaded from ``models_dir`` and the run folder's
+    ``cloud.ply`` when this is made.
+
+    Args:
+        run_dir: run folder (``cloud.ply``, ``scene.json``'s perception).
+        scene: the parsed ``scene.json``.
+        models_dir: folder with ``pointsdf.pt``.
+        seed: seeds PointSDF's resampling of the cloud.
+        self_collision: checker shared with the solves (not closed here).
+    """
+
+    def __init__(self, run_dir: Path, scene: dict, models_dir: Path, seed: int, self_collision):
+        from stages.planning.sdf_sources import build_sdf
+
+        self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
+        self.self_collision = self_collision
+
+    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
+        """m; the largest |SDF^| over the four fingertips after the solve from ``q_hand`` (16,)
+        rad with the palm at ``T_world_palm`` (4, 4) world."""
+        from stages.planning.contact import ContactOptions, solve_contact
+
+        result = solve_contact(
+            q_hand,
+            T_world_palm,
+            self.sdf,
+            ContactOptions(alpha="zero"),
+            self_collision=self.self_collision,
+        )
+        return float(np.abs(result.sdf_at_fingertips).max())
+
+
+# ------------------------------------------------------------------------------------------
+# the chain
+
+
+def _apply(candidate: Candidate, filters: Sequence[CandidateFilter]) -> tuple[int, Rejection]:
+    """Run ``filters`` in order on ``candidate``; the index and rejection of the first that
+    rejects it, or (-1, None). The candidate's planner is closed afterwards."""
+    try:
+        for i, check in enumerate(filters):
+            rejection = check(candidate)
+            if rejection is not None:
+                return i, rejection
+        return -1, None
+    finally:
+        candidate.close()
+
+
+def _reject(candidate: Candidate, rejection: Rejection) -> None:
+    candidate.entry["rejected"] = rejection.reason
+    candidate.entry.update(rejection.details)
+
+
+def select_candidate(
+    candidates: Iterable[Candidate], filters: Sequence[CandidateFilter]
+) -> Selection:
+    """The first of ``candidates`` (in order, drawn lazily) that passes every filter, or the
+    fallback (see the module docstring). Every candidate drawn is tried and gets exactly one
+    verdict; none after the chosen one is drawn."""
+    tried: list[Candidate] = []
+    verdicts: dict[int, Verdict] = {}
+    chosen: Candidate | None = None
+    deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
+    for candidate in candidates:
+        tried.append(candidate)
+        at, rejection = _apply(candidate, filters)
+        if rejection is None:
+            chosen = candidate
+            verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
+            break
+        _reject(candidate, rejection)
+        name = filters[at].name
+        verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, rejection.reason, name)
+        if rejection.deferred and deferred is None:
+            deferred = (candidate, at + 1)
+    if chosen is None and deferred is not None:
+        candidate, resume = deferred
+        rest = filters[resume:]
+        at, rejection = _apply(candidate, rest)
+        if rejection is None:
+            candidate.entry["rejected"] = None
+            candidate.entry["fallback"] = True
+            chosen = candidate
+            verdict = Verdict(candidate.rank, candidate.sample, None, fallback=True)
+        else:
+            _reject(candidate, rejection)
+            verdict = Verdict(candidate.rank, candidate.sample, rejection.reason, rest[at].name)
+        verdicts[id(candidate)] = verdict
+        log.debug("no candidate passed every check; fallback rank %d: %s", candidate.rank, verdict)
+    return Selection(chosen, tried, [verdicts[id(c)] for c in tried])

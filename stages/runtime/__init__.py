@@ -1,0 +1,1 @@
+"""Process-level plumbing shared by the stages that fan out work (``collect``, ``evaluate``)."""

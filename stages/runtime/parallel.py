@@ -1,0 +1,157 @@
+"""One parallel executor for ``collect`` (trials, in order) and ``evaluate`` (scenes, as they
+finish): a function of one picklable task, run in this process, in a ``spawn`` process pool or
+on Ray.
+
+``fresh_process=True`` gives every task its own worker process (pool ``max_tasks_per_child=1``,
+Ray ``max_calls=1``): OMPL can be seeded once per process, so ``evaluate`` needs it for
+reproducible arm paths. A worker that dies breaks a process pool; :meth:`TaskRunner.as_completed`
+reruns the unfinished tasks once in a new pool and then reports them as failed.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
+
+from stages.errors import InputError
+
+log = logging.getLogger(__name__)
+
+EXECUTORS = ("local", "ray")
+
+
+class TaskRunner:
+    """Runs ``fn`` over tasks.
+
+    Args:
+        fn: a module-level function ``task -> result`` (importable by workers).
+        workers: worker processes; 0 runs every task in this process, one after the other.
+        executor: ``local`` (process pool) or ``ray``.
+        ray_address: Ray cluster to join (None: start a local one with ``workers`` CPUs).
+        fresh_process: a new worker process for every task.
+    """
+
+    def __init__(
+        self,
+        fn: Callable[[Any], Any],
+        workers: int,
+        executor: str = "local",
+        ray_address: str | None = None,
+        fresh_process: bool = False,
+    ):
+        if executor not in EXECUTORS:
+            raise InputError(f"--executor must be one of {', '.join(EXECUTORS)}, not {executor!r}")
+        if workers < 0:
+            raise InputError(f"--workers must be 0 or more, got {workers}")
+        self.fn, self.workers, self.executor = fn, workers, executor
+        self.ray_address, self.fresh_process = ray_address, fresh_process
+        self._pool = None
+        self._remote = None
+        if executor == "ray":
+            self._start_ray()
+
+    # ----------------------------------------------------------------------------- backends
+
+    def _start_ray(self) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise InputError("--executor ray needs Ray: pip install 'ray[default]'") from None
+        if not ray.is_initialized():
+            ray.init(
+                address=self.ray_address,
+                num_cpus=None if self.ray_address else max(self.workers, 1),
+                include_dashboard=False,
+                log_to_driver=False,
+            )
+        options = {"max_calls": 1} if self.fresh_process else {}
+        self._remote = ray.remote(**options)(self.fn)
+
+    def _new_pool(self):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        return ProcessPoolExecutor(
+            self.workers,
+            mp_context=mp.get_context("spawn"),
+            max_tasks_per_child=1 if self.fresh_process else None,
+        )
+
+    # ----------------------------------------------------------------------------- running
+
+    def map(self, tasks: Sequence[Any]) -> list[Any]:
+        """Results in task order; an exception in a task propagates."""
+        if self.executor == "ray":
+            import ray
+
+            return ray.get([self._remote.remote(t) for t in tasks])
+        if self.workers == 0:
+            return [self.fn(t) for t in tasks]
+        if self._pool is None or self.fresh_process:
+            self.close()
+            self._pool = self._new_pool()
+        return list(self._pool.map(self.fn, tasks))
+
+    def as_completed(self, tasks: Sequence[Any]) -> Iterator[tuple[int, Any, str | None]]:
+        """``(index, result, None)`` as tasks finish, or ``(index, None, message)`` for a task
+        that raised or whose worker died twice."""
+        if not tasks:
+            return
+        if self.executor == "ray":
+            yield from self._ray_as_completed(tasks)
+        elif self.workers == 0:
+            for i, task in enumerate(tasks):
+                yield i, self.fn(task), None
+        else:
+            yield from self._pool_as_completed(tasks)
+
+    def _pool_as_completed(self, tasks):
+        from concurrent.futures import as_completed
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending = list(range(len(tasks)))
+        for attempt in range(2):  # a crashed worker breaks the pool: one fresh pool for the rest
+            broken: list[int] = []
+            with self._new_pool() as pool:
+                futures = {pool.submit(self.fn, tasks[i]): i for i in pending}
+                for future in as_completed(futures):
+                    i = futures[future]
+                    try:
+                        yield i, future.result(), None
+                    except BrokenProcessPool as err:
+                        if attempt == 0:
+                            broken.append(i)
+                        else:
+                            yield i, None, f"worker died: {err}"
+                    except Exception as err:
+                        yield i, None, f"{type(err).__name__}: {err}"
+            if not broken:
+                return
+            log.warning("a worker died; running %d unfinished tasks in a new pool", len(broken))
+            pending = sorted(broken)
+
+    def _ray_as_completed(self, tasks):
+        import ray
+
+        futures = {self._remote.remote(task): i for i, task in enumerate(tasks)}
+        pending = list(futures)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                i = futures[ref]
+                try:
+                    yield i, ray.get(ref), None
+                except Exception as err:  # a worker crash or a task error
+                    yield i, None, f"{type(err).__name__}: {err}"
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> TaskRunner:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
