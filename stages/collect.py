@@ -14,12 +14,14 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stages.errors import InputError, VtgraspError
-from stages.io.grasp_dataset import GraspWriter
-from stages.io.manifest import write_manifest
+
+if TYPE_CHECKING:
+    from stages.io.grasp_dataset import GraspWriter
 
 log = logging.getLogger(__name__)
 
@@ -145,6 +147,8 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     ``progress(n_grasps, n_successes, trials_done)`` is called once before the first chunk
     (the state of a resumed file) and after every chunk.
     """
+    from stages.io.grasp_dataset import GraspWriter
+    from stages.io.manifest import write_manifest
     from stages.objects.registry import load_object_set
 
     if config.grasps < 1:

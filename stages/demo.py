@@ -26,13 +26,13 @@ class DemoConfig:
     seed: int = 0
     models: Path | None = None
     """Checkpoints folder; None: the shipped ``data/checkpoints``."""
+    physics: Path | None = None
+    """Physics config file (TOML / YAML); None: the defaults."""
 
 
 def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None) -> dict:
     """Run every stage; ``progress(stage, summary)`` is called after each. Returns a summary."""
     from stages import execute, plan_contact, plan_preshape, scene
-    from stages.models.bundle import hc_gate_for_run
-    from stages.planning.sdf_sources import controller_sdf
 
     run_dir = Path(config.out) / config.object
     if run_dir.exists():  # a demo always starts from a clean run folder
@@ -49,6 +49,7 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
             objects=config.objects,
             yaw_deg=config.yaw_deg,
             seed=config.seed,
+            physics=config.physics,
         )
     )
     times["scene"] = time.perf_counter() - t
@@ -69,20 +70,9 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     report("plan-contact", {"status": con["status"]})
 
     t = time.perf_counter()
-    sdf = gate = None
-    if pre["status"] == "ok" and con["status"] in execute.USABLE_CONTACT:
-        sdf, _ = controller_sdf("pointsdf", con, made.scene, run_dir, config.models, config.seed)
-        gate = hc_gate_for_run(run_dir, config.models)
     outcome = execute.run(
         execute.ExecuteConfig(
-            run=run_dir,
-            controller="ours",
-            seed=config.seed,
-            sdf=sdf,
-            sdf_name="pointsdf",
-            hc_gate=gate,
-            hc_name="h_c",
-            force=True,
+            run=run_dir, seed=config.seed, models=config.models, physics=config.physics, force=True
         )
     )
     times["execute"] = time.perf_counter() - t

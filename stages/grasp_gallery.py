@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from stages.collect import trial_specs
-from stages.grasp_trial import TrialConfig, run_trial
+from stages.collection.trial import TrialConfig, run_trial
 from stages.io.atomic import atomic_path
 
 

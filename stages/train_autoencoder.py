@@ -21,20 +21,20 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from stages.errors import InputError
-from stages.io.grasp_dataset import open_grasps
 from stages.io.splits import split_by_object
-from stages.models.training import Schedule, TrainingRun, set_lr
-from stages.models.voxel_autoencoder import (
-    LATENT_DIM,
-    VoxelAutoencoder,
-    reconstruction_iou,
-    reconstruction_loss,
-)
+
+if TYPE_CHECKING:
+    import torch
+
+    from stages.models.voxel_autoencoder import VoxelAutoencoder
+
+# torch, h5py and the models are imported inside the functions that use them, so that importing
+# this module (the CLI reads the config's defaults from it) stays light.
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,8 @@ class TrainAutoencoderConfig:
 
 def load_grids(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(names (N,), partial (N, 32, 32, 32) uint8, full (N, 32, 32, 32) uint8) of a dataset."""
+    from stages.io.grasp_dataset import open_grasps
+
     with open_grasps(path) as f:
         n = int(f.attrs["committed"])
         if n == 0:
@@ -92,7 +94,6 @@ def _flip(batch: torch.Tensor, flips: np.ndarray) -> torch.Tensor:
     return out
 
 
-@torch.no_grad()
 def evaluate(
     model: VoxelAutoencoder,
     partial: np.ndarray,
@@ -101,14 +102,19 @@ def evaluate(
     batch: int = 128,
 ) -> dict[str, float]:
     """Mean BCE and IoU (threshold 0.5) of reconstructions of ``partial`` against ``full``."""
+    import torch
+
+    from stages.models.voxel_autoencoder import reconstruction_iou, reconstruction_loss
+
     model.eval()
     losses, ious = [], []
-    for start in range(0, len(partial), batch):
-        x = torch.as_tensor(partial[start : start + batch], dtype=torch.float32)[:, None]
-        y = torch.as_tensor(full[start : start + batch], dtype=torch.float32)[:, None]
-        logits = model(x)
-        losses.append(float(reconstruction_loss(logits, y, pos_weight)) * len(x))
-        ious.append(reconstruction_iou(logits, y).numpy())
+    with torch.no_grad():
+        for start in range(0, len(partial), batch):
+            x = torch.as_tensor(partial[start : start + batch], dtype=torch.float32)[:, None]
+            y = torch.as_tensor(full[start : start + batch], dtype=torch.float32)[:, None]
+            logits = model(x)
+            losses.append(float(reconstruction_loss(logits, y, pos_weight)) * len(x))
+            ious.append(reconstruction_iou(logits, y).numpy())
     iou = np.concatenate(ious)
     return {
         "loss": sum(losses) / len(partial),
@@ -124,6 +130,11 @@ def run(
 
     ``progress(epoch, epochs, row)`` is called after every epoch (1-based epoch).
     """
+    import torch
+
+    from stages.models.training import Schedule, TrainingRun, set_lr
+    from stages.models.voxel_autoencoder import LATENT_DIM, VoxelAutoencoder, reconstruction_loss
+
     names, partial, full = load_grids(Path(config.data))
     train_idx, val_idx = split_by_object(names, config.val_fraction, config.seed)
     split = {

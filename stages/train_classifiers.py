@@ -30,25 +30,22 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
-from sklearn.metrics import (
-    average_precision_score,
-    precision_recall_curve,
-    precision_score,
-    recall_score,
-    roc_auc_score,
-)
 
 from stages.errors import InputError
-from stages.io.checkpoint import load_checkpoint, require_complete
-from stages.io.grasp_dataset import open_grasps
 from stages.io.splits import split_by_object
-from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
-from stages.models.mdn import MixtureDensityNetwork
-from stages.models.training import Schedule, TrainingRun, set_lr
-from stages.models.voxel_autoencoder import VoxelAutoencoder
+
+if TYPE_CHECKING:
+    import torch
+
+    from stages.models.grasp_classifier import GraspClassifier
+    from stages.models.mdn import MixtureDensityNetwork
+    from stages.models.voxel_autoencoder import VoxelAutoencoder
+
+# torch, sklearn, h5py and the models are imported inside the functions that use them, so that
+# importing this module (the CLI reads the config's defaults from it) stays light.
 
 log = logging.getLogger(__name__)
 
@@ -114,6 +111,8 @@ class GraspTable:
 
 
 def load_table(path: Path) -> GraspTable:
+    from stages.io.grasp_dataset import open_grasps
+
     with open_grasps(path) as f:
         n = int(f.attrs["committed"])
         if n == 0:
@@ -132,6 +131,9 @@ def load_table(path: Path) -> GraspTable:
 
 def load_encoder(path: Path) -> tuple[VoxelAutoencoder, dict]:
     """The frozen autoencoder of a finished checkpoint, and the checkpoint record."""
+    from stages.io.checkpoint import load_checkpoint, require_complete
+    from stages.models.voxel_autoencoder import VoxelAutoencoder
+
     record = load_checkpoint(path, "autoencoder")
     require_complete(record, path)
     model = VoxelAutoencoder(**record["model_config"]["autoencoder"])
@@ -142,18 +144,28 @@ def load_encoder(path: Path) -> tuple[VoxelAutoencoder, dict]:
     return model, record
 
 
-@torch.no_grad()
 def encode_all(model: VoxelAutoencoder, voxels: np.ndarray, batch: int = 256) -> torch.Tensor:
     """(N, 100) latents of (N, 32, 32, 32) grids."""
-    out = [
-        model.encode(torch.as_tensor(voxels[s : s + batch], dtype=torch.float32)[:, None])
-        for s in range(0, len(voxels), batch)
-    ]
-    return torch.cat(out)
+    import torch
+
+    with torch.no_grad():
+        out = [
+            model.encode(torch.as_tensor(voxels[s : s + batch], dtype=torch.float32)[:, None])
+            for s in range(0, len(voxels), batch)
+        ]
+        return torch.cat(out)
 
 
 def classification_metrics(probability: np.ndarray, label: np.ndarray) -> dict:
     """Accuracy at 0.5, ROC-AUC, average precision, precision, recall, base rate, PR curve."""
+    from sklearn.metrics import (
+        average_precision_score,
+        precision_recall_curve,
+        precision_score,
+        recall_score,
+        roc_auc_score,
+    )
+
     predicted = probability >= 0.5
     both = len(np.unique(label)) == 2
     precision, recall, _ = precision_recall_curve(label, probability) if both else ([], [], [])
@@ -177,6 +189,8 @@ class _Inputs:
     """Tensors of one subset of rows (latent, size, palm pose, joints, label, preshape)."""
 
     def __init__(self, table: GraspTable, latents: torch.Tensor, rows: np.ndarray):
+        import torch
+
         self.rows = rows
         t = torch.as_tensor
         self.latent = latents[rows]
@@ -193,21 +207,28 @@ class _Inputs:
         return self.latent[idx], self.size[idx], self.palm[idx], self.joints[name][idx]
 
 
-@torch.no_grad()
 def _probabilities(model: GraspClassifier, data: _Inputs, name: str) -> np.ndarray:
+    import torch
+
     model.eval()
     idx = np.arange(len(data))
-    return model.probability(*data.take(idx, name)).numpy()
+    with torch.no_grad():
+        return model.probability(*data.take(idx, name)).numpy()
 
 
-@torch.no_grad()
 def _nll(model: MixtureDensityNetwork, data: _Inputs) -> float:
+    import torch
+
     model.eval()
-    return float(model.nll_loss(data.latent, data.size, data.preshape)) if len(data) else np.nan
+    with torch.no_grad():
+        return float(model.nll_loss(data.latent, data.size, data.preshape)) if len(data) else np.nan
 
 
 def build_models(latent_dim: int, pose_encoding: str = "rpy") -> dict[str, torch.nn.Module]:
     """h_p, h_c, g and g_pos, untrained (the bundle loader rebuilds them the same way)."""
+    from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
+    from stages.models.mdn import MixtureDensityNetwork
+
     return {
         "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, pose_encoding),
         "h_c": GraspClassifier(ALL_JOINTS, latent_dim, pose_encoding),
@@ -220,6 +241,10 @@ def run(
     config: TrainClassifiersConfig, progress: Callable[[int, int, dict], None] | None = None
 ) -> Path:
     """Train (or resume) h_p, h_c, g and g_pos; returns the checkpoint path."""
+    import torch
+
+    from stages.models.training import Schedule, TrainingRun, set_lr
+
     table = load_table(Path(config.data))
     encoder, ae_record = load_encoder(Path(config.autoencoder))
     latent_dim = encoder.latent_dim

@@ -56,7 +56,8 @@ Real-mesh evaluation. With ``eval_objects`` (a set name or a folder of meshes, e
 scans in ``shared/ycb``), :func:`evaluate_objects` renders every object of the set at each of
 ``eval_yaws_deg`` with :func:`stages.scene.run` (camera noise on), labels the perceived cloud
 from the true mesh at the true pose in the same way and reports the metrics per object
-(all its yaws pooled) and their mean over objects.
+(all its yaws pooled) and their mean over objects. ``vtgrasp eval-sdf`` (:func:`run_eval`,
+:class:`EvalSDFConfig`) runs the same evaluation on a finished checkpoint and writes it as JSON.
 
 Outputs: ``out`` (checkpoint kind ``pointsdf``), ``<stem>.metrics.json`` (final validation
 and evaluation metrics plus the per-epoch history), ``<stem>.curves.png`` and the manifest.
@@ -73,25 +74,23 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 
 from stages.errors import InputError
-from stages.io.atomic import atomic_path
-from stages.io.grasp_dataset import open_grasps
+from stages.io.atomic import atomic_path, write_text
 from stages.io.manifest import sha256_file
 from stages.io.splits import split_by_object
-from stages.models.pointsdf import TANH_CLAMP, PointSDF, PointSDFConfig
-from stages.models.sdf_labels import (
-    CLOUD_POINTS,
-    QUERIES_PER_VIEW,
-    SURFACE_SAMPLES,
-    SDFLabels,
-    make_sdf_labels,
-)
-from stages.models.training import Schedule, TrainingRun, set_lr
+
+if TYPE_CHECKING:
+    import torch
+
+    from stages.models.pointsdf import PointSDF, PointSDFConfig
+    from stages.models.sdf_labels import SDFLabels
+
+# torch, h5py, trimesh and the models are imported inside the functions that use them, so that
+# importing this module (the CLI reads the configs' defaults from it) stays light.
 
 log = logging.getLogger(__name__)
 
@@ -101,11 +100,19 @@ LABELS_SCHEMA = "vtgrasp.sdf_labels/1"
 LOSSES = ("l1", "mse")
 EVAL_CHUNK = 8
 """Views decoded per no-grad batch in evaluation."""
+EVAL_YAWS_DEG = (0.0, 120.0, 240.0)
+"""Yaws (degrees) at which each real-mesh evaluation object is rendered by default."""
 EPOCH_VAL_STRIDE = 3
 """The per-epoch validation uses every third labelled query of each view (1024 of 3072, the same
 mix of coarse, fine and uniform queries) to keep it cheap; the final metrics use all 3072."""
 
 Progress = Callable[[int, int, dict[str, float]], None]
+
+
+def _default_network() -> PointSDFConfig:
+    from stages.models.pointsdf import PointSDFConfig
+
+    return PointSDFConfig()
 
 
 @dataclass
@@ -142,11 +149,11 @@ class TrainSDFConfig:
     """Train from scratch over an existing checkpoint instead of resuming it."""
     loss: str = "l1"
     """``l1`` (default) or ``mse`` (PointSDF's) on the tanh outputs."""
-    network: PointSDFConfig = field(default_factory=PointSDFConfig)
+    network: PointSDFConfig = field(default_factory=_default_network)
     """Network sizes."""
     eval_objects: str | None = None
     """Object set or mesh folder rendered for the final real-view evaluation (None: skip)."""
-    eval_yaws_deg: tuple[float, ...] = (0.0, 120.0, 240.0)
+    eval_yaws_deg: tuple[float, ...] = EVAL_YAWS_DEG
     """Yaws (degrees) at which each evaluation object is rendered."""
 
     def training_settings(self) -> dict[str, Any]:
@@ -159,6 +166,8 @@ class TrainSDFConfig:
 
     def validate(self) -> None:
         """InputError for settings that cannot train."""
+        from stages.models.sdf_labels import QUERIES_PER_VIEW
+
         if self.epochs < 1:
             raise InputError(f"--epochs must be at least 1, got {self.epochs}")
         if self.batch_size < 1:
@@ -238,6 +247,9 @@ class ViewSet:
 def read_views(path: str | Path) -> tuple[str, list[str], np.ndarray, np.ndarray]:
     """The committed rows of a ``grasps.h5``: (object_set, names, clouds (N, 1000, 3) world m,
     T_world_object_true (N, 4, 4)); InputError when missing, of another schema or empty."""
+    from stages.io.grasp_dataset import open_grasps
+    from stages.models.sdf_labels import CLOUD_POINTS
+
     path = Path(path)
     with open_grasps(path) as file:
         missing = [k for k in ("cloud", "object_name", "T_world_object_true") if k not in file]
@@ -285,6 +297,7 @@ def build_views(
     its object at ``T_world_object_true``. With ``cache`` the result is read from / written to
     that ``.npz`` (valid while the dataset's sha256, ``seed`` and row count match).
     """
+    from stages.models.sdf_labels import make_sdf_labels
     from stages.objects.registry import get_object
 
     object_set, names, clouds, poses = read_views(path)
@@ -321,6 +334,7 @@ def build_views(
 
 
 def _loss(pred: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
+    """Mean L1 (``l1``) or squared (``mse``) error of tanh outputs ``pred`` against ``target``."""
     if kind == "l1":
         return (pred - target).abs().mean()
     return ((pred - target) ** 2).mean()
@@ -328,6 +342,8 @@ def _loss(pred: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
 
 def predict_views(model: PointSDF, views: ViewSet) -> np.ndarray:
     """Tanh outputs (V, 3072) of ``model`` at every labelled query of ``views`` (no grad)."""
+    import torch
+
     model.eval()
     out = np.empty(views.labels.shape, dtype=np.float64)
     with torch.no_grad():
@@ -356,6 +372,9 @@ def sdf_metrics(
         columns: (Q,) recipe index of each column (default ``0 .. Q-1``), to find the uniform
             block of the recipe.
     """
+    from stages.models.pointsdf import TANH_CLAMP
+    from stages.models.sdf_labels import SURFACE_SAMPLES
+
     labels = np.asarray(labels, dtype=np.float64)
     scales = np.asarray(scales, dtype=np.float64)[:, None]
     d_pred = np.arctanh(np.clip(pred, -TANH_CLAMP, TANH_CLAMP)) / gain / scales
@@ -401,6 +420,7 @@ def render_views(objects: str, yaws_deg: Sequence[float], seed: int = 0) -> dict
     with ``np.random.default_rng([seed, 2, object_index, yaw_index])``. Returns name -> views.
     """
     from stages.io.run_files import read_cloud
+    from stages.models.sdf_labels import make_sdf_labels
     from stages.objects.registry import get_object, load_object_set
     from stages.scene import SceneConfig
     from stages.scene import run as run_scene
@@ -456,6 +476,10 @@ def train_epoch(
     Every step takes ``batch_size`` views and, per view, ``queries`` of its labels drawn
     without replacement by ``rng`` (the only randomness).
     """
+    import torch
+
+    from stages.models.sdf_labels import QUERIES_PER_VIEW
+
     model.train()
     order = rng.permutation(len(views))
     total, steps = 0.0, 0
@@ -489,6 +513,11 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
     with that epoch's history row (``train_loss`` and the ``val_*`` metrics, metres).
     A checkpoint that is already complete (same settings and data) is returned as is.
     """
+    import torch
+
+    from stages.models.pointsdf import PointSDF
+    from stages.models.training import Schedule, TrainingRun, set_lr
+
     config.validate()
     data = Path(config.data)
     read_views(data)  # schema and fields first: a bad file fails before hashing or labelling
@@ -585,7 +614,6 @@ def evaluate_checkpoint(
     result plus the checkpoint's path and sha256, so that a metric added after training can be
     measured on a shipped checkpoint without retraining it.
     """
-    from stages.io.manifest import sha256_file
     from stages.models.pointsdf import load_pointsdf
     from stages.objects.registry import load_object_set
 
@@ -604,3 +632,27 @@ def evaluate_checkpoint(
         "near_surface_m": NEAR_SURFACE_M,
         **evaluate_objects(model, rendered, loss),
     }
+
+
+@dataclass
+class EvalSDFConfig:
+    """One real-mesh evaluation of a finished PointSDF (``vtgrasp eval-sdf``)."""
+
+    model: Path
+    """A finished ``pointsdf.pt``."""
+    objects: str
+    """Object set or mesh folder whose objects are rendered."""
+    out: Path
+    """Metrics JSON to write (the result of :func:`evaluate_checkpoint`)."""
+    yaws_deg: tuple[float, ...] = EVAL_YAWS_DEG
+    """Yaws (degrees) at which each object is rendered."""
+    seed: int = 0
+    """Seeds the camera noise and the label sampling."""
+
+
+def run_eval(config: EvalSDFConfig) -> dict[str, Any]:
+    """:func:`evaluate_checkpoint` as configured; writes ``config.out`` atomically (JSON,
+    only once the evaluation succeeded) and returns the result."""
+    result = evaluate_checkpoint(config.model, config.objects, config.yaws_deg, config.seed)
+    write_text(Path(config.out), json.dumps(result, indent=2) + "\n")
+    return result

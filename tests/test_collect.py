@@ -108,7 +108,7 @@ def test_a_trial_that_sees_no_object_is_recorded_not_raised(monkeypatch, tmp_pat
         raise PerceptionFailure("no object on the table: only 0 points above the table plane")
 
     monkeypatch.setattr(perceive_module, "perceive", blind)
-    from stages.grasp_trial import run_trial
+    from stages.collection.trial import run_trial
 
     record = run_trial("ycb-like", "mustard", 0.0, seed=1)
     assert record["status"] == "no_object" and record["label"] == 0

@@ -111,7 +111,8 @@ def fake_stages(monkeypatch):
                 "reason": f"preshape status {pre['status']!r}",
             }
         else:
-            p = config.hc_gate(np.zeros(16)) if config.hc_gate is not None else None
+            p = 0.8 if config.gate_on() else None
+            contact = json.loads((run / CONTACT_FILE).read_text())
             win = config.controller == "ours"
             outcome = {
                 "status": "lifted" if win else "dropped",
@@ -125,9 +126,9 @@ def fake_stages(monkeypatch):
                 "tilted": not win,
                 "fell": False,
                 "hc_probability": p,
-                "hc_threshold": config.hc_threshold,
+                "hc_threshold": config.episode.hc_threshold,
                 "timing": {"total": 9.0},
-                "sdf": config.sdf_name,
+                "sdf": contact["sdf"] if config.controller == "ours" else None,
             }
         write_json_file(run / "outcome.json", execute.OUTCOME_SCHEMA, outcome)
         return outcome

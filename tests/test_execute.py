@@ -177,3 +177,40 @@ def test_the_gate_rejects(planned_run, tmp_path, monkeypatch):
     outcome = execute.run(_config(run, "b2", hc=True, pictures=False))
     assert outcome["status"] == "rejected" and outcome["hc_probability"] == 0.1
     assert "lift" not in outcome
+
+
+def test_the_physics_file_is_recorded_and_keys_the_outcome(tmp_path):
+    run = _minimal_run(tmp_path, preshape_status="unreachable")
+    physics = tmp_path / "physics.toml"
+    physics.write_text("[robot_contact]\nskin_lateral_friction = 1.5\n")
+    first = execute.run(execute.ExecuteConfig(run=run, physics=physics))
+    assert first["physics"]["robot_contact"]["skin_lateral_friction"] == 1.5
+    stored = json.loads((run / "outcome.json").read_text())
+    assert stored["physics"]["robot_contact"]["skin_lateral_friction"] == 1.5
+    manifest = json.loads((run / "outcome.json.manifest.json").read_text())
+    assert manifest["physics"] == stored["physics"]
+    assert set(stored["config"]["inputs"]) == {"scene.json", "preshape.json", "contact.json"}
+    # other physics: another key, so the stored outcome is not reused
+    default = execute.run(execute.ExecuteConfig(run=run))
+    assert default["physics"]["robot_contact"]["skin_lateral_friction"] == 0.8
+    assert default["config"] != first["config"]
+    physics.write_text("[robot_contact]\nskin_lateral_fiction = 1.5\n")
+    with pytest.raises(InputError, match="skin_lateral_fiction"):
+        execute.run(execute.ExecuteConfig(run=run, physics=physics))
+
+
+@pytest.mark.slow
+def test_a_changed_friction_changes_the_episode(planned_run, tmp_path):
+    outcomes = []
+    for name, friction in (("mu08", None), ("mu01", 0.1)):
+        run = _copy(planned_run, tmp_path, name)
+        physics = None
+        if friction is not None:
+            physics = tmp_path / f"{name}.toml"
+            physics.write_text(f"[robot_contact]\nskin_lateral_friction = {friction}\n")
+        outcomes.append(
+            execute.run(_config(run, "b5", sdf="none", physics=physics, pictures=False))
+        )
+    a, b = outcomes
+    assert b["physics"]["robot_contact"]["skin_lateral_friction"] == 0.1
+    assert a["object_final_position"] != b["object_final_position"]

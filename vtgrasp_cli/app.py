@@ -6,6 +6,7 @@ Errors: any :class:`stages.errors.InputError` becomes one line on stderr and exi
 from __future__ import annotations
 
 import logging
+import os
 import sys
 
 import typer
@@ -29,6 +30,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 app.add_typer(robot_cmd.app, name="robot")
 app.command("scene")(scene_cmd.scene_command)
@@ -46,9 +48,10 @@ app.command("demo")(demo_cmd.demo_command)
 
 @app.callback()
 def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
-    import torch
-
-    torch.set_num_threads(1)  # small batched problems: threads only add contention (see collect)
+    # one torch thread: the small batched problems here are 10-70x slower with competing
+    # threads (see stages.collect); set before torch is imported, which --help never does
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

@@ -8,22 +8,39 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from stages import collect
+from stages.collect import CollectConfig
+from vtgrasp_cli.options import default
 
 
 def collect_command(
     objects: str = typer.Option(..., "--objects", help="Object set (train, ycb-like) or folder."),
     grasps: int = typer.Option(..., "--grasps", help="Executed grasps to collect."),
     out: Path = typer.Option(..., "--out", help="grasps.h5 to write."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    workers: int = typer.Option(2, "--workers", min=1, help="Worker processes."),
-    executor: str = typer.Option("local", "--executor", help="local (process pool) or ray."),
+    seed: int = typer.Option(default(CollectConfig, "seed"), "--seed", help="Random seed."),
+    workers: int = typer.Option(
+        default(CollectConfig, "workers"),
+        "--workers",
+        min=1,
+        help="Trials at once (1: in this process; trials need no fresh process, unlike "
+        "evaluate's scenes).",
+    ),
+    executor: str = typer.Option(
+        default(CollectConfig, "executor"), "--executor", help="local (process pool) or ray."
+    ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
     resume: bool = typer.Option(False, "--resume", help="Continue an interrupted file."),
-    chunk: int = typer.Option(8, "--chunk", min=1, help="Trials per written chunk."),
+    chunk: int = typer.Option(
+        default(CollectConfig, "chunk"), "--chunk", min=1, help="Trials per written chunk."
+    ),
+    physics: Path = typer.Option(
+        None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
+    ),
 ) -> None:
-    """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A)."""
-    config = collect.CollectConfig(
+    """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A), each
+    executed by the episode engine as `vtgrasp execute --controller b5` would."""
+    from stages import collect
+
+    config = CollectConfig(
         objects=objects,
         grasps=grasps,
         out=out,
@@ -33,6 +50,7 @@ def collect_command(
         ray_address=address,
         resume=resume,
         chunk=chunk,
+        physics=physics,
     )
     start = time.perf_counter()
     columns = (

@@ -6,14 +6,22 @@ from pathlib import Path
 
 import typer
 
+from stages.demo import DemoConfig
+from vtgrasp_cli.options import default
+
 
 def demo_command(
     out: Path = typer.Option(Path("runs/demo"), "--out", help="Folder to write into."),
-    object: str = typer.Option("mustard", "--object", help="Object name."),
-    objects: str = typer.Option("ycb-like", "--objects", help="Object set or mesh folder."),
-    yaw: float = typer.Option(30.0, "--yaw", help="Object yaw, degrees."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    object: str = typer.Option(default(DemoConfig, "object"), "--object", help="Object name."),
+    objects: str = typer.Option(
+        default(DemoConfig, "objects"), "--objects", help="Object set or mesh folder."
+    ),
+    yaw: float = typer.Option(default(DemoConfig, "yaw_deg"), "--yaw", help="Object yaw, degrees."),
+    seed: int = typer.Option(default(DemoConfig, "seed"), "--seed", help="Random seed."),
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
+    physics: Path = typer.Option(
+        None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
+    ),
 ) -> None:
     """Scene -> plan-preshape -> plan-contact (PointSDF) -> execute, on shipped checkpoints."""
     from stages import demo
@@ -23,8 +31,14 @@ def demo_command(
 
     typer.echo(f"vtgrasp demo: {object} at {yaw:g} deg")
     result = demo.run(
-        demo.DemoConfig(
-            out=out, object=object, objects=objects, yaw_deg=yaw, seed=seed, models=models
+        DemoConfig(
+            out=out,
+            object=object,
+            objects=objects,
+            yaw_deg=yaw,
+            seed=seed,
+            models=models,
+            physics=physics,
         ),
         progress=report,
     )

@@ -8,7 +8,8 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from stages import evaluate
+from stages.evaluate import EvaluateConfig
+from vtgrasp_cli.options import default
 
 
 def _methods(text: str | None) -> tuple[str, ...] | None:
@@ -19,11 +20,15 @@ def _methods(text: str | None) -> tuple[str, ...] | None:
 
 def evaluate_command(
     out: Path = typer.Option(..., "--out", help="Evaluation folder (runs/, results, report)."),
-    experiment: str = typer.Option("grasping", "--experiment", help="grasping or contact."),
+    experiment: str = typer.Option(
+        default(EvaluateConfig, "experiment"), "--experiment", help="grasping or contact."
+    ),
     methods: str = typer.Option(
         None, "--methods", help="Comma list of ours,b1,b2,b3,b4,b5 (default: the experiment's)."
     ),
-    objects: str = typer.Option("ycb-like", "--objects", help="Object set or folder of meshes."),
+    objects: str = typer.Option(
+        default(EvaluateConfig, "objects"), "--objects", help="Object set or folder of meshes."
+    ),
     object_names: list[str] = typer.Option(
         None, "--object", help="Evaluate this object (repeatable; default: the experiment's)."
     ),
@@ -31,30 +36,48 @@ def evaluate_command(
         None, "--poses", help="Yaws per object in [0, 360) (default 3; contact: 5)."
     ),
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    seed: int = typer.Option(default(EvaluateConfig, "seed"), "--seed", help="Random seed."),
     workers: int = typer.Option(
-        1, "--workers", help="Scenes at once, each in a fresh process (0: in this process)."
+        default(EvaluateConfig, "workers"),
+        "--workers",
+        min=0,
+        help="Scenes at once, each in a fresh process (OMPL seeds once per process, so a "
+        "fresh one keeps arm paths reproducible); 0: in this process.",
     ),
-    executor: str = typer.Option("local", "--executor", help="local (process pool) or ray."),
+    executor: str = typer.Option(
+        default(EvaluateConfig, "executor"), "--executor", help="local (process pool) or ray."
+    ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
     paper_faithful: bool = typer.Option(
         False, "--paper-faithful", help="plan-preshape with the paper's objective."
     ),
     contact_sdf: str = typer.Option(
-        "pointsdf",
+        default(EvaluateConfig, "contact_sdf"),
         "--contact-sdf",
         help="SDF^ of every method but B4: pointsdf, visible-mesh or true-mesh (oracle).",
     ),
     hc_threshold: float = typer.Option(
-        0.0, "--hc-threshold", help="Lift only if h_c >= this (0: record h_c, as the paper)."
+        default(EvaluateConfig, "hc_threshold"),
+        "--hc-threshold",
+        min=0.0,
+        max=1.0,
+        help="Lift only if h_c >= this (default 0: h_c recorded, never gating, as the paper's "
+        "experiments; execute gates at 0.5).",
     ),
     squeeze: str = typer.Option(
-        "normal", "--squeeze", help="normal (tips along their pad normals) or joints (paper)."
+        default(EvaluateConfig, "squeeze"),
+        "--squeeze",
+        help="normal (tips along their pad normals) or joints (paper).",
+    ),
+    physics: Path = typer.Option(
+        None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
     no_pictures: bool = typer.Option(False, "--no-pictures", help="Skip grasp/tactile.png."),
 ) -> None:
     """Run an experiment (resumable) -> OUT/results.csv, report.md and PNG plots."""
-    config = evaluate.EvaluateConfig(
+    from stages import evaluate
+
+    config = EvaluateConfig(
         out=out,
         experiment=experiment,
         methods=_methods(methods),
@@ -71,6 +94,7 @@ def evaluate_command(
         hc_threshold=hc_threshold,
         squeeze=squeeze,
         pictures=not no_pictures,
+        physics=physics,
         command=None,
     )
     flags = [
@@ -87,6 +111,7 @@ def evaluate_command(
         ("--contact-sdf", contact_sdf),
         ("--hc-threshold", hc_threshold),
         ("--squeeze", squeeze),
+        ("--physics", physics),
         ("--out", out),
     ]
     words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]

@@ -8,6 +8,11 @@ from pathlib import Path
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from stages import train_autoencoder, train_classifiers
+from stages.train_autoencoder import TrainAutoencoderConfig
+from stages.train_classifiers import TrainClassifiersConfig
+from vtgrasp_cli.options import default
+
 
 def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progress, Callable]:
     """A rich bar over epochs that shows the latest values of ``keys`` from each epoch's row."""
@@ -31,16 +36,31 @@ def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progr
 def train_autoencoder_command(
     data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
     out: Path = typer.Option(..., "--out", help="autoencoder.pt to write."),
-    epochs: int = typer.Option(30, "--epochs", min=1, help="Training epochs."),
-    batch_size: int = typer.Option(16, "--batch-size", min=1),
-    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
+    epochs: int = typer.Option(
+        default(TrainAutoencoderConfig, "epochs"), "--epochs", min=1, help="Training epochs."
+    ),
+    batch_size: int = typer.Option(
+        default(TrainAutoencoderConfig, "batch_size"),
+        "--batch-size",
+        min=1,
+        help="Grids per optimiser step.",
+    ),
+    val_fraction: float = typer.Option(
+        default(TrainAutoencoderConfig, "val_fraction"),
+        "--val-fraction",
+        help="Share of objects held out.",
+    ),
+    seed: int = typer.Option(
+        default(TrainAutoencoderConfig, "seed"), "--seed", help="Random seed."
+    ),
+    restart: bool = typer.Option(
+        default(TrainAutoencoderConfig, "restart"),
+        "--restart",
+        help="Ignore an existing checkpoint.",
+    ),
 ) -> None:
     """Pretrain the voxel autoencoder on 3D reconstruction (Lu et al.); resumes by default."""
-    from stages import train_autoencoder as stage
-
-    config = stage.TrainAutoencoderConfig(
+    config = TrainAutoencoderConfig(
         data=data,
         out=out,
         epochs=epochs,
@@ -51,7 +71,7 @@ def train_autoencoder_command(
     )
     bar, report = epoch_progress("autoencoder", epochs, ("train_loss", "val_iou"))
     with bar:
-        path = stage.run(config, progress=report)
+        path = train_autoencoder.run(config, progress=report)
     typer.echo(f"wrote {path}")
 
 
@@ -59,18 +79,33 @@ def train_classifiers_command(
     data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
     autoencoder: Path = typer.Option(..., "--autoencoder", help="Trained autoencoder.pt."),
     out: Path = typer.Option(..., "--out", help="classifiers.pt to write."),
-    epochs: int = typer.Option(90, "--epochs", min=1, help="Training epochs (Lu: 90)."),
-    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Share of objects held out."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    split_seed: int = typer.Option(
-        None, "--split-seed", help="Seed of the split by object (default: --seed)."
+    epochs: int = typer.Option(
+        default(TrainClassifiersConfig, "epochs"),
+        "--epochs",
+        min=1,
+        help="Training epochs (Lu: 90).",
     ),
-    restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
+    val_fraction: float = typer.Option(
+        default(TrainClassifiersConfig, "val_fraction"),
+        "--val-fraction",
+        help="Share of objects held out.",
+    ),
+    seed: int = typer.Option(
+        default(TrainClassifiersConfig, "seed"), "--seed", help="Random seed."
+    ),
+    split_seed: int = typer.Option(
+        default(TrainClassifiersConfig, "split_seed"),
+        "--split-seed",
+        help="Seed of the split by object (default: --seed).",
+    ),
+    restart: bool = typer.Option(
+        default(TrainClassifiersConfig, "restart"),
+        "--restart",
+        help="Ignore an existing checkpoint.",
+    ),
 ) -> None:
     """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""
-    from stages import train_classifiers as stage
-
-    config = stage.TrainClassifiersConfig(
+    config = TrainClassifiersConfig(
         data=data,
         autoencoder=autoencoder,
         out=out,
@@ -82,5 +117,5 @@ def train_classifiers_command(
     )
     bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))
     with bar:
-        path = stage.run(config, progress=report)
+        path = train_classifiers.run(config, progress=report)
     typer.echo(f"wrote {path}")

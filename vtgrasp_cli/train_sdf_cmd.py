@@ -1,41 +1,70 @@
-"""``vtgrasp train-sdf``: PointSDF from the partial views of grasps.h5."""
+"""``vtgrasp train-sdf`` and ``vtgrasp eval-sdf``: PointSDF from the partial views of grasps.h5,
+and its real-mesh evaluation."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from stages import train_sdf
-from stages.errors import InputError
+from stages.train_sdf import EvalSDFConfig, TrainSDFConfig
+from vtgrasp_cli.options import default, parse_numbers
 
 
-def _yaws(text: str, option: str = "--eval-yaws") -> tuple[float, ...]:
-    try:
-        return tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise InputError(f"{option} must be comma-separated degrees, got {text!r}") from None
+def _degrees(values: Sequence[float]) -> str:
+    """``(0.0, 120.0)`` -> ``"0,120"``: a yaw list default as the option's text."""
+    return ",".join(f"{v:g}" for v in values)
 
 
 def train_sdf_command(
     data: Path = typer.Option(..., "--data", help="grasps.h5 whose partial views to learn from."),
     out: Path = typer.Option(..., "--out", help="pointsdf.pt to write (resumed if it exists)."),
-    epochs: int = typer.Option(40, "--epochs", help="Epochs (lr x0.1 at 1/3 and 2/3)."),
-    seed: int = typer.Option(0, "--seed", help="Random seed (labels, split, weights, batches)."),
-    restart: bool = typer.Option(False, "--restart", help="Ignore an existing checkpoint."),
-    eval_objects: str = typer.Option(
-        None, "--eval-objects", help="Object set or mesh folder to render and evaluate at the end."
+    epochs: int = typer.Option(
+        default(TrainSDFConfig, "epochs"), "--epochs", help="Epochs (lr x0.1 at 1/3 and 2/3)."
     ),
-    eval_yaws: str = typer.Option("0,120,240", "--eval-yaws", help="Evaluation yaws, degrees."),
-    batch_size: int = typer.Option(8, "--batch-size", help="Views per step."),
-    queries: int = typer.Option(256, "--queries", help="Labelled queries per view per step."),
-    lr: float = typer.Option(1e-3, "--lr", help="Initial Adam learning rate."),
-    val_fraction: float = typer.Option(0.1, "--val-fraction", help="Objects held out."),
-    loss: str = typer.Option("l1", "--loss", help="l1 or mse, on the tanh outputs."),
+    seed: int = typer.Option(
+        default(TrainSDFConfig, "seed"),
+        "--seed",
+        help="Random seed (labels, split, weights, batches).",
+    ),
+    restart: bool = typer.Option(
+        default(TrainSDFConfig, "restart"),
+        "--restart",
+        help="Ignore an existing checkpoint.",
+    ),
+    eval_objects: str = typer.Option(
+        default(TrainSDFConfig, "eval_objects"),
+        "--eval-objects",
+        help="Object set or mesh folder to render and evaluate at the end.",
+    ),
+    eval_yaws: str = typer.Option(
+        _degrees(default(TrainSDFConfig, "eval_yaws_deg")),
+        "--eval-yaws",
+        help="Evaluation yaws, degrees, comma-separated.",
+    ),
+    batch_size: int = typer.Option(
+        default(TrainSDFConfig, "batch_size"), "--batch-size", help="Views per step."
+    ),
+    queries: int = typer.Option(
+        default(TrainSDFConfig, "queries"),
+        "--queries",
+        help="Labelled queries per view per step.",
+    ),
+    lr: float = typer.Option(
+        default(TrainSDFConfig, "lr"), "--lr", help="Initial Adam learning rate."
+    ),
+    val_fraction: float = typer.Option(
+        default(TrainSDFConfig, "val_fraction"), "--val-fraction", help="Objects held out."
+    ),
+    loss: str = typer.Option(
+        default(TrainSDFConfig, "loss"), "--loss", help="l1 or mse, on the tanh outputs."
+    ),
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
-    config = train_sdf.TrainSDFConfig(
+    config = TrainSDFConfig(
         data=data,
         out=out,
         epochs=epochs,
@@ -47,7 +76,7 @@ def train_sdf_command(
         restart=restart,
         loss=loss,
         eval_objects=eval_objects,
-        eval_yaws_deg=_yaws(eval_yaws),
+        eval_yaws_deg=parse_numbers(eval_yaws, "--eval-yaws"),
     )
     columns = (
         TextColumn("[bold]train-sdf"),
@@ -83,16 +112,24 @@ def eval_sdf_command(
     model: Path = typer.Option(..., "--model", help="A finished pointsdf.pt."),
     objects: str = typer.Option(..., "--objects", help="Object set or mesh folder to render."),
     out: Path = typer.Option(..., "--out", help="Metrics JSON to write."),
-    yaws: str = typer.Option("0,120,240", "--yaws", help="Yaws to render, degrees."),
-    seed: int = typer.Option(0, "--seed", help="Camera noise and label sampling seed."),
+    yaws: str = typer.Option(
+        _degrees(default(EvalSDFConfig, "yaws_deg")),
+        "--yaws",
+        help="Yaws to render, degrees, comma-separated.",
+    ),
+    seed: int = typer.Option(
+        default(EvalSDFConfig, "seed"), "--seed", help="Camera noise and label sampling seed."
+    ),
 ) -> None:
     """Measure a trained PointSDF on rendered partial views of real meshes (no training)."""
-    import json
-
-    from stages.io.atomic import write_text
-
-    result = train_sdf.evaluate_checkpoint(model, objects, _yaws(yaws, "--yaws"), seed)
-    write_text(out, json.dumps(result, indent=2) + "\n")
+    config = EvalSDFConfig(
+        model=model,
+        objects=objects,
+        out=out,
+        yaws_deg=parse_numbers(yaws, "--yaws"),
+        seed=seed,
+    )
+    result = train_sdf.run_eval(config)
     mean = result["mean"]
     typer.echo(
         f"{len(result['per_object'])} objects: near-surface MAE {1e3 * mean['near_mae_m']:.2f} mm"

@@ -166,8 +166,7 @@ objects:
     listed_mm: [50, 75, 50]
     shape: box
     size_mm: [75, 50, 50]
-    contact: {stiffness_n_per_m: 3000, damping_ratio: 1.0}
-    estimates: soft contact 3e3 N/m (reference 1e3-5e3 N/m), critically damped for its mass
+    estimates: soft contact 3e3 N/m (reference 1e3-5e3 N/m), critically damped for its mass (the physics config's object_contact.overrides)
     rgba: [0.8, 0.3, 0.2, 1.0]
   - name: rubiks_cube
     display_name: rubik's cube

@@ -33,12 +33,10 @@ class SceneCheck:
 
 def place_object(world, model, yaw: float, settle_time: float = SETTLE_TIME):
     """Spawn ``model`` resting at the world's object location, rotated ``yaw`` rad about world
-    z, with the arm straight up; step until it rests. Returns ``(spawned, settle seconds)``."""
-    sim = world.config
+    z, with its contact from the world's physics config and the arm straight up; step until it
+    rests. Returns ``(spawned, settle seconds)``."""
     world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-    spawned = model.spawn(
-        world.client, model.resting_position(sim.object_xy, sim.table.top_z), yaw
-    )
+    spawned = world.spawn_object(model, yaw)
     return spawned, world.settle(spawned.body_id, max_time=settle_time)
 
 

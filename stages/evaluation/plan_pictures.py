@@ -31,21 +31,13 @@ def plan_row(run: Path) -> np.ndarray:
     """(270, 720, 3) uint8: preshape (left) and contact plan (right) of one run folder."""
     import pybullet as p
 
-    from stages.objects.registry import get_object
+    from stages.episode.scene import rebuild_scene
     from stages.sim.world import World
 
     scene, pre, con = read_scene(run), read_preshape(run), read_contact(run)
-    model = get_object(scene["object"]["set"], scene["object"]["name"])
     T_true = np.asarray(scene["truth"]["T_world_object"])
     with World(robot="full", seed=int(scene["seed"])) as world:  # as vtgrasp scene built it
-        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-        sim = world.config
-        spawned = model.spawn(
-            world.client,
-            model.resting_position(sim.object_xy, sim.table.top_z),
-            np.radians(scene["object"]["yaw_deg"]),
-        )
-        world.settle(spawned.body_id)
+        rebuild_scene(world, scene, where=str(run / "scene.json"))
         aim = T_true[:3, 3] + np.array([0.0, 0.0, 0.04])
         world.reset_joints(np.asarray(pre["q_hand"]), np.asarray(pre["q_arm"]))
         left = _render(world, aim)

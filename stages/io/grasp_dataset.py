@@ -92,7 +92,7 @@ def palm_pose_vector(T_object_palm: np.ndarray) -> np.ndarray:
 
 
 def row_from_trial(record: dict) -> dict[str, np.ndarray]:
-    """The dataset row of one executed trial record (see ``stages.grasp_trial.run_trial``)."""
+    """The dataset row of one executed trial record (see ``stages.collection.trial.run_trial``)."""
     q_pre = np.asarray(record["q_preshape"])
     return {
         "trial_index": record["trial_index"],

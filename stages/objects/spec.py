@@ -2,15 +2,15 @@
 
 A spec lists objects with a CLI slug ``name``, the paper's ``display_name``, a YCB id and
 aliases (folder names of real scans, e.g. ``YcbMasterChefCan``), a ``category``, a mass in grams,
-the YCB listing in mm, a ``shape`` kind with its ``size_mm`` parameters and a colour. An entry's
-``contact`` mapping is read but not simulated: object friction and compliance come from the
-physics config (``SimConfig.object_contact.overrides``, by object name). Lengths become metres
+the YCB listing in mm, a ``shape`` kind with its ``size_mm`` parameters and a colour. Object
+friction and compliance are not here: they come from the physics config
+(``SimConfig.object_contact``, overrides by object name). Lengths become metres
 and masses kilograms here; nothing downstream sees millimetres.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -30,9 +30,7 @@ class ObjectSpec:
 
         ``size``: the shape's parameters, lengths in metres (lists and nested mappings kept; counts
         such as ``links`` and ratios such as ``bottom_ratio`` left as numbers). ``listed``: the YCB
-        listing in metres. ``contact``: the file's contact notes (``stiffness_n_per_m``,
-    ``damping_ratio``); not used by the simulation, whose object contact is
-    ``SimConfig.object_contact``.
+        listing in metres.
     """
 
     name: str
@@ -45,7 +43,6 @@ class ObjectSpec:
     shape: str
     size: Any
     rgba: tuple[float, float, float, float]
-    contact: dict[str, float] = field(default_factory=dict)
     estimates: str = ""
 
 
@@ -78,7 +75,6 @@ def parse_spec(raw: dict, source: str) -> tuple[str, list[ObjectSpec]]:
             if name in seen:
                 raise InputError(f"{source}: object {name!r} is listed twice")
             seen.add(name)
-            contact = dict(entry.get("contact") or {})
             specs.append(
                 ObjectSpec(
                     name=name,
@@ -91,7 +87,6 @@ def parse_spec(raw: dict, source: str) -> tuple[str, list[ObjectSpec]]:
                     shape=shape,
                     size=_to_si(entry["size_mm"]),
                     rgba=tuple(float(c) for c in entry.get("rgba", (0.7, 0.7, 0.7, 1.0))),
-                    contact={k: float(v) for k, v in contact.items()},
                     estimates=str(entry.get("estimates", "")),
                 )
             )

@@ -5,7 +5,7 @@ RAM 2020) collect data: a top approach (palm face 6 cm above the top face) or a 
 (palm face 3 cm from one of the four side faces), the palm's palmar normal (+x) pointing at the
 face, a random spin about that normal and random offsets in the face plane; the fingers' two
 proximal joints are drawn at random within a range around an open hand. Reachability (arm IK)
-and collisions are checked by the caller (:mod:`stages.grasp_trial`).
+and collisions are checked by the caller (:mod:`stages.collection.trial`).
 
 Frames: the box is given by ``T_world_box`` (4, 4) (centre and axes, z up for an upright
 object) and ``size`` (3,) full extents in metres; palm poses are ``T_world_palm`` (4, 4).

@@ -65,8 +65,9 @@ class TaskRunner:
                 include_dashboard=False,
                 log_to_driver=False,
             )
-        options = {"max_calls": 1} if self.fresh_process else {}
-        self._remote = ray.remote(**options)(self.fn)
+        self._remote = (
+            ray.remote(max_calls=1)(self.fn) if self.fresh_process else ray.remote(self.fn)
+        )
 
     def _new_pool(self):
         import multiprocessing as mp

@@ -215,6 +215,9 @@ class ObjectContactConfig:
     overrides: dict[str, ContactOverride] = field(default_factory=_default_overrides)
     """Object name -> its changes to ``default``."""
 
+    def __hash__(self) -> int:  # the dict keeps the frozen config hashable by its content
+        return hash((self.default, tuple(sorted(self.overrides.items()))))
+
     def for_object(self, name: str, mass: float) -> ContactParams:
         """The contact of the object ``name`` of ``mass`` kg (mass sets a softened contact's
         critical damping)."""
@@ -394,8 +397,9 @@ def _parse_scalar(hint, value, metadata, name: str, source: str):
         number = value
     elif hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            hint_text = " (YAML reads 3e3 as text: write 3.0e+3)" if isinstance(value, str) else ""
-            raise InputError(f"{source}: {name}: expected a number, got {_kind(value)}{hint_text}")
+            raise InputError(
+                f"{source}: {name}: expected a number, got {_kind(value)}{_hint(value)}"
+            )
         number = float(value)
         if not math.isfinite(number):
             raise InputError(f"{source}: {name}: must be finite, got {number!r}")
@@ -410,6 +414,15 @@ def _parse_scalar(hint, value, metadata, name: str, source: str):
         if limit is not None and not ok(limit):
             raise InputError(f"{source}: {name}: must be {text} {limit:g}, got {number!r}")
     return number
+
+
+def _hint(value: Any) -> str:
+    """Why a number may have been read as text (PyYAML follows YAML 1.1: 3e3 is a string)."""
+    try:
+        float(value)
+    except (TypeError, ValueError):
+        return ""
+    return " (YAML reads 3e3 as text: write 3.0e+3)" if isinstance(value, str) else ""
 
 
 def _kind(value: Any) -> str:

@@ -62,6 +62,6 @@ def test_contact_solve_alpha_zero_on_a_box(benchmark):
 
 
 def test_one_grasp_trial(benchmark):
-    from stages.grasp_trial import run_trial
+    from stages.collection.trial import run_trial
 
     benchmark.pedantic(run_trial, args=("ycb-like", "cheezeit", 0.3, 3), rounds=3, iterations=1)

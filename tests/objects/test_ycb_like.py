@@ -9,7 +9,7 @@ import pybullet as p
 import pytest
 
 from stages.errors import InputError
-from stages.objects import DEFAULT_CONTACT, get_object, load_object_set
+from stages.objects import DEFAULT_CONTACT, ContactParams, get_object, load_object_set
 from stages.objects.chain import ChainObject
 from stages.objects.poses import from_matrix, to_matrix, yaw_quaternion
 from stages.objects.spec import SHAPES
@@ -188,8 +188,11 @@ def test_inertia_comes_from_geometry(world):
     assert cup[0, 0] > 1.2 * solid
 
 
-def test_contact_settings_come_from_contact_params(world):
+def test_contact_settings_come_from_the_physics_config(world):
+    """Without ``contact`` a model spawns with its contact under the default SimConfig (the foam
+    brick's softened override); an explicit ``contact`` is applied as given."""
     brick = ycb_like_object("squishy_brick")
+    assert not hasattr(brick, "contact")  # the model owns no friction values
     spawned = brick.spawn(world, brick.resting_position())
     info = p.getDynamicsInfo(spawned.body_id, -1, physicsClientId=world)
     assert info[1] == pytest.approx(DEFAULT_CONTACT.lateral_friction)
@@ -199,6 +202,13 @@ def test_contact_settings_come_from_contact_params(world):
     can = ycb_like_object("tuna_can")
     can_info = p.getDynamicsInfo(can.spawn(world, (0.5, 0, 0.1)).body_id, -1, physicsClientId=world)
     assert can_info[1] == pytest.approx(1.0) and can_info[9] < 0.0  # rigid contact
+    explicit = ContactParams(lateral_friction=0.4, contact_stiffness=1e4, contact_damping=50.0)
+    spawned = brick.spawn(world, (0.3, 0.3, 0.1), contact=explicit)
+    info = p.getDynamicsInfo(spawned.body_id, -1, physicsClientId=world)
+    assert (info[1], info[9], info[8]) == (0.4, 1e4, 50.0)
+    chain = ycb_like_object("chain").spawn(world, (0.8, 0, 0.1), contact=explicit, visual=False)
+    for body in chain.body_ids:
+        assert p.getDynamicsInfo(body, -1, physicsClientId=world)[1] == 0.4
 
 
 def test_chain_is_linked_capsules(world, simulate):

@@ -121,6 +121,6 @@ def test_spawn_object_uses_the_world_config_and_an_explicit_contact_wins():
         soft = world.spawn_object(brick, 0.0)
         info = p.getDynamicsInfo(soft.body_id, -1, physicsClientId=world.client)
         assert info[9] == 3.0e3 and info[8] == pytest.approx(2.0 * np.sqrt(3.0e3 * brick.mass))
-        np.testing.assert_allclose(soft.pose_world_obj()[:2, 3], world.config.object_xy)
+        np.testing.assert_allclose(soft.pose_world_obj()[:2, 3], world.config.object_xy, atol=1e-12)
         rigid = brick.spawn(world.client, (0.3, 0.3, 0.1), contact=DEFAULT_CONTACT)
         assert p.getDynamicsInfo(rigid.body_id, -1, physicsClientId=world.client)[9] < 0

@@ -1,0 +1,202 @@
+"""The preshape candidate filter chain: one verdict per candidate tried, in filter order, with
+the reason strings and record keys of ``preshape.json``; planners closed; the contact-check
+budget; the fallback to a deferred candidate; no candidate drawn after the chosen one."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from stages.planning import preshape_candidates as pc
+
+
+class FakePlanner:
+    """Stands in for :class:`ArmPathPlanner`: table, goal and path outcomes per rank."""
+
+    made: list[int] = []
+    closed: list[int] = []
+
+    def __init__(self, rank: int, table: set, goal: set, path: dict):
+        self.rank, self.table, self.goal, self.path = rank, table, goal, path
+        FakePlanner.made.append(rank)
+
+    def clear_of_table(self, q_arm):
+        return self.rank not in self.table
+
+    def valid(self, q_arm, box="motion"):
+        assert box == "goal"
+        return self.rank not in self.goal
+
+    def plan(self, q_start, q_goal, seed=0):
+        status = self.path.get(self.rank, "ok")
+        q = np.zeros((5, 7)) if status == "ok" else np.zeros((0, 7))
+        return SimpleNamespace(status=status, q=q, length=1.0 if status == "ok" else 0.0)
+
+    def close(self):
+        FakePlanner.closed.append(self.rank)
+
+
+class FakeChecker:
+    def __init__(self, colliding: set):
+        self.colliding = colliding
+
+    def check(self, q_hand):
+        return SimpleNamespace(free=int(q_hand[0]) not in self.colliding)
+
+
+class FakeContact:
+    """Worst fingertip |SDF^| per rank (m)."""
+
+    def __init__(self, worst: dict):
+        self.worst, self.calls = worst, []
+
+    def worst_tip_sdf(self, q_hand, T_world_palm):
+        rank = int(q_hand[0])
+        self.calls.append(rank)
+        return self.worst.get(rank, 0.001)
+
+
+N = 10
+
+
+def _scenario(
+    *,
+    colliding=(),
+    unreachable=(),
+    no_lift=(),
+    table=(),
+    goal=(),
+    far=None,
+    path=None,
+    budget=4,
+    reject_table=True,
+):
+    """Candidates 0..N-1 (q_hand[0] = rank) and the chain of plan-preshape with fakes."""
+    FakePlanner.made, FakePlanner.closed = [], []
+    path = path or {}
+    drawn: list[int] = []
+
+    def candidates():
+        for rank in range(N):
+            drawn.append(rank)
+            planner = FakePlanner(rank, set(table), set(goal), path)
+            FakePlanner.made.pop()  # counted when the chain asks for it
+
+            def make(planner=planner, rank=rank):
+                FakePlanner.made.append(rank)
+                return planner
+
+            yield pc.Candidate(
+                rank=rank,
+                sample=100 + rank,
+                q_hand=np.full(16, float(rank)),
+                T_world_palm=np.eye(4),
+                q_arm=np.zeros(7),
+                entry={"rank": rank, "sample": 100 + rank},
+                make_planner=make,
+            )
+
+    reachable = np.array([r not in unreachable for r in range(N)])
+    lift = SimpleNamespace(
+        reachable=np.array([r not in no_lift for r in range(N)]), height=np.full(N, 0.07)
+    )
+    contact = FakeContact(far or {})
+    contact_filter = pc.ContactReachFilter(lambda: contact, budget, 0.005)
+    filters = [
+        pc.SelfCollisionFilter(FakeChecker(set(colliding))),
+        pc.ArmReachFilter(reachable),
+        pc.LiftFilter(lift),
+        pc.TableFilter(reject=reject_table),
+        pc.ArmGoalFilter(),
+        contact_filter,
+        pc.ArmPathFilter(np.zeros(7), seed=0),
+    ]
+    selection = pc.select_candidate(candidates(), filters)
+    return selection, drawn, contact, contact_filter
+
+
+def test_every_tried_candidate_gets_exactly_one_reason_in_filter_order():
+    selection, drawn, contact, contact_filter = _scenario(
+        colliding={0, 1},  # rank 1 is also unreachable: the first filter's reason wins
+        unreachable={1, 2},
+        no_lift={3},
+        table={4},
+        goal={5},
+        far={6: 0.05},
+        path={7: "no_path"},
+    )
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == [
+        "self_collision",
+        "self_collision",
+        "unreachable",
+        "lift_unreachable",
+        "table",
+        "goal_invalid",
+        "contact_out_of_reach",
+        "no_path",
+        None,
+    ]
+    assert [v.by for v in selection.verdicts][:3] == ["self_collision"] * 2 + ["arm_reach"]
+    assert len(selection.verdicts) == len(selection.tried) == 9
+    assert [c.rank for c in selection.tried] == list(range(9))
+    assert selection.chosen is selection.tried[8] and selection.chosen.path.status == "ok"
+    assert drawn == list(range(9))  # nothing drawn after the chosen candidate
+    # the JSON records: reason keys, what the filters measured, and their order
+    entries = [c.entry for c in selection.tried]
+    assert [e.get("rejected", "accepted") for e in entries] == [*reasons[:-1], "accepted"]
+    assert list(entries[3]) == ["rank", "sample", "rejected", "lift_height_reached"]
+    assert entries[3]["lift_height_reached"] == pytest.approx(0.07)
+    assert list(entries[5]) == ["rank", "sample", "rejected", "path_status"]
+    assert entries[5]["path_status"] == "goal_invalid"
+    assert list(entries[6]) == ["rank", "sample", "contact_check_worst_sdf_m", "rejected"]
+    assert list(entries[7])[2:] == ["contact_check_worst_sdf_m", "path_status", "rejected"]
+    assert list(entries[8]) == ["rank", "sample", "contact_check_worst_sdf_m", "path_status"]
+    # planners: made from the table check on, each closed once
+    assert FakePlanner.made == [4, 5, 6, 7, 8] and sorted(FakePlanner.closed) == [4, 5, 6, 7, 8]
+    assert contact.calls == [6, 7, 8] and contact_filter.used and contact_filter.budget == 3
+
+
+def test_contact_budget_then_unchecked():
+    selection, _, contact, _ = _scenario(far={r: 0.05 for r in range(N)}, budget=2)
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["contact_out_of_reach", "contact_out_of_reach", None]
+    assert contact.calls == [0, 1]  # only failed checks use the budget; then unchecked
+    assert "contact_check_worst_sdf_m" not in selection.chosen.entry
+    assert not selection.verdicts[-1].fallback
+
+
+def test_fallback_to_the_first_deferred_candidate():
+    selection, _, contact, _ = _scenario(
+        far={r: 0.05 for r in range(N)}, budget=100, unreachable={0}
+    )
+    assert len(selection.verdicts) == N and contact.calls == list(range(1, N))
+    chosen = selection.chosen
+    assert chosen.rank == 1 and chosen.entry["rejected"] is None and chosen.entry["fallback"]
+    assert chosen.entry["path_status"] == "ok"
+    verdicts = {v.rank: v for v in selection.verdicts}
+    assert verdicts[1].rejected is None and verdicts[1].fallback
+    assert all(verdicts[r].rejected == "contact_out_of_reach" for r in range(2, N))
+    assert FakePlanner.made.count(1) == 2  # a fresh planner for the fallback's path
+    assert len(FakePlanner.closed) == len(FakePlanner.made)
+
+
+def test_failed_fallback_and_no_candidate():
+    selection, _, _, _ = _scenario(
+        far={r: 0.05 for r in range(N)}, budget=100, path={r: "no_path" for r in range(N)}
+    )
+    assert selection.chosen is None and len(selection.verdicts) == N
+    assert selection.verdicts[0].rejected == "no_path" and selection.verdicts[0].by == "arm_path"
+    assert selection.tried[0].entry["rejected"] == "no_path"
+    assert any(v.rejected in pc.PATH_FAILURES for v in selection.verdicts)
+    none, _, _, _ = _scenario(colliding=set(range(N)))
+    assert none.chosen is None and [v.rejected for v in none.verdicts] == ["self_collision"] * N
+    assert not any(v.rejected in pc.PATH_FAILURES for v in none.verdicts)
+
+
+def test_paper_faithful_table_is_noted_not_rejected():
+    selection, _, _, _ = _scenario(table={0}, reject_table=False)
+    assert selection.chosen.rank == 0 and selection.chosen.table_hit
+    assert "rejected" not in selection.chosen.entry
