@@ -203,7 +203,5 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     finally:
         executor.close()
         writer.close()
-    write_manifest(
-        config.out, "collect", config, seed=config.seed, physics=execution["physics"]
-    )
+    write_manifest(config.out, "collect", config, seed=config.seed, physics=execution["physics"])
     return Path(config.out)

@@ -3,20 +3,9 @@
 An experiment is a list of scenes (object x yaw) and of methods. Every scene is one task for the
 process pool (or Ray): it builds the scene once, plans ours' preshape and contact plan once
 where methods share them, and runs every method's pipeline in its own run folder
-
-    OUT/runs/<object>/yaw<deg>/shared/     scene files; ours' preshape.json and contact.json
-    OUT/runs/<object>/yaw<deg>/<method>/   copies of what it shares + its own stage files
-
-Methods (:data:`stages.evaluation.methods.METHODS`; ARCHITECTURE §5):
-
-| method | preshape | contact plan | controller | h_c |
-|---|---|---|---|---|
-| ``ours`` | ours (shared) | PointSDF (shared) | ours (pi, Eq. 6) | on |
-| ``b1`` | ours (shared) | PointSDF (shared) | constant velocity, stall stop | off |
-| ``b2`` | ours (shared) | PointSDF (shared) | constant velocity, tactile stop | off |
-| ``b3`` | positives-only MDN samples | PointSDF (own) | ours | on |
-| ``b4`` | ours (shared) | visible-surface mesh (own) | ours, on that SDF | on |
-| ``b5`` | ours (shared) | PointSDF (shared) | the plan open loop | off |
+(the layout and the scene lists: :mod:`stages.evaluation.experiments`; the methods as stages,
+ours and B1-B5: :data:`stages.evaluation.methods.METHODS`; the rows:
+:mod:`stages.evaluation.rows`).
 
 B1 and B2 close every finger along the line from its preshape through its *planned contact
 target* (``contact.json``'s ``q_target``; :class:`stages.control.baselines.
@@ -56,38 +45,40 @@ import logging
 import shutil
 import time
 import traceback
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from stages.errors import InputError
+from stages.evaluation.experiments import (
+    CONTACT_OBJECTS,
+    DEFAULT_METHODS,
+    DEFAULT_POSES,
+    ERROR_FILE,
+    EXPERIMENTS,
+    SHARED,
+    TIMING_FILE,
+    SceneTask,
+    category_of,
+    scene_seed,
+    yaw_label,
+    yaws,
+)
 from stages.evaluation.methods import METHODS
 from stages.evaluation.report import write_report
 from stages.evaluation.results import write_results
+from stages.evaluation.rows import episode_row, error_rows
 from stages.io.atomic import atomic_path, write_text
 from stages.io.run_files import SCENE_FILES
 from stages.runtime.parallel import EXECUTORS
 
 log = logging.getLogger(__name__)
 
-EXPERIMENTS = ("grasping", "contact")
-DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
-DEFAULT_POSES = {"grasping": 3, "contact": 5}
-CONTACT_OBJECTS = ("pringles", "domino", "soft_scrub", "mustard", "wooden_block")
-"""Paper §V-C's making-contact objects (ycb-like slugs)."""
 RESULTS_FILE = "results.csv"
 REPORT_FILE = "report.md"
 SETTINGS_FILE = "evaluation.json"
 SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
-SHARED = "shared"
-ERROR_FILE = "error.json"
-TIMING_FILE = "evaluate_timing.json"
-LOW_PROFILE_HEIGHT = 0.10
-"""m; objects of a mesh folder (no category) lower than this are low profile (paper §V-D)."""
 
 
 @dataclass
@@ -133,38 +124,6 @@ class EvaluateConfig:
 
 
 @dataclass(frozen=True)
-class SceneTask:
-    """One scene and the methods to run on it (picklable: sent to workers)."""
-
-    experiment: str
-    object_set: str
-    object_name: str
-    display_name: str
-    category: str | None
-    yaw_deg: float
-    seed: int
-    scene_seed: int
-    methods: tuple[str, ...]
-    folder: str
-    """OUT/runs/<object>/yaw<deg>, absolute."""
-    out: str
-    models: str
-    paper_faithful: bool
-    contact_sdf: str
-    hc_threshold: float
-    squeeze: str
-    pictures: bool
-    physics: str | None = None
-
-    def method_dir(self, method: str) -> Path:
-        return Path(self.folder) / method
-
-    def done(self) -> bool:
-        """Every method folder has its outcome.json."""
-        return all((self.method_dir(m) / "outcome.json").is_file() for m in self.methods)
-
-
-@dataclass(frozen=True)
 class EvaluateResult:
     out: Path
     rows: list[dict[str, Any]]
@@ -178,34 +137,6 @@ Progress = Callable[[int, int, int, int], None]
 
 
 # ------------------------------------------------------------------------------------ plan
-
-
-def yaws(poses: int) -> list[float]:
-    """``poses`` yaw angles, degrees, evenly spaced in [0, 360)."""
-    return [360.0 * k / poses for k in range(poses)]
-
-
-def yaw_label(yaw_deg: float) -> str:
-    """Folder name of a yaw: ``yaw000``, ``yaw120``, ``yaw51.43``."""
-    if abs(yaw_deg - round(yaw_deg)) < 1e-9:
-        return f"yaw{round(yaw_deg):03d}"
-    return f"yaw{yaw_deg:06.2f}"
-
-
-def scene_seed(seed: int, name: str, yaw_deg: float) -> int:
-    """Seed of scene ``(name, yaw)``: independent of the other scenes evaluated."""
-    rng = np.random.default_rng([seed, zlib.crc32(name.encode()), round(yaw_deg * 1000) % 360000])
-    return int(rng.integers(1 << 31))
-
-
-def category_of(model) -> str | None:
-    """``tall`` / ``low_profile``: the object's own category, else by height (< 10 cm low)."""
-    if getattr(model, "category", None):
-        return model.category
-    try:
-        return "low_profile" if float(model.height) < LOW_PROFILE_HEIGHT else "tall"
-    except (AttributeError, TypeError, ValueError):
-        return None
 
 
 def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
@@ -461,71 +392,6 @@ def run_method(task: SceneTask, method: str) -> None:
     _execute(run, task, method)
 
 
-def _read(path: Path) -> dict[str, Any] | None:
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
-        return None
-    return record if isinstance(record, dict) else None
-
-
-def _total_time(record: dict | None) -> float | None:
-    timing = (record or {}).get("timing")
-    value = timing.get("total") if isinstance(timing, dict) else None
-    return float(value) if isinstance(value, int | float) else None
-
-
-def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
-    """The results row of one episode, from the files in its run folder (any may be missing)."""
-    run = task.method_dir(method)
-    pipeline = METHODS[method]
-    preshape, contact = _read(run / "preshape.json"), _read(run / "contact.json")
-    outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
-    timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
-    row: dict[str, Any] = {
-        "experiment": task.experiment,
-        "object": task.object_name,
-        "display_name": task.display_name,
-        "category": task.category,
-        "yaw_deg": task.yaw_deg,
-        "method": method,
-        "seed": task.seed,
-        "scene_seed": task.scene_seed,
-        "preshape_method": pipeline.preshape_method,
-        "preshape_status": (preshape or {}).get("status"),
-        "contact_sdf": (contact or {}).get("sdf"),
-        "contact_status": (contact or {}).get("status"),
-        "controller": pipeline.controller,
-        "t_scene_s": timing.get("scene"),
-        "t_preshape_s": _total_time(preshape),
-        "t_contact_s": _total_time(contact),
-        "run": str(run.relative_to(task.out)) if run.is_relative_to(task.out) else str(run),
-    }
-    if outcome is None:
-        message = (error or {}).get("message") or "no outcome.json"
-        row.update(outcome_status="error", reason=message, executed=False, success=False)
-        return row
-    status = outcome.get("status")
-    tips = outcome.get("fingertips_in_contact") or {}
-    executed = status not in ("not_executed", "error", None)
-    row.update(
-        outcome_status=status,
-        reason=outcome.get("reason"),
-        executed=executed,
-        success=bool(outcome.get("success")),
-        tips_tactile=tips.get("tactile"),
-        tips_true=tips.get("true"),
-        tips_true_after_squeeze=tips.get("after_squeeze_true"),
-        tilt_deg=outcome.get("object_tilt_deg"),
-        tilted=outcome.get("tilted") if executed else None,
-        fell=outcome.get("fell") if executed else None,
-        hc_probability=outcome.get("hc_probability"),
-        hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
-        t_execute_s=_total_time(outcome),
-    )
-    return row
-
-
 def run_scene(task: SceneTask) -> list[dict[str, Any]]:
     """Run every method of one scene; its results rows (in the task's method order).
 
@@ -552,19 +418,6 @@ def run_scene(task: SceneTask) -> list[dict[str, Any]]:
                 )
         rows.append(episode_row(task, method))
     return rows
-
-
-def _error_rows(task: SceneTask, message: str) -> list[dict[str, Any]]:
-    rows = []
-    for method in task.methods:
-        row = episode_row(task, method)
-        if row["outcome_status"] == "error":
-            row["reason"] = message
-        rows.append(row)
-    return rows
-
-
-# ------------------------------------------------------------------------------------ executor
 
 
 # ------------------------------------------------------------------------------------ stage
@@ -633,7 +486,7 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
     )
     pending = [tasks[i] for i in todo]
     for j, rows, error in runner.as_completed(pending):
-        rows = rows if error is None else _error_rows(pending[j], error)
+        rows = rows if error is None else error_rows(pending[j], error)
         rows_by_task[todo[j]] = rows
         for row in rows:
             if row["outcome_status"] == "error":

@@ -6,7 +6,9 @@ g, maximise ``log h_p + 0.5 log g`` over the 14-number preshape with bound-const
 (:mod:`stages.planning.preshape_optimiser`), and rank the results. The best candidate that is
 free of self-collision, reachable by the arm (batched IK) and clear of the obstacles gets a
 collision-free arm path from ``ARM_HOME`` by RRT-Connect (:mod:`stages.planning.arm_path`;
-table and perceived bounding box as obstacles). Methods:
+table and perceived bounding box as obstacles); the checks are the filter chain of
+:mod:`stages.planning.preshape_candidates`, which gives every candidate tried one rejection
+reason (``preshape.json``'s ``candidates``). Methods:
 
 - ``ours`` (default): as above, with vtgrasp's table-aware objective term and the table among
   the candidate checks; ``paper_faithful`` drops both (the paper's objective), and a chosen
@@ -186,6 +188,33 @@ def _contact_budget(config: PlanPreshapeConfig, models_dir: Path) -> int:
     return budget
 
 
+def _chosen_record(chosen, ranked: _Ranked, T_object_palm, T_world_palm, q_arms) -> dict:
+    """``preshape.json``'s fields of the chosen candidate: its status, palm pose (object and
+    world frame), joints (rad), arm path (W, 7) from ``ARM_HOME`` and objective terms.
+    ``T_object_palm``, ``T_world_palm`` (C, 4, 4) and ``q_arms`` (C, 7) are over the ranks."""
+    rank, k = chosen.rank, chosen.sample
+    terms = _objective_terms(ranked, k)
+    return {
+        "status": "table_collision" if chosen.table_hit else "ok",
+        "T_world_palm": T_world_palm[rank].tolist(),
+        "T_object_palm": T_object_palm[rank].tolist(),
+        "palm_pose": palm_pose_vector(T_object_palm[rank]).tolist(),
+        "preshape_joints": ranked.x[k, 6:].tolist(),
+        "q_hand": chosen.q_hand.tolist(),
+        "q_arm": q_arms[rank].tolist(),
+        "arm_path": chosen.path.q.tolist(),
+        "path_length": chosen.path.length,
+        "objective": {
+            "log_hp": terms["log_hp"],
+            "log_g": terms["log_g"],
+            "table_penalty": terms["table_penalty"],
+            "box_penalty": terms["box_penalty"],
+            "total": terms["total"],
+            "h_p": math.exp(terms["log_hp"]),
+        },
+    }
+
+
 def run(config: PlanPreshapeConfig) -> dict:
     """Plan and write ``preshape.json`` into the run folder; returns its record."""
     from stages.models.bundle import POINTSDF_FILE, default_models_dir, load_planning_models
@@ -278,27 +307,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     record["candidates"] = [c.entry for c in selection.tried]
     chosen = selection.chosen
     if chosen is not None:
-        rank, k = chosen.rank, chosen.sample
-        terms = _objective_terms(ranked, k)
-        record.update(
-            status="table_collision" if chosen.table_hit else "ok",
-            T_world_palm=T_world_palm[rank].tolist(),
-            T_object_palm=T_object_palm[rank].tolist(),
-            palm_pose=palm_pose_vector(T_object_palm[rank]).tolist(),
-            preshape_joints=x[k, 6:].tolist(),
-            q_hand=q_hands[rank].tolist(),
-            q_arm=ik.q_arm[rank].tolist(),
-            arm_path=chosen.path.q.tolist(),
-            path_length=chosen.path.length,
-            objective={
-                "log_hp": terms["log_hp"],
-                "log_g": terms["log_g"],
-                "table_penalty": terms["table_penalty"],
-                "box_penalty": terms["box_penalty"],
-                "total": terms["total"],
-                "h_p": math.exp(terms["log_hp"]),
-            },
-        )
+        record.update(_chosen_record(chosen, ranked, T_object_palm, T_world_palm, ik.q_arm))
     elif any(v.rejected in pc.PATH_FAILURES for v in selection.verdicts):
         record["status"] = "no_path"
     record["optimiser"] = ranked.optimiser

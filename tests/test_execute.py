@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from stages import execute
+from stages.episode.config import EpisodeConfig
 from stages.errors import InputError
 from stages.io.episode import PHASES, read_episode
 from stages.io.run_files import (
@@ -18,7 +19,6 @@ from stages.io.run_files import (
     SCENE_SCHEMA,
     write_json_file,
 )
-from stages.episode.config import EpisodeConfig
 from stages.robot.joints import HAND_OPEN
 
 OFFSET = (0.0, 0.01, 0.0)  # the object 1 cm from where the plan expects it

@@ -74,5 +74,3 @@ class EpisodeConfig:
             raise InputError("lift height, lift and hold times must be non-negative")
         self.limits.validate()
         return self
-
-

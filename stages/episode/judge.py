@@ -7,8 +7,9 @@ A grasp succeeds when its lift was reachable, the object's lowest point ends at 
 from __future__ import annotations
 
 
-def judge_lift(reachable: bool, lowest_point_m: float, touching: bool,
-               success_height: float) -> tuple[str, bool]:
+def judge_lift(
+    reachable: bool, lowest_point_m: float, touching: bool, success_height: float
+) -> tuple[str, bool]:
     """``(status, success)``: ``lifted``, ``dropped`` or ``lift_unreachable``."""
     success = bool(reachable and lowest_point_m >= success_height and touching)
     status = "lifted" if success else ("dropped" if reachable else "lift_unreachable")

@@ -1,9 +1,13 @@
-"""Rigid transforms as 4x4 homogeneous matrices: checking, inverting, applying.
+"""Rigid transforms as 4x4 homogeneous matrices: checking, inverting, applying, and their
+PyBullet form (position, quaternion x-y-z-w).
 
-``T_a_b`` (4, 4) maps points expressed in frame b to frame a: ``p_a = R p_b + t`` (m).
+``T_a_b`` (4, 4) is the pose of frame b in frame a; it maps points expressed in frame b to frame
+a: ``p_a = R p_b + t`` (m), as ARCHITECTURE §3.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -11,7 +15,8 @@ import numpy as np
 # so that a bad pose stays a one-line CLI error (exit 2) wherever it is checked
 from stages.errors import InputError
 
-__all__ = ["as_rigid_transform", "invert", "transform_points"]
+Quaternion = tuple[float, float, float, float]
+Vector3 = tuple[float, float, float]
 
 
 def as_rigid_transform(T, what: str = "T") -> np.ndarray:
@@ -53,3 +58,27 @@ def transform_points(T_a_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
     """Points (N, 3) in frame a from points (N, 3) in frame b and the pose T_a_b (4, 4)."""
     T = np.asarray(T_a_b, dtype=float)
     return np.asarray(p_b, dtype=float) @ T[:3, :3].T + T[:3, 3]
+
+
+def to_matrix(position: Sequence[float], quaternion_xyzw: Sequence[float]) -> np.ndarray:
+    """(4, 4) transform from a position (3,) in metres and a unit quaternion (x, y, z, w)."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(np.asarray(quaternion_xyzw, float)).as_matrix()
+    T[:3, 3] = np.asarray(position, float)
+    return T
+
+
+def from_matrix(T: np.ndarray) -> tuple[Vector3, Quaternion]:
+    """(position, quaternion x-y-z-w) of a (4, 4) transform, as PyBullet takes them."""
+    from scipy.spatial.transform import Rotation
+
+    position = tuple(float(v) for v in T[:3, 3])
+    quaternion = tuple(float(v) for v in Rotation.from_matrix(T[:3, :3]).as_quat())
+    return position, quaternion  # type: ignore[return-value]
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    """Quaternion (x, y, z, w) of a rotation by ``yaw`` radians about +z."""
+    return (0.0, 0.0, float(np.sin(0.5 * yaw)), float(np.cos(0.5 * yaw)))

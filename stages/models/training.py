@@ -53,7 +53,9 @@ class Schedule:
         """Lu's schedule stretched to ``epochs`` (drops at 1/3 and 2/3 of the run)."""
         if epochs < 1:
             raise InputError(f"--epochs must be at least 1, got {epochs}")
-        return cls(epochs=epochs, lr=lr, lr_drops=(round(epochs / 3), round(2 * epochs / 3)))
+        # at least one epoch at the configured rate (round(1 / 3) would drop it at once)
+        first, second = max(1, round(epochs / 3)), max(1, round(2 * epochs / 3))
+        return cls(epochs=epochs, lr=lr, lr_drops=(first, second))
 
 
 def set_lr(optimiser: torch.optim.Optimizer, lr: float) -> None:

@@ -25,11 +25,11 @@ import numpy as np
 import pybullet as p
 import trimesh
 
+from stages.geometry.rigid import from_matrix, to_matrix, yaw_quaternion
 from stages.objects.contact import ContactParams, apply_contact
 from stages.objects.mass import MassProperties
 from stages.objects.model import ObjectModel, SpawnedObject
 from stages.objects.parts import Part
-from stages.objects.poses import from_matrix, to_matrix, yaw_quaternion
 from stages.objects.urdf import body_urdf, load_body, write_body_urdf
 
 log = logging.getLogger(__name__)

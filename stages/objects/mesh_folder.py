@@ -34,10 +34,10 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
+from stages.geometry.rigid import to_matrix
 from stages.objects.cache import write_cached
 from stages.objects.model import ObjectModel, RigidObject
 from stages.objects.parts import Part
-from stages.objects.poses import to_matrix
 from stages.objects.ycb_like import normalise_name, ycb_like_specs
 
 log = logging.getLogger(__name__)

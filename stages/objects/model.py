@@ -28,10 +28,10 @@ import numpy as np
 import pybullet as p
 import trimesh
 
+from stages.geometry.rigid import from_matrix, invert, to_matrix, yaw_quaternion
 from stages.objects.contact import ContactParams, apply_contact, default_contact
 from stages.objects.mass import MassProperties
 from stages.objects.parts import Part, parts_bounds
-from stages.objects.poses import from_matrix, invert, to_matrix, yaw_quaternion
 from stages.objects.urdf import body_urdf, load_body, write_body_urdf
 
 log = logging.getLogger(__name__)

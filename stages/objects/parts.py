@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from stages.objects.poses import Quaternion, Vector3, to_matrix
+from stages.geometry.rigid import Quaternion, Vector3, to_matrix
 
 KINDS = ("box", "cylinder", "capsule", "sphere", "mesh")
 

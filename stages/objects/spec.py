@@ -28,9 +28,9 @@ SHAPES = ("box", "cylinder", "bottle", "oval_bottle", "cup", "bowl", "pitcher", 
 class ObjectSpec:
     """One object of a spec file, in SI units.
 
-        ``size``: the shape's parameters, lengths in metres (lists and nested mappings kept; counts
-        such as ``links`` and ratios such as ``bottom_ratio`` left as numbers). ``listed``: the YCB
-        listing in metres.
+    ``size``: the shape's parameters, lengths in metres (lists and nested mappings kept; counts
+    such as ``links`` and ratios such as ``bottom_ratio`` left as numbers). ``listed``: the YCB
+    listing in metres.
     """
 
     name: str

@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 FINGERS: tuple[str, ...] = ("index", "middle", "ring", "thumb")
 """Finger names in Allegro order: hand joints 0-3, 4-7, 8-11, 12-15."""
@@ -96,6 +95,8 @@ def capsule_between(radius: float, p0, p1) -> Shape:
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     axis = p1 - p0
     length = float(np.linalg.norm(axis))
+    from scipy.spatial.transform import Rotation
+
     rot, _ = Rotation.align_vectors([axis / length], [[0.0, 0.0, 1.0]])
     rpy = tuple(float(a) for a in rot.as_euler("xyz"))
     return Shape("capsule", (radius, length), tuple(float(c) for c in (p0 + p1) / 2), rpy)
@@ -170,6 +171,8 @@ def _surface_rpy() -> tuple[float, float, float]:
     x = x - z * (x @ z)
     x = x / np.linalg.norm(x)
     y = np.cross(z, x)
+    from scipy.spatial.transform import Rotation
+
     return tuple(float(a) for a in Rotation.from_matrix(np.stack([x, y, z], 1)).as_euler("xyz"))
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stages.errors import InputError
 from stages.control.trajectory import FingerLimits, plan_finger_trajectories
+from stages.errors import InputError
 from stages.robot.joints import HAND_OPEN
 
 RATE = 100.0

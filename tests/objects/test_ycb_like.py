@@ -9,9 +9,9 @@ import pybullet as p
 import pytest
 
 from stages.errors import InputError
+from stages.geometry.rigid import from_matrix, to_matrix, yaw_quaternion
 from stages.objects import DEFAULT_CONTACT, ContactParams, get_object, load_object_set
 from stages.objects.chain import ChainObject
-from stages.objects.poses import from_matrix, to_matrix, yaw_quaternion
 from stages.objects.spec import SHAPES
 from stages.objects.ycb_like import _BUILDERS, ycb_like_object
 

@@ -1,6 +1,6 @@
-"""The Eq. 5 contact solver: Jacobian and Gauss-Newton step against finite differences, the
-constrained step, success rates on simple objects, bounds, self-collision, monotone objective,
-frames, determinism, infeasible starts and bad input.
+"""The Eq. 5 contact solver: Jacobian and Gauss-Newton step against finite differences, success
+rates on simple objects, bounds, self-collision, monotone objective, frames, determinism,
+infeasible starts and bad input (the generic constrained step: test_least_squares.py).
 
 The objects sit between the fingers and the opposed thumb, 9 cm out of the palm (+x) and
 5.5 cm along the fingers (+z), long axes across the fingers (palm y). To rerun the success-rate
@@ -18,23 +18,20 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import trimesh
-from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
+from stages.planning import contact
 from stages.planning.contact import (
-    N_JOINTS,
-    N_VARS,
-    ContactObjective,
     ContactOptions,
     ContactResult,
     ContactSolver,
     ContactStatus,
-    gauss_newton_step,
-    pack,
     solve_contact,
     solve_on_mesh,
 )
+from stages.planning.contact_objective import N_JOINTS, N_VARS, ContactObjective, pack
+from stages.planning.least_squares import gauss_newton_step
 from stages.planning.sdf import DistanceQuery, MeshSDF
 from stages.robot.joints import HAND_OPEN
 
@@ -199,33 +196,11 @@ def test_gauss_newton_step_matches_the_finite_difference_step(kinematics):
         assert np.sum((r + J @ dx) ** 2) < np.sum(r**2)
 
 
-def test_constrained_step_is_the_qp_optimum():
-    rng = np.random.default_rng(2)
-    J, r = rng.normal(size=(12, 8)), rng.normal(size=12)
-    free = np.ones(8, dtype=bool)
-    free[5] = False
-    unconstrained = gauss_newton_step(J, r, 1e-3, free)
-    A = rng.normal(size=(2, 8))
-    b = A @ unconstrained + np.array([0.5, -0.2])  # the first cut is violated, the second not
-    dx = gauss_newton_step(J, r, 1e-3, free, (A, b))
-    assert dx[5] == 0.0
-    assert np.all(A @ dx >= b - 1e-9)
-
-    def cost(z):
-        y = np.insert(z, 5, 0.0)
-        return np.sum((J @ y + r) ** 2) + 1e-3 * y @ y
-
-    cons = [
-        {"type": "ineq", "fun": lambda z, k=k: A[k] @ np.insert(z, 5, 0.0) - b[k]} for k in range(2)
-    ]
-    ref = minimize(
-        cost,
-        np.delete(unconstrained, 5),
-        constraints=cons,
-        method="SLSQP",
-        options={"ftol": 1e-14, "maxiter": 500},
-    )
-    np.testing.assert_allclose(np.delete(dx, 5), ref.x, atol=1e-6)
+def test_names_stay_importable_from_contact():
+    """Other modules import the objective's and the generic step's names from here."""
+    assert contact.ContactObjective is ContactObjective and contact.pack is pack
+    assert contact.gauss_newton_step is gauss_newton_step
+    assert (contact.N_JOINTS, contact.N_VARS, contact.N_RESIDUALS) == (16, 28, 20)
 
 
 # --------------------------------------------------------------------------------------------

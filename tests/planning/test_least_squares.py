@@ -1,11 +1,12 @@
 """The generic constrained Gauss-Newton solver on small problems with known answers: the step
-against the normal equations, box bounds, a linear inequality, Rosenbrock with and without a
-bound, and the line-search and damping parts the contact solver is built from."""
+against the normal equations and SLSQP, box bounds, a linear inequality, Rosenbrock with and
+without a bound, and the line-search and damping parts the contact solver is built from."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize
 
 from stages.errors import InputError
 from stages.planning.least_squares import (
@@ -52,6 +53,35 @@ def test_step_under_an_inequality_is_the_projection():
     # an inactive constraint leaves the unconstrained step
     loose = gauss_newton_step(np.eye(3), -c, constraints=(a[None], np.array([-5.0])))
     np.testing.assert_allclose(loose, c, atol=1e-12)
+
+
+def test_constrained_step_is_the_qp_optimum():
+    rng = np.random.default_rng(2)
+    J, r = rng.normal(size=(12, 8)), rng.normal(size=12)
+    free = np.ones(8, dtype=bool)
+    free[5] = False
+    unconstrained = gauss_newton_step(J, r, 1e-3, free)
+    A = rng.normal(size=(2, 8))
+    b = A @ unconstrained + np.array([0.5, -0.2])  # the first cut is violated, the second not
+    dx = gauss_newton_step(J, r, 1e-3, free, (A, b))
+    assert dx[5] == 0.0
+    assert np.all(A @ dx >= b - 1e-9)
+
+    def cost(z):
+        y = np.insert(z, 5, 0.0)
+        return np.sum((J @ y + r) ** 2) + 1e-3 * y @ y
+
+    cons = [
+        {"type": "ineq", "fun": lambda z, k=k: A[k] @ np.insert(z, 5, 0.0) - b[k]} for k in range(2)
+    ]
+    ref = minimize(
+        cost,
+        np.delete(unconstrained, 5),
+        constraints=cons,
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    np.testing.assert_allclose(np.delete(dx, 5), ref.x, atol=1e-6)
 
 
 def test_linear_residual_in_a_box_converges_to_the_clipped_point():

@@ -1,0 +1,85 @@
+"""The paper's experiments (§V-C, §V-D) as lists of scenes: which objects, yaws and methods,
+the seed of each scene, and the folder layout of an evaluation.
+
+    OUT/runs/<object>/yaw<deg>/shared/     scene files; ours' preshape.json and contact.json
+    OUT/runs/<object>/yaw<deg>/<method>/   copies of what it shares + its own stage files
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+EXPERIMENTS = ("grasping", "contact")
+DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
+DEFAULT_POSES = {"grasping": 3, "contact": 5}
+CONTACT_OBJECTS = ("pringles", "domino", "soft_scrub", "mustard", "wooden_block")
+"""Paper §V-C's making-contact objects (ycb-like slugs)."""
+SHARED = "shared"
+ERROR_FILE = "error.json"
+TIMING_FILE = "evaluate_timing.json"
+LOW_PROFILE_HEIGHT = 0.10
+"""m; objects of a mesh folder (no category) lower than this are low profile (paper §V-D)."""
+
+
+@dataclass(frozen=True)
+class SceneTask:
+    """One scene and the methods to run on it (picklable: sent to workers)."""
+
+    experiment: str
+    object_set: str
+    object_name: str
+    display_name: str
+    category: str | None
+    yaw_deg: float
+    seed: int
+    scene_seed: int
+    methods: tuple[str, ...]
+    folder: str
+    """OUT/runs/<object>/yaw<deg>, absolute."""
+    out: str
+    models: str
+    paper_faithful: bool
+    contact_sdf: str
+    hc_threshold: float
+    squeeze: str
+    pictures: bool
+    physics: str | None = None
+
+    def method_dir(self, method: str) -> Path:
+        return Path(self.folder) / method
+
+    def done(self) -> bool:
+        """Every method folder has its outcome.json."""
+        return all((self.method_dir(m) / "outcome.json").is_file() for m in self.methods)
+
+
+def yaws(poses: int) -> list[float]:
+    """``poses`` yaw angles, degrees, evenly spaced in [0, 360)."""
+    return [360.0 * k / poses for k in range(poses)]
+
+
+def yaw_label(yaw_deg: float) -> str:
+    """Folder name of a yaw: ``yaw000``, ``yaw120``, ``yaw51.43``."""
+    if abs(yaw_deg - round(yaw_deg)) < 1e-9:
+        return f"yaw{round(yaw_deg):03d}"
+    return f"yaw{yaw_deg:06.2f}"
+
+
+def scene_seed(seed: int, name: str, yaw_deg: float) -> int:
+    """Seed of scene ``(name, yaw)``: independent of the other scenes evaluated."""
+    rng = np.random.default_rng([seed, zlib.crc32(name.encode()), round(yaw_deg * 1000) % 360000])
+    return int(rng.integers(1 << 31))
+
+
+def category_of(model) -> str | None:
+    """``tall`` / ``low_profile``: the object's own category, else by height (< 10 cm low)."""
+    if getattr(model, "category", None):
+        return model.category
+    try:
+        return "low_profile" if float(model.height) < LOW_PROFILE_HEIGHT else "tall"
+    except (AttributeError, TypeError, ValueError):
+        return None

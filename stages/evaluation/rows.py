@@ -1,0 +1,85 @@
+"""One results row per episode, read from the files in its run folder (any may be missing)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from stages.evaluation.experiments import ERROR_FILE, SHARED, TIMING_FILE, SceneTask
+from stages.evaluation.methods import METHODS
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def _total_time(record: dict | None) -> float | None:
+    timing = (record or {}).get("timing")
+    value = timing.get("total") if isinstance(timing, dict) else None
+    return float(value) if isinstance(value, int | float) else None
+
+
+def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
+    """The results row of one episode, from the files in its run folder (any may be missing)."""
+    run = task.method_dir(method)
+    pipeline = METHODS[method]
+    preshape, contact = _read(run / "preshape.json"), _read(run / "contact.json")
+    outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
+    timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
+    row: dict[str, Any] = {
+        "experiment": task.experiment,
+        "object": task.object_name,
+        "display_name": task.display_name,
+        "category": task.category,
+        "yaw_deg": task.yaw_deg,
+        "method": method,
+        "seed": task.seed,
+        "scene_seed": task.scene_seed,
+        "preshape_method": pipeline.preshape_method,
+        "preshape_status": (preshape or {}).get("status"),
+        "contact_sdf": (contact or {}).get("sdf"),
+        "contact_status": (contact or {}).get("status"),
+        "controller": pipeline.controller,
+        "t_scene_s": timing.get("scene"),
+        "t_preshape_s": _total_time(preshape),
+        "t_contact_s": _total_time(contact),
+        "run": str(run.relative_to(task.out)) if run.is_relative_to(task.out) else str(run),
+    }
+    if outcome is None:
+        message = (error or {}).get("message") or "no outcome.json"
+        row.update(outcome_status="error", reason=message, executed=False, success=False)
+        return row
+    status = outcome.get("status")
+    tips = outcome.get("fingertips_in_contact") or {}
+    executed = status not in ("not_executed", "error", None)
+    row.update(
+        outcome_status=status,
+        reason=outcome.get("reason"),
+        executed=executed,
+        success=bool(outcome.get("success")),
+        tips_tactile=tips.get("tactile"),
+        tips_true=tips.get("true"),
+        tips_true_after_squeeze=tips.get("after_squeeze_true"),
+        tilt_deg=outcome.get("object_tilt_deg"),
+        tilted=outcome.get("tilted") if executed else None,
+        fell=outcome.get("fell") if executed else None,
+        hc_probability=outcome.get("hc_probability"),
+        hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
+        t_execute_s=_total_time(outcome),
+    )
+    return row
+
+
+def error_rows(task: SceneTask, message: str) -> list[dict[str, Any]]:
+    rows = []
+    for method in task.methods:
+        row = episode_row(task, method)
+        if row["outcome_status"] == "error":
+            row["reason"] = message
+        rows.append(row)
+    return rows
