@@ -62,7 +62,7 @@ class PlanContactConfig:
     """Seeds PointSDF's resampling of the cloud to 1000 points."""
     table_clearance: float | None = TABLE_CLEARANCE
     """m; beyond the paper, SDF^ is cut this far above the table so that no fingertip is
-    planned onto the object's bottom edge (:class:`stages.planning.sdf.AboveTableSDF`); None:
+    planned onto the object's bottom edge (:class:`stages.geometry.sdf.AboveTableSDF`); None:
     the paper's Eq. 5 on SDF^ alone."""
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-SCENE_FILES = ("scene.json", "voxels.npy", "cloud.ply", "voxels_full.npy")
+from stages.io.run_files import SCENE_FILES
 
 
 def _copy_scene(scene_dir: Path, name: str) -> Path:

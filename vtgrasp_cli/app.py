@@ -48,10 +48,12 @@ app.command("demo")(demo_cmd.demo_command)
 
 @app.callback()
 def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
-    # one torch thread: the small batched problems here are 10-70x slower with competing
-    # threads (see stages.collect); set before torch is imported, which --help never does
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MKL_NUM_THREADS", "1")
+    # one thread for torch (and the BLAS under numpy), whatever the environment says: the small
+    # batched problems here are 10-70x slower with competing threads (see stages.collect), and
+    # results must not depend on a thread count. Set before torch is first imported, which
+    # --help never does.
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["MKL_NUM_THREADS"] = "1"
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

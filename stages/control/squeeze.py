@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stages.geometry.interpolation import ramp
 from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
@@ -86,8 +87,4 @@ def squeeze_ramp(q: np.ndarray, rate_hz: float, config: SqueezeConfig | None = N
     ``rate_hz`` (row S-1 is the target; smoothstep timing, zero speed at both ends)."""
     cfg = config or SqueezeConfig()
     q = np.asarray(q, dtype=float)
-    target = squeeze_target(q, cfg)
-    steps = max(1, round(cfg.duration * rate_hz))
-    s = np.arange(1, steps + 1) / steps
-    s = s * s * (3 - 2 * s)
-    return q + s[:, None] * (target - q)
+    return ramp(q, squeeze_target(q, cfg), round(cfg.duration * rate_hz))

@@ -46,6 +46,7 @@ import numpy as np
 import trimesh
 
 from stages.errors import InputError
+from stages.geometry.sdf import MeshSDF, SignedDistance
 from stages.planning.contact_objective import (
     CONTACT_ROWS,
     DEFAULT_ANGLE_FADE,
@@ -73,7 +74,6 @@ from stages.planning.least_squares import (
     next_acceptable,
     project_trials,
 )
-from stages.planning.sdf import MeshSDF, SignedDistance
 from stages.robot.description import FINGERS
 from stages.robot.kinematics import HandKinematics
 from stages.robot.self_collision import HandSelfCollision, SelfCollision

@@ -30,10 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from stages.planning.sdf import SignedDistance, as_rigid_transform
+from stages.geometry.rigid import as_rigid_transform
+from stages.geometry.sdf import SignedDistance
+from stages.robot.joints import N_FINGERS
 from stages.robot.kinematics import HandKinematics
 
-N_FINGERS = 4
 N_JOINTS = 16
 N_VARS = N_JOINTS + 3 * N_FINGERS
 """Decision variables: 16 hand joints (rad) and 4 auxiliary points (m)."""

@@ -46,8 +46,8 @@ def plan_oracle(
     ``no_preshape``; the contact record's status is the solver's (or ``no_preshape``). The
     world's robot is left where it was (joints restored).
     """
+    from stages.geometry.sdf import MeshSDF
     from stages.planning.contact import ContactOptions, solve_contact
-    from stages.planning.sdf import MeshSDF
     from stages.robot.arm_ik import ArmIK
     from stages.robot.kinematics import RobotKinematics
     from stages.robot.lift import LIFT_HEIGHT, plan_lift

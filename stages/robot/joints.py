@@ -43,10 +43,6 @@ N_FINGERS = 4
 JOINTS_PER_FINGER = 4
 FINGER_NAMES = ("index", "middle", "ring", "thumb")
 
-SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11, 14, 15)
-"""Joints the paper's squeeze closes further (§IV-C): all but the first of each finger and the
-last two of the thumb."""
-
 
 def finger_slice(f: int) -> slice:
     """Columns of finger ``f`` (0-3) in a (16,) hand vector."""

@@ -25,8 +25,8 @@ from stages.robot.description import (
     ROBOT_URDF,
     SURFACE_LINKS,
 )
+from stages.robot.joints import N_FINGERS
 
-N_FINGERS = 4
 JOINTS_PER_FINGER = 4
 
 

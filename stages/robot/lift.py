@@ -125,18 +125,3 @@ def _damped_step(J: torch.Tensor, error: torch.Tensor, eye: torch.Tensor) -> tor
     """(B, 7) joint step J^T (J J^T + lambda^2 I)^-1 e for J (B, 6, 7), e (B, 6)."""
     JJt = J @ J.transpose(1, 2) + DAMPING * eye
     return (J.transpose(1, 2) @ torch.linalg.solve(JJt, error[:, :, None]))[:, :, 0]
-
-
-def smoothstep_along(path: np.ndarray, steps: int) -> np.ndarray:
-    """(steps, J) commands that follow waypoints ``path`` (N, J), N >= 2, in ``steps`` control
-    steps: row k - 1 sits at ``smoothstep(k / steps)`` of the path's waypoint parameter, linear
-    between waypoints (zero speed at both ends; the last row is ``path[-1]``)."""
-    path = np.asarray(path, dtype=float)
-    n = len(path) - 1
-    rows = []
-    for k in range(1, steps + 1):
-        s = k / steps
-        u = s * s * (3 - 2 * s) * n
-        j = min(int(u), n - 1)
-        rows.append(path[j] + (u - j) * (path[j + 1] - path[j]))
-    return np.asarray(rows)

@@ -103,7 +103,12 @@ class TaskRunner:
             yield from self._ray_as_completed(tasks)
         elif self.workers == 0:
             for i, task in enumerate(tasks):
-                yield i, self.fn(task), None
+                try:
+                    result = self.fn(task)
+                except Exception as err:  # as a worker's failure would be reported
+                    yield i, None, f"{type(err).__name__}: {err}"
+                else:
+                    yield i, result, None
         else:
             yield from self._pool_as_completed(tasks)
 

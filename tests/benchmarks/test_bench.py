@@ -11,9 +11,9 @@ import pytest
 import torch
 import trimesh
 
+from stages.geometry.sdf import MeshSDF
 from stages.planning.contact import ContactOptions, ContactSolver
 from stages.planning.heuristic_preshape import sample_preshape
-from stages.planning.sdf import MeshSDF
 from stages.robot.arm_ik import ArmIK
 from stages.robot.joints import HAND_OPEN
 from stages.robot.kinematics import HandKinematics, RobotKinematics

@@ -10,7 +10,7 @@ from stages.control.base import Observation
 from stages.control.baselines import VelocityClosingController
 from stages.control.closing import VisualTactileController
 from stages.control.trajectory import plan_finger_trajectories
-from stages.planning.sdf import DistanceQuery
+from stages.geometry.sdf import DistanceQuery
 from stages.robot.joints import HAND_OPEN
 from stages.robot.kinematics import HandKinematics
 

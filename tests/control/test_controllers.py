@@ -15,7 +15,7 @@ from stages.control.baselines import (
 from stages.control.closing import ClosingConfig, VisualTactileController
 from stages.control.squeeze import SqueezeConfig, squeeze_offsets, squeeze_target
 from stages.control.trajectory import plan_finger_trajectories
-from stages.planning.sdf import DistanceQuery
+from stages.geometry.sdf import DistanceQuery
 from stages.robot.description import hand_joint_limits
 from stages.robot.joints import HAND_OPEN
 from stages.robot.kinematics import HandKinematics

@@ -21,6 +21,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
+from stages.geometry.sdf import DistanceQuery, MeshSDF
 from stages.planning import contact
 from stages.planning.contact import (
     ContactOptions,
@@ -32,7 +33,6 @@ from stages.planning.contact import (
 )
 from stages.planning.contact_objective import N_JOINTS, N_VARS, ContactObjective, pack
 from stages.planning.least_squares import gauss_newton_step
-from stages.planning.sdf import DistanceQuery, MeshSDF
 from stages.robot.joints import HAND_OPEN
 
 log = logging.getLogger(__name__)

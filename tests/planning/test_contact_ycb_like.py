@@ -11,10 +11,10 @@ import logging
 import numpy as np
 import pytest
 
+from stages.geometry.sdf import MeshSDF
 from stages.objects.registry import get_object
 from stages.planning.contact import ContactOptions, ContactSolver
 from stages.planning.heuristic_preshape import sample_preshape
-from stages.planning.sdf import MeshSDF
 from stages.robot.description import hand_joint_limits
 
 log = logging.getLogger(__name__)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from stages.errors import InputError
-from stages.planning.sdf import SignedDistance
+from stages.geometry.sdf import SignedDistance
 from stages.planning.visible_mesh import VisibleMeshSDF
 
 log = logging.getLogger(__name__)

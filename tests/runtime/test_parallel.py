@@ -1,0 +1,51 @@
+"""The one parallel executor: results in task order, failures as messages, all backends alike."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from stages.errors import InputError
+from stages.runtime.parallel import TaskRunner
+
+
+def square_or_fail(x: int) -> int:
+    if x == 3:
+        raise ValueError("three")
+    return x * x
+
+
+def pid_of(_: int) -> int:
+    return os.getpid()
+
+
+def test_map_keeps_the_order_in_process_and_in_a_pool():
+    tasks = [5, 1, 4, 2]
+    with TaskRunner(square_or_fail, 0) as here, TaskRunner(square_or_fail, 2) as pool:
+        assert here.map(tasks) == pool.map(tasks) == [25, 1, 16, 4]
+
+
+def test_as_completed_reports_each_task_once_and_failures_as_messages():
+    tasks = [1, 2, 3, 4]
+    for workers in (0, 2):
+        seen = {
+            i: (result, error)
+            for i, result, error in TaskRunner(square_or_fail, workers).as_completed(tasks)
+        }
+        assert sorted(seen) == [0, 1, 2, 3]
+        assert seen[0] == (1, None) and seen[3] == (16, None)
+        result, error = seen[2]
+        assert result is None and error == "ValueError: three"
+
+
+def test_fresh_process_gives_every_task_its_own_worker():
+    pids = [pid for _, pid, _ in TaskRunner(pid_of, 1, fresh_process=True).as_completed([0, 1, 2])]
+    assert len(set(pids)) == 3 and os.getpid() not in pids
+
+
+def test_bad_settings_are_input_errors():
+    with pytest.raises(InputError, match="--executor"):
+        TaskRunner(square_or_fail, 1, executor="slurm")
+    with pytest.raises(InputError, match="--workers"):
+        TaskRunner(square_or_fail, -1)
