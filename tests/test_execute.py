@@ -144,7 +144,7 @@ def test_tactile_stop_pushes_no_more_than_open_loop(planned_run, tmp_path):
     for controller in ("ours", "b5"):
         run = _copy(planned_run, tmp_path, controller)
         outcome = execute.run(
-            _config(run, controller, object_offset=OFFSET, sdf="none", pictures=False)
+            _config(run, controller, object_offset=OFFSET, sdf="none", hc=False, pictures=False)
         )
         moved[controller] = (outcome["object_displacement_m"], outcome["object_tilt_deg"])
     assert moved["ours"][0] <= moved["b5"][0] + 2e-3

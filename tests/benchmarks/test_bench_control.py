@@ -82,5 +82,11 @@ def test_one_episode_wall_time(benchmark, tmp_path):
         preshape, contact = plan_oracle(world, spawned, model, 1, OracleConfig(approach="top"))
     write_json_file(tmp_path / "preshape.json", PRESHAPE_SCHEMA, preshape)
     write_json_file(tmp_path / "contact.json", CONTACT_SCHEMA, contact)
-    config = execute.ExecuteConfig(run=tmp_path, controller="ours", pictures=False, force=True)
+    config = execute.ExecuteConfig(
+        run=tmp_path,
+        episode=execute.EpisodeConfig(controller="ours"),
+        hc=False,
+        pictures=False,
+        force=True,
+    )
     benchmark.pedantic(execute.run, args=(config,), rounds=1, iterations=1)
