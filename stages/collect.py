@@ -8,20 +8,15 @@ uninterrupted run with the same seed.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stages.errors import InputError, VtgraspError
-
-if TYPE_CHECKING:
-    from stages.io.grasp_dataset import GraspWriter
 
 log = logging.getLogger(__name__)
 
@@ -124,23 +119,6 @@ def _execution_record(config: CollectConfig) -> dict:
     }
 
 
-def _check_execution(writer: GraspWriter, execution: dict) -> None:
-    """Record ``execution`` in a new file; refuse to resume a file executed otherwise."""
-    stored = writer.file.attrs.get("execution")
-    if stored is None:
-        if writer.trials_done:
-            log.warning("%s records no execution settings (older file); resuming", writer.path)
-        writer.file.attrs["execution"] = json.dumps(execution)
-        return
-    old = json.loads(stored)
-    changed = [k for k in execution if old.get(k) != execution[k]]
-    if changed:
-        raise InputError(
-            f"{writer.path} was collected with other {' and '.join(changed)} settings; "
-            "cannot resume (use another --out)"
-        )
-
-
 def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None = None) -> Path:
     """Collect until ``config.grasps`` grasps are in ``config.out``.
 
@@ -155,27 +133,29 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         raise InputError(f"--grasps must be at least 1, got {config.grasps}")
     names = list(load_object_set(config.objects))
     execution = _execution_record(config)
+    # locks the file (a live writer is refused, a killed one's lock taken over), refuses a
+    # damaged or foreign file or other execution settings before changing anything, and drops
+    # the rows of an interrupted chunk
     writer = GraspWriter(
         config.out,
         config.objects,
         config.seed,
         {k: str(v) for k, v in asdict(config).items()},
         config.resume,
+        execution=execution,
     )
-    try:
-        _check_execution(writer, execution)
-    except InputError:
-        writer.close()
-        raise
     from stages.runtime.parallel import TaskRunner
 
-    # workers = 1 runs the trials in this process (no pool to start)
-    executor = TaskRunner(
-        run_spec,
-        config.workers if config.workers > 1 else 0,
-        config.executor,
-        config.ray_address,
-    )
+    try:  # workers = 1 runs the trials in this process (no pool to start)
+        executor = TaskRunner(
+            run_spec,
+            config.workers if config.workers > 1 else 0,
+            config.executor,
+            config.ray_address,
+        )
+    except BaseException:
+        writer.close()  # and its lock
+        raise
     if progress is not None:
         progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
     try:

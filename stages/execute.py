@@ -279,6 +279,11 @@ def _execute(
         T_world_palm=(
             np.asarray(preshape["T_world_palm"], float) if "T_world_palm" in preshape else None
         ),
+        contact_points=(
+            _array(contact, "contact_points", (4, 3), con_path)
+            if "contact_points" in contact
+            else None
+        ),
     )
     sdf, sdf_source = _controller_sdf(cfg, run_dir, scene, contact)
     gate = None
@@ -319,7 +324,7 @@ def _execute(
         },
     )
     files = [EPISODE_FILE]
-    if cfg.pictures:
+    if cfg.pictures and "closed" in episode.pictures:
         write_bytes(run_dir / "grasp.png", png_bytes(episode.pictures["closed"]))
         tips = result["fingertips_in_contact"]["tactile"]
         title = (

@@ -11,7 +11,9 @@ against a signed distance SDF^ of the object:
 - ``true-mesh``: the true mesh at its true pose (an oracle, for analysis only; the only
   option that reads ``scene.json``'s ``truth``).
 
-Writes ``contact.json`` (:mod:`stages.io.run_files`). A preshape whose status is not usable
+Writes ``contact.json`` (:mod:`stages.io.run_files`). A ``preshape.json`` planned on another
+scene than the folder's ``scene.json`` (its manifest records other inputs) is refused with one
+line (:func:`stages.io.lineage.check_inputs`). A preshape whose status is not usable
 gives a ``contact.json`` with status ``no_preshape`` (exit 0); a solver failure is its status.
 """
 
@@ -25,10 +27,12 @@ from pathlib import Path
 import numpy as np
 
 from stages.errors import InputError
+from stages.io.lineage import PLAN_INPUTS, check_inputs
 from stages.io.manifest import write_manifest
 from stages.io.run_files import (
     CONTACT_FILE,
     CONTACT_SCHEMA,
+    PRESHAPE_FILE,
     read_preshape,
     read_scene,
     write_json_file,
@@ -77,6 +81,8 @@ def run(config: PlanContactConfig) -> dict:
     t0 = time.perf_counter()
     scene = read_scene(run_dir)
     preshape = read_preshape(run_dir)
+    # the preshape must have been planned on this folder's scene (not one written over it)
+    check_inputs(run_dir, PRESHAPE_FILE, PLAN_INPUTS[PRESHAPE_FILE])
     record: dict = {
         "sdf": config.sdf,
         "alpha": config.alpha,

@@ -10,6 +10,10 @@ Writes into the run folder ``DIR``:
 - ``cloud.ply``    the segmented object cloud, world frame, metres;
 - ``voxels.npy``   (32, 32, 32) uint8 occupancy of the object cloud in the object frame;
 - ``voxels_full.npy`` the same grid filled from the true mesh (the autoencoder's target; truth).
+
+A scene written into a folder that holds plans or results of a different scene
+(:data:`DOWNSTREAM_FILES`, ``regrasp*``) removes them first, with a warning: they describe the
+old scene. An identical ``scene.json`` (byte for byte) keeps them.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import io
 import json
 import logging
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +31,7 @@ from PIL import Image
 
 from stages.errors import InputError
 from stages.io.atomic import atomic_path, write_bytes, write_text
-from stages.io.manifest import write_manifest
+from stages.io.manifest import MANIFEST_SUFFIX, write_manifest
 
 log = logging.getLogger(__name__)
 
@@ -80,6 +85,50 @@ def _write_ply(path: Path, points: np.ndarray) -> None:
 def _write_npy(path: Path, array: np.ndarray) -> None:
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:
         np.save(handle, array)
+
+
+DOWNSTREAM_FILES = (
+    "preshape.json",
+    "contact.json",
+    "outcome.json",
+    "episode.h5",
+    "grasp.png",
+    "tactile.png",
+)
+"""What the later stages add to a run folder (each with its manifest), made from its scene;
+``regrasp*`` (``regrasp.json``, ``regrasp-k/``) too."""
+
+
+def _remove_downstream(run_dir: Path, scene_bytes: bytes) -> list[str]:
+    """Remove the plans and results of an older scene before a different one is written.
+
+    A scene identical to the folder's ``scene.json`` (byte for byte) keeps them; otherwise
+    (another scene, or none recorded) they describe another scene and are removed, with their
+    manifests, and a warning names them. Returns the names removed.
+    """
+    old = run_dir / SCENE_FILE
+    if old.is_file() and old.read_bytes() == scene_bytes:
+        return []
+    names = [*DOWNSTREAM_FILES, *sorted(p.name for p in run_dir.glob("regrasp*"))]
+    removed = []
+    for name in names:
+        path = run_dir / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+        else:
+            continue
+        removed.append(name)
+        (run_dir / (name + MANIFEST_SUFFIX)).unlink(missing_ok=True)
+    if removed:
+        log.warning(
+            "%s: the new scene differs from the folder's old one; removed what was made from "
+            "it: %s",
+            run_dir,
+            ", ".join(removed),
+        )
+    return removed
 
 
 def run(config: SceneConfig) -> SceneResult:
@@ -150,13 +199,15 @@ def run(config: SceneConfig) -> SceneResult:
         "extra": config.extra,
         "physics": sim_config.record(),
     }
+    scene_text = json.dumps(scene, indent=2) + "\n"
+    _remove_downstream(run_dir, scene_text.encode("utf-8"))
     write_bytes(run_dir / "rgb.png", _png_bytes(frame.rgb))
     depth_mm = np.clip(np.round(frame.depth * 1000.0), 0, 65535).astype(np.uint16)
     write_bytes(run_dir / "depth.png", _png_bytes(depth_mm))
     _write_ply(run_dir / "cloud.ply", perception.object_cloud_world)
     _write_npy(run_dir / "voxels.npy", perception.voxels.astype(np.uint8))
     _write_npy(run_dir / "voxels_full.npy", full.astype(np.uint8))
-    scene_path = write_text(run_dir / SCENE_FILE, json.dumps(scene, indent=2) + "\n")
+    scene_path = write_text(run_dir / SCENE_FILE, scene_text)
     write_manifest(scene_path, "scene", config, seed=config.seed, physics=scene["physics"])
     log.info("scene %s/%s written to %s", config.objects, model.name, run_dir)
     return SceneResult(run_dir, scene)

@@ -182,13 +182,15 @@ def run_trial(
             from dataclasses import replace
 
             episode_cfg = replace(episode_cfg, snapshots=("closed", "lifted"))
-        plan = EpisodePlan(preshape.q_hand, q_arm[None, :], contact.q, preshape.T_world_palm)
+        plan = EpisodePlan(
+            preshape.q_hand, q_arm[None, :], contact.q, preshape.T_world_palm, contact.points
+        )
         episode = run_episode(world, spawned, plan, episode_cfg, kinematics=kin)
     outcome = episode.record
     lift = outcome.get("lift", {})
     record.update(
         q_final=episode.q_final,
-        tips_in_contact=outcome["fingertips_in_contact"]["after_squeeze_true"],
+        tips_in_contact=outcome.get("fingertips_in_contact", {}).get("after_squeeze_true", 0),
         lift_reachable=bool(lift.get("reachable", False)),
         lifted_height=float(lift.get("lowest_point_m", 0.0)),
         label=int(outcome["success"]),

@@ -36,10 +36,22 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class ClosingConfig:
-    """Settings of pi (defaults: the paper's)."""
+    """Settings of pi (defaults: the paper's, but for ``step``)."""
 
     gamma: float = 1.0
     """rad^2/m; step size of the SDF^ gradient step (paper: 1.0)."""
+    step: str = "to-surface"
+    """``paper``: the fixed step ``-gamma grad_q SDF^`` of Eq. 6, whatever SDF^ is at the tip
+    (a finger already on the surface is pushed ~1 cm further in); ``to-surface`` (beyond the
+    paper): the same direction, scaled to bring the tip to SDF^'s zero level to first order,
+    ``-min(SDF^ / |grad|^2, gamma) grad`` — never longer than the paper's step, none for a tip
+    on or inside the surface."""
+
+    def __post_init__(self) -> None:
+        if self.step not in ("paper", "to-surface"):
+            from stages.errors import InputError
+
+            raise InputError(f"closing step must be 'paper' or 'to-surface', got {self.step!r}")
     k_bar: int = 1
     """Gradient steps after the plan's K steps (paper: 1)."""
     settle_steps: int = 40
@@ -116,7 +128,12 @@ class VisualTactileController(HandController):
         g_palm = answer.gradients @ R  # (4, 3): R^T g per row
         for f in np.flatnonzero(fingers):
             s = finger_slice(f)
-            step[s] = -self.config.gamma * (J[f, :, s].T @ g_palm[f])
+            grad = J[f, :, s].T @ g_palm[f]  # (4,) m/rad: d SDF^ / d q of finger f
+            scale = self.config.gamma
+            if self.config.step == "to-surface":
+                norm2 = float(grad @ grad)
+                scale = float(np.clip(answer.values[f] / norm2, 0.0, scale)) if norm2 > 0 else 0.0
+            step[s] = -scale * grad
         record = {
             "fingers": np.flatnonzero(fingers).tolist(),
             "sdf": answer.values[fingers].tolist(),

@@ -50,6 +50,10 @@ class EpisodeConfig:
     """s held at the preshape before taring."""
     tare_samples: int = 20
     """P_DC samples (100 Hz) averaged for the tare before closing."""
+    approach_contact: str = "fail"
+    """A robot link touching the object while the arm approaches the preshape: ``fail`` ends
+    the episode there (status ``approach_contact``: the plan was not collision-free), ``record``
+    only notes it and closes anyway (the behaviour before the check)."""
     snapshots: tuple[str, ...] = ()
     """Pictures to render into ``EpisodeResult.pictures``: ``closed`` (the hand on the object
     at the end of closing) and / or ``lifted`` (after the hold)."""
@@ -67,6 +71,10 @@ class EpisodeConfig:
             )
         if not 0.0 <= self.hc_threshold <= 1.0:
             raise InputError(f"--hc-threshold must be in [0, 1], got {self.hc_threshold}")
+        if self.approach_contact not in ("fail", "record"):
+            raise InputError(
+                f"approach_contact must be 'fail' or 'record', got {self.approach_contact!r}"
+            )
         unknown = sorted(set(self.snapshots) - set(SNAPSHOTS))
         if unknown:
             raise InputError(f"unknown snapshot(s) {', '.join(unknown)}; closed or lifted")

@@ -32,6 +32,14 @@ import numpy as np
 
 from stages.episode.config import EpisodeConfig
 from stages.episode.contacts import skin_contacts, touching
+from stages.episode.grip import (
+    grip_margin,
+    links_touching,
+    object_friction,
+    object_mass,
+    plan_error_mm,
+    skin_contact_state,
+)
 from stages.episode.judge import judge_lift
 from stages.geometry.interpolation import along_arc_length, along_waypoints
 from stages.io.episode import EpisodeLog
@@ -44,12 +52,14 @@ MAX_CLOSING_STEPS = 2000
 class EpisodePlan:
     """What is executed: ``q_preshape`` (16,) rad, ``arm_path`` (K, 7) rad ending at the
     preshape (K = 1: the arm is placed there), ``q_target`` (16,) rad the contact plan, and
-    ``T_world_palm`` (4, 4) the planned palm pose (None: not compared)."""
+    ``T_world_palm`` (4, 4) the planned palm pose and ``contact_points`` (4, 3) m world the
+    planned contact points p_i (None: not compared)."""
 
     q_preshape: np.ndarray
     arm_path: np.ndarray
     q_target: np.ndarray
     T_world_palm: np.ndarray | None = None
+    contact_points: np.ndarray | None = None
 
 
 @dataclass
@@ -79,6 +89,25 @@ def _pose7(spawned) -> np.ndarray:
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     c = float(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1.0, 1.0))
     return math.degrees(math.acos(c))
+
+
+HOLDING_SKINS = 2
+"""Fewer BioTac skins than this on the object cannot pinch it."""
+
+
+def lost_in(record: dict[str, Any], grip: dict[str, Any]) -> str | None:
+    """The phase in which a failed grasp lost the object: ``approach``, ``closing`` or
+    ``squeeze`` (fewer than two skins on it at the phase's end), ``lift`` or ``hold`` (the
+    skins left it during that phase, or it slipped out there); None for a success, a
+    rejection or an unreachable lift."""
+    if record.get("success") or record.get("status") in ("rejected", "lift_unreachable"):
+        return None
+    if record.get("status") == "approach_contact":
+        return "approach"
+    for phase in ("after_closing", "after_squeeze", "after_lift"):
+        if grip.get(phase, {}).get("skins", 0) < HOLDING_SKINS:
+            return phase.removeprefix("after_")
+    return "hold"
 
 
 def run_episode(
@@ -137,21 +166,38 @@ def run_episode(
         )
         return raw
 
-    # 1. the arm along its path, the hand at the preshape; 2. tare
+    # 1. the arm along its path, the hand at the preshape, checked for contact at every step;
+    # 2. tare
     t0 = time.perf_counter()
     world.reset_joints(q_pre, arm_path[0])
-    start_touch = touching(world, bodies)
-    for q_arm in along_arc_length(arm_path, cfg.arm_speed, rate):
+    # (PyBullet's contacts are those of the last physics step: checked after each step)
+    approach_hit: dict[str, Any] | None = None
+    for k, q_arm in enumerate(along_arc_length(arm_path, cfg.arm_speed, rate), start=1):
         tick("approach", q_pre, q_arm)
+        if approach_hit is None and touching(world, bodies):
+            approach_hit = {"step": k, "links": links_touching(world, bodies)}
     for _ in range(round(cfg.arm_settle_time * rate)):
         tick("approach", q_pre, arm_path[-1])
+    result["approach_contact"] = approach_hit
+    if approach_hit is not None and cfg.approach_contact == "fail":
+        timing["approach"] = time.perf_counter() - t0
+        result.update(
+            status="approach_contact",
+            success=False,
+            reason="the robot touched the object while approaching: "
+            + ", ".join(approach_hit["links"]),
+            lost_in="approach",
+            object_final_position=spawned.pose_world_obj()[:3, 3].tolist(),
+            timing=timing,
+        )
+        return EpisodeResult(result, episode, world.tactile.tare_counts.copy(), pictures, q_pre)
     samples = [tick("tare", q_pre, arm_path[-1]) for _ in range(cfg.tare_samples)]
     world.tactile.set_tare(np.asarray(samples))
     T_world_palm = world.link_pose(PALM_LINK).matrix()
     if plan.T_world_palm is not None:
         T_plan = np.asarray(plan.T_world_palm, float)
         result["palm_error_m"] = float(np.linalg.norm(T_world_palm[:3, 3] - T_plan[:3, 3]))
-    result["touching_before_closing"] = bool(start_touch or touching(world, bodies))
+    result["touching_before_closing"] = bool(approach_hit is not None or touching(world, bodies))
     timing["approach"] = time.perf_counter() - t0
 
     # 3. close
@@ -178,6 +224,19 @@ def run_episode(
     )
     pose_after = spawned.pose_world_obj()
     true_tips = skin_contacts(world, bodies)
+    closed = skin_contact_state(world, bodies)
+    friction = world.config.robot_contact.skin_lateral_friction * object_friction(world, bodies)
+    mass = object_mass(world, bodies)
+    grip: dict[str, Any] = {
+        "friction": friction,
+        "mass_kg": mass,
+        "after_closing": {
+            "skins": int(closed.touching.sum()),
+            "normal_force_n": closed.normal_force.tolist(),
+            "links_touching": links_touching(world, bodies),
+            "plan_error_mm": plan_error_mm(plan.contact_points, closed),
+        },
+    }
     tilt = _angle_deg(pose_before[:3, 2], pose_after[:3, 2])
     result["closing"] = {
         "steps": closing.steps,
@@ -218,6 +277,14 @@ def run_episode(
         tick("squeeze", q_squeezed)
     q_measured = world.hand_joint_positions()
     result["q_after_squeeze"] = q_measured.tolist()
+    squeezed = skin_contact_state(world, bodies)
+    pose_squeezed = spawned.pose_world_obj()
+    grip["after_squeeze"] = {
+        "skins": int(squeezed.touching.sum()),
+        "normal_force_n": squeezed.normal_force.tolist(),
+        "margin": grip_margin(squeezed.normal_force, friction, mass),
+        "object_displacement_m": float(np.linalg.norm(pose_squeezed[:3, 3] - pose_after[:3, 3])),
+    }
     result["fingertips_in_contact"]["after_squeeze_true"] = int(sum(skin_contacts(world, bodies)))
     result["object_tilt_after_squeeze_deg"] = _angle_deg(
         pose_before[:3, 2], spawned.pose_world_obj()[:3, 2]
@@ -239,8 +306,10 @@ def run_episode(
         if lift_plan.height[0] > 0:  # as high as the arm reaches
             for q_arm in along_waypoints(lift_path, max(1, round(cfg.lift_time * rate))):
                 tick("lift", q_squeezed, q_arm)
+        grip["after_lift"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         for _ in range(round(cfg.hold_time * rate)):
             tick("hold", q_squeezed, lift_path[-1])
+        grip["after_hold"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         lowest = float(spawned.bounds_world()[0, 2] - world.config.table.top_z)
         held = touching(world, bodies)
         status, success = judge_lift(reachable, lowest, held, cfg.success_height)
@@ -251,6 +320,8 @@ def run_episode(
 
         pictures["lifted"] = snapshot(world, aim)
     timing["squeeze_lift"] = time.perf_counter() - t0
+    result["grip"] = grip
+    result["lost_in"] = lost_in(result, grip)
     result["object_final_position"] = spawned.pose_world_obj()[:3, 3].tolist()
     result["timing"] = timing
     return EpisodeResult(

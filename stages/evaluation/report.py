@@ -407,6 +407,49 @@ def _tips_section(rows: list[dict], experiment: str) -> list[str]:
     return lines
 
 
+LOST_PHASES = ("approach", "closing", "squeeze", "lift", "hold")
+
+
+def _median(values: list) -> str:
+    values = [float(v) for v in values if isinstance(v, int | float) and math.isfinite(v)]
+    return f"{float(np.median(values)):.1f}" if values else "–"
+
+
+def _lost_section(rows: list[dict]) -> list[str]:
+    """Where failed grasps lost the object, and how the grip looked, per method."""
+    executed = [r for r in rows if r.get("executed")]
+    if not any(r.get("lost_in") or r.get("grip_margin") is not None for r in executed):
+        return []
+    lines = [
+        "## Where the grasp was lost",
+        "",
+        "Executed episodes by the phase in which a failure lost the object (closing / squeeze: "
+        "fewer than two BioTac skins on it at the phase's end; approach: the robot touched it "
+        "on the way to the preshape), and medians of the grip: planned-to-actual contact "
+        "distance (mm), object displacement while closing and while squeezing (mm), and the "
+        "grip margin mu * sum N / (m g) after the squeeze.",
+        "",
+    ]
+    body = []
+    for method in _methods(executed):
+        mine = _select(executed, method=method)
+        lost = Counter(r.get("lost_in") for r in mine if not r.get("success"))
+        body.append(
+            [method_label(method), f"{sum(bool(r.get('success')) for r in mine)}/{len(mine)}"]
+            + [str(lost.get(phase, 0)) for phase in LOST_PHASES]
+            + [
+                _median([r.get("plan_error_mm") for r in mine]),
+                _median([r.get("displacement_closing_mm") for r in mine]),
+                _median([r.get("displacement_squeeze_mm") for r in mine]),
+                _median([r.get("grip_margin") for r in mine]),
+            ]
+        )
+    header = ["method", "lifted"] + [f"lost: {p}" for p in LOST_PHASES]
+    header += ["plan error", "moved closing", "moved squeeze", "margin"]
+    lines += _table(header, body)
+    return lines + [""]
+
+
 def _hc_section(rows: list[dict]) -> list[str]:
     methods = [m for m in HC_METHODS if _select(rows, method=m)]
     if not methods:
@@ -505,6 +548,7 @@ def render_report(
     lines += _tips_section(rows, experiment)
     if figures.get("tips"):
         lines += [f"![fingertips in contact]({figures['tips']})", ""]
+    lines += _lost_section(rows)
     lines += _hc_section(rows)
     if figures.get("hc"):
         lines += [f"![h_c precision-recall]({figures['hc']})", ""]

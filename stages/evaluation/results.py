@@ -26,6 +26,11 @@ Columns (:data:`COLUMNS`; empty cell = not applicable / unknown):
 | ``tips_true_after_squeeze`` | int | the same after the squeeze |
 | ``tilt_deg`` | float | object tilt during closing, degrees |
 | ``tilted``, ``fell`` | bool | tilt > 10 deg / > 45 deg (execute's thresholds) |
+| ``lost_in`` | str | where a failed grasp lost the object: ``approach`` (the robot touched |
+| | | it on the way), ``closing`` / ``squeeze`` (< 2 skins on it after), ``lift``, ``hold`` |
+| ``plan_error_mm`` | float | median distance, planned contact point to the skin's actual contact |
+| ``displacement_closing_mm``, ``displacement_squeeze_mm`` | float | object origin moved |
+| ``grip_margin`` | float | mu * sum of the skins' normal forces / (m g), after the squeeze |
 | ``hc_probability`` | float | h_c(q after squeeze), when the gate was on |
 | ``hc_threshold`` | float | the gate's threshold (0: recorded, never rejects) |
 | ``t_scene_s``, ``t_preshape_s``, ``t_contact_s``, ``t_execute_s`` | float | wall seconds |
@@ -67,6 +72,11 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("tilt_deg", float),
     ("tilted", bool),
     ("fell", bool),
+    ("lost_in", str),
+    ("plan_error_mm", float),
+    ("displacement_closing_mm", float),
+    ("displacement_squeeze_mm", float),
+    ("grip_margin", float),
     ("hc_probability", float),
     ("hc_threshold", float),
     ("t_scene_s", float),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,25 @@ def _total_time(record: dict | None) -> float | None:
     timing = (record or {}).get("timing")
     value = timing.get("total") if isinstance(timing, dict) else None
     return float(value) if isinstance(value, int | float) else None
+
+
+def _grip_columns(outcome: dict[str, Any]) -> dict[str, Any]:
+    """The grip diagnostics of ``outcome.json`` (absent in outcomes written before them)."""
+    grip = outcome.get("grip") or {}
+    closing, squeeze = grip.get("after_closing") or {}, grip.get("after_squeeze") or {}
+    errors = sorted(e for e in closing.get("plan_error_mm") or [] if e is not None)
+    displacement = outcome.get("object_displacement_m")
+    return {
+        "lost_in": outcome.get("lost_in"),
+        "plan_error_mm": float(statistics.median(errors)) if errors else None,
+        "displacement_closing_mm": None if displacement is None else 1e3 * displacement,
+        "displacement_squeeze_mm": (
+            None
+            if squeeze.get("object_displacement_m") is None
+            else 1e3 * squeeze["object_displacement_m"]
+        ),
+        "grip_margin": squeeze.get("margin"),
+    }
 
 
 def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
@@ -68,6 +88,7 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         tilt_deg=outcome.get("object_tilt_deg"),
         tilted=outcome.get("tilted") if executed else None,
         fell=outcome.get("fell") if executed else None,
+        **_grip_columns(outcome),
         hc_probability=outcome.get("hc_probability"),
         hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
         t_execute_s=_total_time(outcome),

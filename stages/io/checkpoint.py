@@ -20,6 +20,12 @@ One checkpoint is a dict saved with :func:`torch.save` and read back with
 | ``split`` | ``{"train_objects", "val_objects"}`` counts and the split seed |
 | ``vtgrasp_version`` | package version that wrote it |
 
+Before a checkpoint is read, its sha256 is compared with the ``artifact_sha256`` of its
+manifest (``<name>.pt.manifest.json``, written when training finishes): a file damaged or
+changed since is refused with one line. A checkpoint without a manifest (copied alone, or
+still training: saving an unfinished epoch removes the manifest of an earlier run, which no
+longer describes the file) is read unverified, with a warning when it claims to be complete.
+
 Loaders refuse a file of another kind or schema, and a consumer that needs the checkpoint to
 have been trained on a given input (``classifiers.pt`` on ``autoencoder.pt``) checks the
 recorded sha256 with :func:`require_input`; both raise :class:`~stages.errors.InputError`
@@ -28,6 +34,7 @@ with one line naming the file and the reason.
 
 from __future__ import annotations
 
+import logging
 import pickle
 import zipfile
 from pathlib import Path
@@ -38,9 +45,18 @@ import torch
 from stages import __version__
 from stages.errors import InputError
 from stages.io.atomic import atomic_path
+from stages.io.manifest import manifest_path, read_manifest, sha256_file
+
+log = logging.getLogger(__name__)
 
 CHECKPOINT_SCHEMA = "vtgrasp.checkpoint/1"
 KINDS = ("autoencoder", "classifiers", "pointsdf")
+TRAIN_COMMANDS = {
+    "autoencoder": "vtgrasp train-autoencoder",
+    "classifiers": "vtgrasp train-classifiers",
+    "pointsdf": "vtgrasp train-sdf",
+}
+"""Checkpoint kind -> the command that makes it (named when a file must be remade)."""
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
@@ -48,16 +64,43 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
     if payload.get("kind") not in KINDS:
         raise ValueError(f"checkpoint kind must be one of {KINDS}, got {payload.get('kind')!r}")
     record = {"schema": CHECKPOINT_SCHEMA, "vtgrasp_version": __version__, **payload}
+    # a manifest describes the file it was written for: once the file changes it is stale
+    manifest_path(path).unlink(missing_ok=True)
     with atomic_path(path) as tmp:
         torch.save(record, tmp)
     return Path(path)
 
 
+def verify_checkpoint(path: str | Path, kind: str | None = None) -> bool:
+    """Compare ``path``'s sha256 with its manifest's ``artifact_sha256``.
+
+    Returns whether it was verified (False: no manifest). InputError (one line naming the file
+    and the command that remakes it) when they differ.
+    """
+    path = Path(path)
+    manifest = read_manifest(path)
+    if manifest is None:
+        return False
+    expected = manifest.get("artifact_sha256")
+    if not isinstance(expected, str):
+        raise InputError(f"{manifest_path(path)}: records no artifact_sha256; remove it")
+    actual = sha256_file(path)
+    if actual != expected:
+        remake = TRAIN_COMMANDS.get(kind or "", "the train-* command that made it")
+        raise InputError(
+            f"{path} is damaged or was changed after training (sha256 {actual[:12]}, its "
+            f"manifest records {expected[:12]}); restore it or retrain it with {remake}"
+        )
+    return True
+
+
 def load_checkpoint(path: str | Path, kind: str) -> dict[str, Any]:
-    """Read a checkpoint of ``kind``; InputError when missing, unreadable or of another kind."""
+    """Read a checkpoint of ``kind``; InputError when missing, damaged (sha256 differs from
+    its manifest's), unreadable or of another kind."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"checkpoint not found: {path}")
+    verified = verify_checkpoint(path, kind)
     try:
         record = torch.load(path, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, OSError):
@@ -69,6 +112,8 @@ def load_checkpoint(path: str | Path, kind: str) -> dict[str, Any]:
         )
     if record.get("kind") != kind:
         raise InputError(f"{path}: a {record.get('kind')!r} checkpoint, expected {kind!r}")
+    if not verified and record.get("complete"):
+        log.warning("%s has no manifest: its sha256 cannot be verified", path)
     return record
 
 

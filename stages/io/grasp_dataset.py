@@ -38,6 +38,8 @@ built, e.g. a broken mesh; their messages are logged), ``committed``
 from __future__ import annotations
 
 import json
+import logging
+import os
 import warnings
 from pathlib import Path
 
@@ -46,6 +48,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
+from stages.io.lock import ArtifactLock, lock_holder, pid_alive
+
+log = logging.getLogger(__name__)
 
 GRASPS_SCHEMA = "vtgrasp.grasps/1"
 CLOUD_POINTS = 1000
@@ -124,50 +129,118 @@ class GraspWriter:
     """Appends rows to ``grasps.h5`` in chunks; reopening an existing file resumes it.
 
     Rows are first written, then ``committed`` is raised and the file flushed, so a file cut
-    short mid-chunk is truncated back to its last committed row on the next open.
+    short mid-chunk is truncated back to its last committed row on the next open (with a
+    warning saying how many rows were dropped). While open, the writer holds
+    ``grasps.h5.lock`` (:class:`stages.io.lock.ArtifactLock`): a second writer is refused with
+    the pid of the first, and the lock of a killed writer is taken over.
+
+    Everything that can refuse a resume (not HDF5, truncated, another schema, another object
+    set, seed or execution, damaged committed rows) is checked read-only first, so a refused
+    file is left exactly as it was.
+
+    Args:
+        path: the ``grasps.h5``.
+        object_set, seed, config: recorded in a new file; a resumed file must have the same
+            object set and seed.
+        resume: continue an existing file (else an existing file is refused).
+        execution: how the trials execute (episode settings and physics, JSON-able); recorded
+            in a new file, and a resumed file that records other settings is refused.
     """
 
-    def __init__(self, path: str | Path, object_set: str, seed: int, config: dict, resume: bool):
+    def __init__(
+        self,
+        path: str | Path,
+        object_set: str,
+        seed: int,
+        config: dict,
+        resume: bool,
+        execution: dict | None = None,
+    ):
         self.path = Path(path)
-        exists = self.path.exists()
-        if exists and not resume:
-            raise InputError(f"{self.path} exists; pass --resume to continue it or remove it")
-        if exists:
-            self.file = h5py.File(self.path, "a")
-            check_schema(self.file, self.path)
+        if self.path.exists() and not resume:
+            raise InputError(_exists_message(self.path))
+        self._lock = ArtifactLock(self.path).acquire()
+        try:
+            if self.path.exists() and not resume:  # made while we waited for the lock
+                raise InputError(_exists_message(self.path))
+            if self.path.exists():
+                self.file = self._resume(object_set, seed, execution)
+            else:
+                self.file = self._create(object_set, seed, config, execution)
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _create(
+        self, object_set: str, seed: int, config: dict, execution: dict | None
+    ) -> h5py.File:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        file = h5py.File(self.path, "w", locking=False)  # ours alone: we hold the lock
+        file.attrs.update(
+            schema=GRASPS_SCHEMA,
+            object_set=object_set,
+            seed=seed,
+            config=json.dumps(config),
+            trials_done=0,
+            no_preshape=0,
+            no_object=0,
+            committed=0,
+        )
+        if execution is not None:
+            file.attrs["execution"] = json.dumps(execution)
+        for name, (shape, dtype) in FIELDS.items():
+            compression = "gzip" if name in ("voxels", "voxels_full", "cloud") else None
+            file.create_dataset(
+                name,
+                shape=(0, *shape),
+                maxshape=(None, *shape),
+                dtype=dtype,
+                chunks=(64, *shape),
+                compression=compression,
+            )
+        file.flush()
+        return file
+
+    def _resume(self, object_set: str, seed: int, execution: dict | None) -> h5py.File:
+        resume_fix = "cannot resume (remove it or use another --out)"
+        with _open_h5(self.path, "r", resume_fix) as file:
+            check_schema(file, self.path)
             for key, value in (("object_set", object_set), ("seed", seed)):
-                if self.file.attrs[key] != value:
+                if file.attrs.get(key) != value:
                     raise InputError(
                         f"{self.path} was collected with {key}="
-                        f"{self.file.attrs[key]!r}, not {value!r}; cannot resume"
+                        f"{file.attrs.get(key)!r}, not {value!r}; cannot resume"
                     )
-            committed = int(self.file.attrs["committed"])
-            for name in FIELDS:
-                self.file[name].resize(committed, axis=0)
-        else:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.file = h5py.File(self.path, "w")
-            self.file.attrs.update(
-                schema=GRASPS_SCHEMA,
-                object_set=object_set,
-                seed=seed,
-                config=json.dumps(config),
-                trials_done=0,
-                no_preshape=0,
-                no_object=0,
-                committed=0,
-            )
-            for name, (shape, dtype) in FIELDS.items():
-                compression = "gzip" if name in ("voxels", "voxels_full", "cloud") else None
-                self.file.create_dataset(
-                    name,
-                    shape=(0, *shape),
-                    maxshape=(None, *shape),
-                    dtype=dtype,
-                    chunks=(64, *shape),
-                    compression=compression,
+            stored = file.attrs.get("execution")
+            if execution is not None and stored is not None:
+                _check_execution(self.path, json.loads(stored), execution)
+            committed, extra = _check_rows(file, self.path)
+            trials_done = int(file.attrs.get("trials_done", 0))
+        # validated: from here on the file is changed
+        file = _open_h5(self.path, "a", resume_fix)
+        try:
+            if extra:
+                log.warning(
+                    "%s: dropped %d uncommitted rows of an interrupted chunk; resuming after "
+                    "its %d committed rows",
+                    self.path,
+                    extra,
+                    committed,
                 )
-            self.file.flush()
+            for name in FIELDS:
+                if file[name].shape[0] != committed:
+                    file[name].resize(committed, axis=0)
+            if execution is not None and stored is None:
+                if trials_done:
+                    log.warning(
+                        "%s records no execution settings (older file); resuming", self.path
+                    )
+                file.attrs["execution"] = json.dumps(execution)
+            file.flush()
+        except BaseException:
+            file.close()
+            raise
+        return file
 
     @property
     def trials_done(self) -> int:
@@ -205,10 +278,14 @@ class GraspWriter:
         self.file.flush()
 
     def close(self) -> None:
-        self.file.close()
+        try:
+            self.file.close()
+        finally:
+            self._lock.release()
 
 
 def check_schema(file: h5py.File, path: Path) -> None:
+    """InputError (one line) unless ``file`` is a grasp dataset of :data:`GRASPS_SCHEMA`."""
     schema = file.attrs.get("schema")
     if schema != GRASPS_SCHEMA:
         raise InputError(
@@ -216,14 +293,122 @@ def check_schema(file: h5py.File, path: Path) -> None:
         )
 
 
+def _check_execution(path: Path, stored: dict, execution: dict) -> None:
+    changed = [k for k in execution if stored.get(k) != execution[k]]
+    if changed:
+        raise InputError(
+            f"{path} was collected with other {' and '.join(changed)} settings; "
+            "cannot resume (use another --out)"
+        )
+
+
+def _check_rows(file: h5py.File, path: Path) -> tuple[int, int]:
+    """``(committed, uncommitted)`` row counts of a grasp dataset opened read-only.
+
+    Rows beyond ``committed`` belong to a chunk whose write was interrupted (they are dropped
+    on resume, whatever state they are in). The last chunk of committed rows of every array is
+    read back, since an interrupted write may have damaged the chunk it shares with them.
+    InputError when an array is missing, shorter than ``committed`` or unreadable there.
+    """
+    damaged = f"{path} is damaged"
+    fix = "cannot resume (remove it or restore it)"
+    try:
+        committed = int(file.attrs["committed"])
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{damaged}: no committed row count; {fix}") from None
+    extra = 0
+    for name in FIELDS:
+        try:
+            dataset = file[name]
+            rows = dataset.shape[0]
+            if rows < committed:
+                raise InputError(
+                    f"{damaged}: {name!r} holds {rows} rows, {committed} are committed; {fix}"
+                )
+            chunk = (dataset.chunks or (64,))[0]
+            first = (max(committed - 1, 0) // chunk) * chunk
+            if committed:
+                _ = dataset[first:committed]  # decompresses the chunk: raises if damaged
+        except InputError:
+            raise
+        except (KeyError, OSError, RuntimeError, ValueError) as err:
+            raise InputError(
+                f"{damaged}: {name!r} is unreadable ({_first_line(err)}); {fix}"
+            ) from None
+        extra = max(extra, rows - committed)
+    return committed, extra
+
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _h5_problem(path: Path, err: Exception) -> str:
+    """What is wrong with a file that h5py could not open, in a few words."""
+    message = _first_line(err)
+    if "unable to lock" in message.lower():
+        return "locked by another process (HDF5 file lock)"
+    with open(path, "rb") as handle:
+        head = handle.read(2048 + len(HDF5_SIGNATURE))
+    # the superblock sits at 0 or after a user block of 512, 1024, 2048 ... bytes
+    if not any(head[o : o + 8] == HDF5_SIGNATURE for o in (0, 512, 1024, 2048)):
+        return "not an HDF5 file"
+    if "truncated file" in message:
+        return f"truncated ({path.stat().st_size} bytes; its HDF5 superblock records more)"
+    return f"a damaged HDF5 file ({message})"
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def _open_h5(path: Path, mode: str, fix: str = "", locking: bool = False) -> h5py.File:
+    """``h5py.File(path, mode)``; InputError (one line: the problem, then ``fix``) otherwise.
+
+    ``locking=False`` skips HDF5's own file lock, which a killed writer can leave behind;
+    writers hold :class:`~stages.io.lock.ArtifactLock` instead.
+    """
+    try:
+        return h5py.File(path, mode, locking=locking)
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: {_h5_problem(path, err)}{'; ' + fix if fix else ''}") from None
+
+
+def _exists_message(path: Path) -> str:
+    """The refusal for an existing ``path`` without ``--resume``: resume it if it is a grasp
+    dataset, otherwise say what it is."""
+    elsewhere = "remove it or choose another --out"
+    if not path.is_file():
+        return f"{path} exists and is not a file; {elsewhere}"
+    try:
+        file = h5py.File(path, "r", locking=False)
+    except (OSError, ValueError) as err:
+        return f"{path} exists and is {_h5_problem(path, err)}, not a grasp dataset; {elsewhere}"
+    with file:
+        schema = file.attrs.get("schema")
+    if schema != GRASPS_SCHEMA:
+        return f"{path} exists and is not a vtgrasp grasp dataset (schema {schema!r}); {elsewhere}"
+    return f"{path} exists; pass --resume to continue it or remove it"
+
+
 def open_grasps(path: str | Path) -> h5py.File:
-    """Open a ``grasps.h5`` for reading; InputError if missing or of another schema."""
+    """Open a ``grasps.h5`` for reading; InputError if missing, unreadable or of another schema.
+
+    A file that ``vtgrasp collect`` is writing (its lock held by a live process) is refused
+    with that pid: its last chunk may be half written.
+    """
     path = Path(path)
     if not path.is_file():
         raise InputError(f"grasp dataset not found: {path}")
+    holder = lock_holder(path)
+    if holder is not None and holder != os.getpid() and pid_alive(holder):
+        raise InputError(
+            f"{path} is being written by pid {holder} (vtgrasp collect); wait for it to finish"
+        )
+    file = _open_h5(path, "r")
     try:
-        file = h5py.File(path, "r")
-    except OSError as err:
-        raise InputError(f"{path}: not an HDF5 file ({err})") from None
-    check_schema(file, path)
+        check_schema(file, path)
+    except InputError:
+        file.close()
+        raise
     return file

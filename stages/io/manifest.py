@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from stages import __version__
+from stages.errors import InputError
 from stages.io.atomic import write_text
 
 MANIFEST_SUFFIX = ".manifest.json"
@@ -94,3 +95,24 @@ def write_manifest(
     if physics is not None:
         record["physics"] = physics
     return write_text(manifest_path(artifact), json.dumps(record, indent=2) + "\n")
+
+
+def read_manifest(artifact: str | Path) -> dict[str, Any] | None:
+    """The sidecar record of ``artifact``, or None when it has none (a folder older than
+    manifests); InputError (one line) when the sidecar is not a JSON object."""
+    path = manifest_path(artifact)
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: not a JSON manifest ({err}); remove it") from None
+    if not isinstance(record, dict):
+        raise InputError(f"{path}: not a manifest (a JSON {type(record).__name__})")
+    return record
+
+
+def recorded_input_sha256(manifest: dict[str, Any], role: str) -> str | None:
+    """The sha256 a manifest records for its input ``role`` (None when it records none)."""
+    entry = manifest.get("inputs", {}).get(role)
+    return entry.get("sha256") if isinstance(entry, dict) else None

@@ -4,7 +4,8 @@ A models folder (``--models DIR``; default: the checkpoints shipped in ``data/ch
 holds ``autoencoder.pt``, ``classifiers.pt`` and ``pointsdf.pt`` as the ``train-*`` commands
 write them. ``classifiers.pt`` records the sha256 of the autoencoder it was trained on; a folder
 whose two files do not belong together is refused with one line, since the classifiers are only
-meaningful on the latents of their own encoder.
+meaningful on the latents of their own encoder. Each file is checked against the sha256 its
+manifest records before it is read, so a damaged checkpoint is refused, not silently loaded.
 """
 
 from __future__ import annotations
@@ -100,8 +101,10 @@ class PlanningModels:
 def load_planning_models(folder: str | Path, pointsdf: bool = False) -> PlanningModels:
     """Load ``autoencoder.pt`` + ``classifiers.pt`` (+ ``pointsdf.pt``) from ``folder``.
 
-    InputError (one line) when a file is missing, unfinished, of another kind, or when the
-    classifiers were trained on another autoencoder than the folder's.
+    InputError (one line) when a file is missing, damaged (its sha256 is not the one its
+    manifest records: :func:`stages.io.checkpoint.verify_checkpoint`, run by every load),
+    unfinished, of another kind, or when the classifiers were trained on another autoencoder
+    than the folder's.
     """
     folder = Path(folder)
     if not folder.is_dir():
