@@ -52,6 +52,7 @@ class ClosingConfig:
             from stages.errors import InputError
 
             raise InputError(f"closing step must be 'paper' or 'to-surface', got {self.step!r}")
+
     k_bar: int = 1
     """Gradient steps after the plan's K steps (paper: 1)."""
     settle_steps: int = 40

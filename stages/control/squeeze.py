@@ -10,6 +10,18 @@ finger's Jacobian. In PyBullet's stiff position drive the paper's increments cur
 and squirt objects out of the hand: re-executing the 54 plans of one full grasping evaluation,
 the paper's squeeze left no skin on the object in 32 and lifted 9; the 2 cm normal push left
 none in 6 and lifted 14 (1 cm: 7 and 12).
+
+``force`` (beyond the paper): a grip regulated by touch. Every finger whose tactile classifier
+fired pushes with one joint only, its *flexor* (the joint whose motion drives the pad most
+directly along its outward normal), the other joints holding the angles measured at contact
+(``shared/reference/grasp_physics_anchors.md``: a pinch squeezed by the proximal flexor alone,
+the other joints held, held 0.6 kg in PyBullet; every joint pushed at its cap squirted it
+out). The flexor's motor is commanded ``push`` rad past contact with its torque capped at
+``F * lever``, so the pad presses with about F newtons; F follows a target through an integral
+law on the normal force the finger's own BioTac reports (tared P_DC / gain, the tactile model's
+inverse). Targets are balanced: the thumb is given the normal force that cancels the fingers'
+along its own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
+The grip is kept, and regulated, through the lift and the hold.
 """
 
 from __future__ import annotations
@@ -18,12 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stages.geometry.interpolation import ramp
+from stages.geometry.interpolation import ramp, smoothstep
 from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
-SQUEEZE_MODES = ("normal", "joints")
+SQUEEZE_MODES = ("normal", "joints", "force")
+FLEXOR_CANDIDATES = ((1, 2, 3), (5, 6, 7), (9, 10, 11), (13, 14, 15))
+"""Per finger, the joints that may push the pad (abduction of the fingers, joint 0, and the
+thumb's rotation, joint 12, move it sideways)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +58,17 @@ class SqueezeConfig:
     is commanded ``depth`` further along its outward pad normal, into the object."""
     depth: float = 0.02
     """m; the ``normal`` mode's push."""
+    force: float = 5.0
+    """N per finger, the ``force`` mode's target normal force (ESTIMATE: about 70 % of what the
+    0.7 N*m joint cap gives at a 0.1 m lever; mu 0.8 x 4 x 5 N holds 1.6 kg, above every
+    object of the sets)."""
+    force_gain: float = 4.0
+    """1/s, the integral gain on the force error (N of command per N*s of error)."""
+    push: float = 0.3
+    """rad past the contact angle of the flexor's position target (the torque cap, not this
+    angle, sets the force: the anchors' 0.3 rad)."""
+    cap_margin: float = 0.8
+    """Share of a joint's torque cap a target may use."""
 
 
 def squeeze_offsets(config: SqueezeConfig | None = None) -> np.ndarray:
@@ -88,3 +114,122 @@ def squeeze_ramp(q: np.ndarray, rate_hz: float, config: SqueezeConfig | None = N
     cfg = config or SqueezeConfig()
     q = np.asarray(q, dtype=float)
     return ramp(q, squeeze_target(q, cfg), round(cfg.duration * rate_hz))
+
+
+class Squeeze:
+    """The squeeze after closing and the grip it keeps through lift and hold.
+
+    Args:
+        q_command: (16,) rad, the closing controller's last command.
+        q_measured: (16,) rad, the joints measured at the end of closing.
+        in_contact: (4,) bool, the tactile classifier's flags at the end of closing.
+        rate_hz: control rate.
+        config: the squeeze.
+        kinematics: a :class:`stages.robot.kinematics.HandKinematics` (``force`` mode; built
+            when None).
+        effort_cap: N*m, the hand motors' torque cap (the physics config's).
+
+    :meth:`command` gives, for control step k = 1, 2, ... (the squeeze's ``steps`` first, then
+    the lift and the hold), the (16,) rad targets and the (16,) N*m effort caps (None: the
+    configured caps). ``force_estimate`` (4,) N is what the BioTacs report at that step.
+    """
+
+    def __init__(
+        self,
+        q_command,
+        q_measured,
+        in_contact,
+        rate_hz: float,
+        config: SqueezeConfig,
+        kinematics=None,
+        effort_cap: float = 0.7,
+    ):
+        self.config = cfg = config
+        self.effort_cap = effort_cap
+        self.dt = 1.0 / rate_hz
+        q_command = np.asarray(q_command, dtype=float)
+        self.ramp_steps = max(1, round(cfg.duration * rate_hz))
+        self.steps = self.ramp_steps + round(cfg.hold * rate_hz)
+        self.efforts = None
+        if cfg.mode != "force":
+            self.rows = ramp(q_command, squeeze_target(q_command, cfg), self.ramp_steps)
+            return
+        self._setup_force(
+            q_command, np.asarray(q_measured, float), np.asarray(in_contact, bool), kinematics
+        )
+
+    # ----------------------------------------------------------------------------- force mode
+
+    def _setup_force(self, q_command, q_measured, in_contact, kinematics) -> None:
+        import torch
+
+        from stages.robot.kinematics import HandKinematics
+
+        cfg = self.config
+        kin = kinematics or HandKinematics()
+        q_t = torch.as_tensor(q_measured, dtype=kin.dtype)
+        normals = kin.fingertips(q_t).normals[0].numpy()  # (4, 3) palm, outward
+        J = kin.fingertip_jacobians(q_t)[0][0].numpy()  # (4, 3, 16) palm
+        lower, upper = hand_joint_limits().T
+        self.target_q = q_command.copy()
+        self.flexor = np.full(4, -1)
+        self.lever = np.zeros(4)
+        for f in range(4):
+            if not in_contact[f]:
+                continue
+            reach = np.array([normals[f] @ J[f, :, j] for j in FLEXOR_CANDIDATES[f]])  # m/rad
+            best = int(np.argmax(np.abs(reach)))
+            if abs(reach[best]) < 1e-3:  # no joint moves this pad into the object
+                continue
+            j = FLEXOR_CANDIDATES[f][best]
+            cols = slice(4 * f, 4 * f + 4)
+            self.target_q[cols] = q_measured[cols]  # hold the contact angles ...
+            direction = np.sign(reach[best])
+            self.target_q[j] = np.clip(q_measured[j] + direction * cfg.push, lower[j], upper[j])
+            self.flexor[f], self.lever[f] = j, abs(reach[best])  # ... and push with the flexor
+        self.target_force = self._balanced_targets(normals)
+        self.force_command = np.zeros(4)
+        self.integral = np.zeros(4)
+        self._q_from = q_command
+
+    def _balanced_targets(self, normals: np.ndarray) -> np.ndarray:
+        """(4,) N: the fingers' target, and the thumb's that cancels their normal forces along
+        its normal; both lowered so that the thumb's fits ``cap_margin`` of its cap."""
+        cfg = self.config
+        cap = cfg.cap_margin * self.effort_cap
+        active = self.flexor >= 0
+        target = np.where(active, cfg.force, 0.0)
+        target = np.minimum(target, np.where(active, cap / np.maximum(self.lever, 1e-9), 0.0))
+        if active[3] and active[:3].any():
+            opposing = -normals[:3][active[:3]] @ normals[3]  # (n,) cosines against the thumb
+            share = float(np.clip(opposing, 0.0, None).sum())
+            thumb_max = cap / self.lever[3]
+            if share > 0:
+                fingers = min(cfg.force, thumb_max / share)
+                target[:3] = np.where(active[:3], np.minimum(target[:3], fingers), 0.0)
+                target[3] = min(thumb_max, max(cfg.force, fingers * share))
+        return target
+
+    def _force_command(self, k: int, force_estimate: np.ndarray):
+        cfg = self.config
+        s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
+        wanted = s * self.target_force
+        active = self.flexor >= 0
+        error = np.where(active, wanted - np.asarray(force_estimate, float), 0.0)
+        self.integral = self.integral + cfg.force_gain * error * self.dt
+        self.force_command = np.clip(wanted + self.integral, 0.0, None)
+        efforts = np.full(16, np.inf)
+        for f in np.flatnonzero(active):
+            efforts[self.flexor[f]] = self.force_command[f] * self.lever[f]
+        rows = self._q_from + s * (self.target_q - self._q_from)
+        for f in np.flatnonzero(active):  # the flexor goes to its push target at once; its cap
+            rows[self.flexor[f]] = self.target_q[self.flexor[f]]  # ramps the force in
+        return rows, efforts
+
+    # ----------------------------------------------------------------------------- commands
+
+    def command(self, k: int, force_estimate: np.ndarray):
+        """``(q (16,) rad, efforts (16,) N*m or None)`` for step ``k`` >= 1."""
+        if self.config.mode == "force":
+            return self._force_command(k, force_estimate)
+        return self.rows[min(k, self.ramp_steps) - 1], None

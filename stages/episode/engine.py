@@ -131,7 +131,7 @@ def run_episode(
     from stages.control.loop import run_closing
     from stages.control.registry import get_controller
     from stages.control.setup import ClosingSetup
-    from stages.control.squeeze import squeeze_ramp
+    from stages.control.squeeze import Squeeze
     from stages.robot.description import PALM_LINK
     from stages.robot.kinematics import RobotKinematics
     from stages.robot.lift import plan_lift
@@ -150,9 +150,12 @@ def run_episode(
     q_pre = np.asarray(plan.q_preshape, float)
     arm_path = np.asarray(plan.arm_path, float)
 
-    def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None):
+    def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None, efforts=None):
         if raw is None:
-            world.command(q_hand_cmd, q_arm_cmd)
+            if efforts is None:
+                world.command(q_hand_cmd, q_arm_cmd)
+            else:
+                world.command(q_hand_cmd, q_arm_cmd, hand_efforts=efforts)
             raw = world.control_step()
         episode.append(
             world.time,
@@ -268,13 +271,30 @@ def run_episode(
 
     # 4. squeeze, 5. gate, 6. lift, hold, judge
     t0 = time.perf_counter()
-    q_closed = controller.command.copy()
-    ramp = squeeze_ramp(q_closed, rate, cfg.squeeze)
-    for q_cmd in ramp:
-        tick("squeeze", q_cmd, raw=None)
-    q_squeezed = ramp[-1]
-    for _ in range(round(cfg.squeeze.hold * rate)):
-        tick("squeeze", q_squeezed)
+    squeeze = Squeeze(
+        controller.command.copy(),
+        world.hand_joint_positions(),
+        closing.contact,
+        rate,
+        cfg.squeeze,
+        kin.hand,
+        world.config.drive.hand_effort,
+    )
+    biotac = world.tactile.config
+    newton_per_count = biotac.pascal_per_count / biotac.gain_pa_per_newton
+    raw = episode.last_raw()
+    step = 0
+
+    def grip_command():
+        """The squeeze's command for its next step, from the BioTacs' last sample."""
+        nonlocal step
+        step += 1
+        force = np.clip(world.tactile.tared(raw), 0.0, None) * newton_per_count
+        return squeeze.command(step, force)
+
+    for _ in range(squeeze.steps):
+        q_cmd, efforts = grip_command()
+        raw = tick("squeeze", q_cmd, efforts=efforts)
     q_measured = world.hand_joint_positions()
     result["q_after_squeeze"] = q_measured.tolist()
     squeezed = skin_contact_state(world, bodies)
@@ -305,10 +325,12 @@ def run_episode(
         lift_path = lift_plan.q_arm[0]
         if lift_plan.height[0] > 0:  # as high as the arm reaches
             for q_arm in along_waypoints(lift_path, max(1, round(cfg.lift_time * rate))):
-                tick("lift", q_squeezed, q_arm)
+                q_cmd, efforts = grip_command()
+                raw = tick("lift", q_cmd, q_arm, efforts=efforts)
         grip["after_lift"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         for _ in range(round(cfg.hold_time * rate)):
-            tick("hold", q_squeezed, lift_path[-1])
+            q_cmd, efforts = grip_command()
+            raw = tick("hold", q_cmd, lift_path[-1], efforts=efforts)
         grip["after_hold"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         lowest = float(spawned.bounds_world()[0, 2] - world.config.table.top_z)
         held = touching(world, bodies)

@@ -67,6 +67,10 @@ class EpisodeLog:
     def __len__(self) -> int:
         return len(self.rows["t"])
 
+    def last_raw(self) -> np.ndarray:
+        """(4,) the last raw P_DC sample, counts (zeros before the first row)."""
+        return self.rows["pdc_raw"][-1].copy() if self.rows["pdc_raw"] else np.zeros(4, int)
+
     def arrays(self, tare_counts: np.ndarray) -> dict[str, np.ndarray]:
         """Stacked datasets, with ``pdc_tared`` = raw - ``tare_counts`` (4,)."""
         widths = {

@@ -175,7 +175,7 @@ class GraspWriter:
         self, object_set: str, seed: int, config: dict, execution: dict | None
     ) -> h5py.File:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        file = h5py.File(self.path, "w", locking=False)  # ours alone: we hold the lock
+        file = h5py.File(self.path, "w")
         file.attrs.update(
             schema=GRASPS_SCHEMA,
             object_set=object_set,
@@ -213,7 +213,7 @@ class GraspWriter:
                     )
             stored = file.attrs.get("execution")
             if execution is not None and stored is not None:
-                _check_execution(self.path, json.loads(stored), execution)
+                _check_execution(self.path, stored, execution)
             committed, extra = _check_rows(file, self.path)
             trials_done = int(file.attrs.get("trials_done", 0))
         # validated: from here on the file is changed
@@ -293,8 +293,15 @@ def check_schema(file: h5py.File, path: Path) -> None:
         )
 
 
-def _check_execution(path: Path, stored: dict, execution: dict) -> None:
-    changed = [k for k in execution if stored.get(k) != execution[k]]
+def _check_execution(path: Path, stored: str, execution: dict) -> None:
+    """InputError unless the ``execution`` attribute ``stored`` (JSON) equals ``execution``."""
+    try:
+        old = json.loads(stored)
+    except (json.JSONDecodeError, TypeError):
+        old = None
+    if not isinstance(old, dict):
+        raise InputError(f"{path} is damaged: its execution attribute is not a JSON object")
+    changed = [k for k in execution if old.get(k) != execution[k]]
     if changed:
         raise InputError(
             f"{path} was collected with other {' and '.join(changed)} settings; "
@@ -362,14 +369,23 @@ def _first_line(err: Exception) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
-def _open_h5(path: Path, mode: str, fix: str = "", locking: bool = False) -> h5py.File:
+def _open_h5(path: Path, mode: str, fix: str = "") -> h5py.File:
     """``h5py.File(path, mode)``; InputError (one line: the problem, then ``fix``) otherwise.
 
-    ``locking=False`` skips HDF5's own file lock, which a killed writer can leave behind;
-    writers hold :class:`~stages.io.lock.ArtifactLock` instead.
+    Called once no live vtgrasp process writes ``path`` (a writer holds its
+    :class:`~stages.io.lock.ArtifactLock`; a reader checked it): an HDF5 file lock found then
+    is one left behind (e.g. by a child of a killed writer), so the file is opened without it.
     """
     try:
-        return h5py.File(path, mode, locking=locking)
+        return h5py.File(path, mode)
+    except (OSError, ValueError) as err:
+        if "unable to lock" not in str(err).lower():
+            raise InputError(
+                f"{path}: {_h5_problem(path, err)}{'; ' + fix if fix else ''}"
+            ) from None
+    log.warning("%s: HDF5 file lock held but no vtgrasp process writes it; opening without", path)
+    try:
+        return h5py.File(path, mode, locking=False)
     except (OSError, ValueError) as err:
         raise InputError(f"{path}: {_h5_problem(path, err)}{'; ' + fix if fix else ''}") from None
 

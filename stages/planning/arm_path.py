@@ -9,7 +9,14 @@ The goal state itself sits next to the object: there the *uninflated* box is the
 the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may already reach
 around the box (the contact planner closes them from there); the same rule holds within 0.05
 rad of the goal in every joint, the final approach. Elsewhere the inflated box applies to every
-link.
+link (:meth:`ArmPathPlanner.valid_on_path`).
+
+The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
+the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
+on an idle or a loaded machine (a wall-clock ``timeout`` far above normal is only a safety net,
+status ``timeout``). A motion is valid when its states every ``resolution`` x the joint space's
+extent are; the returned, interpolated path is checked again by that rule (every waypoint and
+the segments between them), and one that fails is planned again with 4x denser motion checks.
 
 OMPL is imported only here, lazily: it prints reference-leak lines at interpreter exit.
 """
@@ -28,20 +35,34 @@ from stages.robot.description import arm_joint_limits
 log = logging.getLogger(__name__)
 
 FINGER_PREFIXES = ("index_", "middle_", "ring_", "thumb_")
+GOAL_APPROACH = 0.05
+"""rad; within this of the goal in every joint the goal's obstacle rule applies."""
+REPAIR_SEGMENT_FACTOR = 4
+"""Motion checks per ``resolution`` step of the plan made again when a path fails its check."""
+_BOUNDS_EPS = float(np.finfo(float).eps)  # OMPL's RealVectorBounds test (satisfiesBounds)
 
 
 @dataclass(frozen=True)
 class ArmPathOptions:
     """Settings of :class:`ArmPathPlanner`."""
 
-    timeout: float = 2.0
-    """s of RRT-Connect planning time at most."""
+    max_checks: int = 40_000
+    """State-validity checks RRT-Connect may spend on one search (its budget, counted in work:
+    the result does not depend on the machine's load). The search stops between iterations, so
+    it may overrun by one iteration's checks."""
+    simplify_checks: int = 20_000
+    """State-validity checks the shortcutting of a found path may spend at most (it usually
+    ends by itself, with no shortcut left to find, well before)."""
+    timeout: float = 60.0
+    """s of wall time a plan may take at most: a safety net far above the budgets' cost, hit
+    only on a stalled machine (status ``timeout``, no path: its result would depend on load)."""
     clearance: float = 0.005
     """m the robot keeps from the table and the box along the path."""
     box_inflation: float = 0.01
     """m added to every side of the perceived box for the motion (not for the goal)."""
-    resolution: float = 0.01
-    """OMPL's longest valid segment, as a fraction of the joint space's extent."""
+    resolution: float = 0.002
+    """OMPL's longest valid segment, as a fraction of the joint space's extent (13.4 rad for the
+    LBR4, so a check every 0.027 rad)."""
     waypoints: int = 40
     """States of the returned (interpolated) path."""
 
@@ -51,16 +72,22 @@ class ArmPath:
     """A planned arm motion.
 
     Attributes:
-        status: ``ok`` / ``start_invalid`` / ``goal_invalid`` / ``no_path``.
+        status: ``ok`` / ``start_invalid`` (in collision or beyond the joint limits) /
+            ``goal_invalid`` (the same for the goal) / ``no_path`` (none within the budget) /
+            ``timeout`` (the wall-clock safety net was hit).
         q: (K, 7) joint waypoints, rad, start to goal (empty unless ok).
-        planning_time: s.
+        planning_time: s of wall time (informative only: the work is ``checks``).
         length: joint-space length, rad.
+        checks: state-validity checks the plan used (search, shortcutting, final check).
+        search_checks: of which RRT-Connect's search (the part ``max_checks`` bounds).
     """
 
     status: str
     q: np.ndarray
     planning_time: float
     length: float
+    checks: int = 0
+    search_checks: int = 0
 
 
 _OMPL_SEED: list[int] = []
@@ -78,6 +105,37 @@ def _seed_ompl(ou, seed: int) -> None:
         return
     ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
     _OMPL_SEED.append(seed)
+
+
+def within_joint_limits(q_arm: np.ndarray) -> bool:
+    """True when ``q_arm`` (7,) rad is finite and within the arm's joint limits (OMPL's bounds
+    test: the goal of a search must pass it to be sampled at all)."""
+    q = np.asarray(q_arm, dtype=float)
+    lower, upper = arm_joint_limits().T
+    return bool(
+        np.all(np.isfinite(q))
+        and np.all(q >= lower - _BOUNDS_EPS)
+        and np.all(q <= upper + _BOUNDS_EPS)
+    )
+
+
+class _Budget:
+    """A planner termination condition that counts work: True (stop) once ``limit`` checks
+    were made since it was set, or past the wall-clock ``deadline`` (s, ``perf_counter``)."""
+
+    def __init__(self, planner: ArmPathPlanner, limit: int, deadline: float):
+        self.planner, self.limit, self.deadline = planner, limit, deadline
+        self.start = planner.checks
+        self.timed_out = False
+
+    @property
+    def used(self) -> int:
+        return self.planner.checks - self.start
+
+    def __call__(self) -> bool:
+        if time.perf_counter() > self.deadline:
+            self.timed_out = True
+        return self.timed_out or self.used >= self.limit
 
 
 class ArmPathPlanner:
@@ -123,6 +181,7 @@ class ArmPathPlanner:
             and not name.endswith("_0")
         }
         self.checks = 0
+        """State-validity checks made so far (:meth:`valid` calls), the planner's unit of work."""
         world.reset_joints(self._q_hand, None)  # the hand keeps the preshape; the arm moves
 
     def close(self) -> None:
@@ -156,50 +215,95 @@ class ArmPathPlanner:
         p.performCollisionDetection(physicsClientId=c)
         return not p.getContactPoints(w.robot, w.robot, physicsClientId=c)
 
+    def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
+        """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's
+        box (uninflated, distal finger links exempt) within ``GOAL_APPROACH`` of the goal in
+        every joint, the inflated box elsewhere."""
+        near_goal = np.abs(np.asarray(q_arm) - np.asarray(q_goal)).max() < GOAL_APPROACH
+        return self.valid(q_arm, box="goal" if near_goal else "motion")
+
     def plan(self, q_start: np.ndarray, q_goal: np.ndarray, seed: int = 0) -> ArmPath:
         """RRT-Connect from ``q_start`` to ``q_goal`` (7,) rad; the path is simplified and
-        interpolated to ``options.waypoints`` states."""
-        from ompl import base as ob
-        from ompl import geometric as og
+        interpolated to ``options.waypoints`` states. A start or goal beyond the joint limits
+        or in collision is refused before any search (``start_invalid`` / ``goal_invalid``)."""
         from ompl import util as ou
 
-        t0 = time.perf_counter()
-        empty = np.zeros((0, 7))
-        if not self.valid(q_start):
-            return ArmPath("start_invalid", empty, time.perf_counter() - t0, 0.0)
-        if not self.valid(q_goal, box="goal"):
-            return ArmPath("goal_invalid", empty, time.perf_counter() - t0, 0.0)
+        t0, c0 = time.perf_counter(), self.checks
+        start, goal = (np.asarray(q, dtype=float).reshape(7) for q in (q_start, q_goal))
+
+        def result(status: str, q=None, length: float = 0.0, search: int = 0) -> ArmPath:
+            q = np.zeros((0, 7)) if q is None else q
+            return ArmPath(status, q, time.perf_counter() - t0, length, self.checks - c0, search)
+
+        if not (within_joint_limits(start) and self.valid(start)):
+            return result("start_invalid")
+        if not (within_joint_limits(goal) and self.valid(goal, box="goal")):
+            return result("goal_invalid")
         ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         _seed_ompl(ou, seed)
+        deadline = t0 + self.options.timeout
+        search = 0
+        for factor in (1, REPAIR_SEGMENT_FACTOR):
+            status, q, used = self._search(start, goal, factor, deadline)
+            search += used
+            if status != "ok":
+                return result(status, search=search)
+            if self._follows_rule(q, goal):
+                length = float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum())
+                return result("ok", q, length, search)
+            log.info("arm path: a segment fails the validity rule; planning again, denser checks")
+        log.warning("arm path: no path that keeps the validity rule between its checks")
+        return result("no_path", search=search)
+
+    def _search(self, start, goal, factor: int, deadline: float) -> tuple[str, np.ndarray, int]:
+        """One RRT-Connect search and shortcutting, motion checks ``factor`` times denser than
+        ``resolution``; (status, (K, 7) waypoints, search checks)."""
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        opts = self.options
         space = ob.RealVectorStateSpace(7)
         bounds = ob.RealVectorBounds(7)
         for i, (lo, hi) in enumerate(arm_joint_limits()):
             bounds.setLow(i, float(lo))
             bounds.setHigh(i, float(hi))
         space.setBounds(bounds)
-        space.setLongestValidSegmentFraction(self.options.resolution)
+        space.setLongestValidSegmentFraction(opts.resolution)
+        space.setValidSegmentCountFactor(int(factor))
         setup = og.SimpleSetup(space)
-        goal = np.asarray(q_goal, dtype=float)
-
-        def is_valid(state) -> bool:
-            q = np.array([state[i] for i in range(7)])
-            # the last stretch into the goal may touch the inflated box: it is the approach
-            near_goal = np.abs(q - goal).max() < 0.05
-            return self.valid(q, box="goal" if near_goal else "motion")
-
-        setup.setStateValidityChecker(is_valid)
-        start, target = space.allocState(), space.allocState()
+        setup.setStateValidityChecker(
+            lambda state: self.valid_on_path(np.array([state[i] for i in range(7)]), goal)
+        )
+        s0, s1 = space.allocState(), space.allocState()
         for i in range(7):
-            start[i], target[i] = float(q_start[i]), float(goal[i])
-        setup.setStartAndGoalStates(start, target)
-        setup.setPlanner(og.RRTConnect(setup.getSpaceInformation()))
-        solved = setup.solve(self.options.timeout)
+            s0[i], s1[i] = float(start[i]), float(goal[i])
+        setup.setStartAndGoalStates(s0, s1)
+        si = setup.getSpaceInformation()
+        setup.setPlanner(og.RRTConnect(si))
+        budget = _Budget(self, opts.max_checks, deadline)
+        solved = setup.solve(ob.PlannerTerminationCondition(budget))
+        if budget.timed_out:
+            return "timeout", np.zeros((0, 7)), budget.used
         if not (solved and setup.haveExactSolutionPath()):
-            return ArmPath("no_path", empty, time.perf_counter() - t0, 0.0)
-        setup.simplifySolution(min(0.5, self.options.timeout))
-        path = setup.getSolutionPath()
-        path.interpolate(self.options.waypoints)
+            return "no_path", np.zeros((0, 7)), budget.used
+        path = og.PathGeometric(setup.getSolutionPath())
+        shortcut = _Budget(self, opts.simplify_checks, deadline)
+        og.PathSimplifier(si).simplify(path, ob.PlannerTerminationCondition(shortcut))
+        if shortcut.timed_out:
+            return "timeout", np.zeros((0, 7)), budget.used
+        path.interpolate(opts.waypoints)
         q = np.array([[path.getState(k)[i] for i in range(7)] for k in range(path.getStateCount())])
-        q[0], q[-1] = q_start, goal
-        length = float(np.linalg.norm(np.diff(q, axis=0), axis=1).sum())
-        return ArmPath("ok", q, time.perf_counter() - t0, length)
+        q[0], q[-1] = start, goal
+        return "ok", q, budget.used
+
+    def _follows_rule(self, q: np.ndarray, goal: np.ndarray) -> bool:
+        """True when every waypoint of ``q`` (K, 7) rad after the first, and the states between
+        consecutive ones every ``resolution`` x the joint space's extent (the states OMPL's
+        motion check takes), keep the rule of :meth:`valid_on_path`."""
+        lower, upper = arm_joint_limits().T
+        step = self.options.resolution * float(np.linalg.norm(upper - lower))
+        for a, b in zip(q[:-1], q[1:], strict=True):
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / step)))
+            if not all(self.valid_on_path(a + (b - a) * (j / n), goal) for j in range(1, n + 1)):
+                return False
+        return True

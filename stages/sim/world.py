@@ -225,16 +225,23 @@ class World:
                 p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=c)
         self.command(q_hand, q_arm)
 
-    def command(self, q_hand=None, q_arm=None) -> None:
-        """Set position targets (rad) for the hand (16,) and/or arm (7,) motors."""
+    def command(self, q_hand=None, q_arm=None, hand_efforts=None) -> None:
+        """Set position targets (rad) for the hand (16,) and/or arm (7,) motors; ``hand_efforts``
+        (16,) N*m caps the hand motors below their configured caps for this command (None:
+        the configured caps)."""
         d, c = self.config.drive, self.client
         if q_hand is not None:
+            efforts = (
+                self.hand_efforts
+                if hand_efforts is None
+                else np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
+            )
             p.setJointMotorControlArray(
                 self.robot,
                 self.hand_joints,
                 p.POSITION_CONTROL,
                 targetPositions=np.asarray(q_hand, float).tolist(),
-                forces=self.hand_efforts.tolist(),
+                forces=efforts.tolist(),
                 positionGains=[d.hand_position_gain] * 16,
                 velocityGains=[d.hand_velocity_gain] * 16,
                 physicsClientId=c,
