@@ -23,6 +23,7 @@ outward skin normal (the paper's fingertip point phi_p^i).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -399,14 +400,22 @@ def joint_limits(joints: list[Joint], names: tuple[str, ...]) -> np.ndarray:
     return np.array([[by_name[n].lower, by_name[n].upper] for n in names])
 
 
+@functools.cache
+def _limits(which: str) -> np.ndarray:
+    if which == "hand":
+        return joint_limits(hand_links_and_joints()[1], HAND_JOINTS)
+    return joint_limits(arm_links_and_joints()[1], ARM_JOINTS)
+
+
 def hand_joint_limits() -> np.ndarray:
-    """(16, 2) raw Allegro joint limits [lower, upper], rad, Allegro order."""
-    return joint_limits(hand_links_and_joints()[1], HAND_JOINTS)
+    """(16, 2) raw Allegro joint limits [lower, upper], rad, Allegro order (a fresh copy; the
+    description is built once per process)."""
+    return _limits("hand").copy()
 
 
 def arm_joint_limits() -> np.ndarray:
     """(7, 2) LBR4 joint limits [lower, upper], rad (K1a: +-165 / +-115 deg)."""
-    return joint_limits(arm_links_and_joints()[1], ARM_JOINTS)
+    return _limits("arm").copy()
 
 
 if __name__ == "__main__":  # the old entry point of `make urdf`; the writer is its own module now
