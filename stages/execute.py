@@ -224,11 +224,13 @@ def run(config: ExecuteConfig) -> dict[str, Any]:
 
 def execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     """One attempt on ``cfg.run`` (no regrasp)."""
+    from stages.io.lineage import check_plans
     from stages.io.run_files import read_contact, read_preshape, read_scene, write_json_file
     from stages.sim.config import load_sim_config
 
     run_dir = Path(cfg.run)
     scene, preshape, contact = read_scene(run_dir), read_preshape(run_dir), read_contact(run_dir)
+    check_plans(run_dir)  # the plans were made from this scene (a stale one: one line, exit 2)
     sim = load_sim_config(cfg.physics)
     physics = sim.record()
     key = outcome_key(cfg, run_dir, physics)

@@ -354,8 +354,11 @@ def _h5_problem(path: Path, err: Exception) -> str:
     message = _first_line(err)
     if "unable to lock" in message.lower():
         return "locked by another process (HDF5 file lock)"
-    with open(path, "rb") as handle:
-        head = handle.read(2048 + len(HDF5_SIGNATURE))
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(2048 + len(HDF5_SIGNATURE))
+    except OSError as read_err:  # a folder, no permission
+        return f"unreadable ({read_err.strerror or message})"
     # the superblock sits at 0 or after a user block of 512, 1024, 2048 ... bytes
     if not any(head[o : o + 8] == HDF5_SIGNATURE for o in (0, 512, 1024, 2048)):
         return "not an HDF5 file"
@@ -399,7 +402,7 @@ def _exists_message(path: Path) -> str:
     try:
         file = h5py.File(path, "r", locking=False)
     except (OSError, ValueError) as err:
-        return f"{path} exists and is {_h5_problem(path, err)}, not a grasp dataset; {elsewhere}"
+        return f"{path} exists and is not a grasp dataset ({_h5_problem(path, err)}); {elsewhere}"
     with file:
         schema = file.attrs.get("schema")
     if schema != GRASPS_SCHEMA:

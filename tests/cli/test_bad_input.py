@@ -116,22 +116,9 @@ def corrupt_checkpoint(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     return argv, r"pointsdf\.pt is damaged or was changed after training"
 
 
-def _execute_checks_lineage() -> bool:
-    source = (REPO / "stages" / "execute.py").read_text()
-    return "check_inputs" in source or "check_plans" in source
-
-
 CASES: list[Callable] = [
     stale_preshape,
-    pytest.param(
-        stale_contact,
-        marks=pytest.mark.xfail(
-            not _execute_checks_lineage(),
-            reason="stages/execute.py does not call stages.io.lineage yet (its owner adds it)",
-            raises=AssertionError,
-            strict=True,
-        ),
-    ),
+    stale_contact,
     damaged_grasps,
     truncated_grasps,
     foreign_file_resume,
