@@ -445,13 +445,21 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
     """Evaluate: run (or resume) every scene, write results.csv after each, then the report.
 
     ``progress(episodes_done, episodes_total, successes, executed)`` is called once with the
-    finished episodes of a resumed folder and after every scene.
+    finished episodes of a resumed folder and after every scene. The folder is locked
+    meanwhile: a second evaluation into it is refused with the pid.
     """
-    from stages.io.manifest import git_commit, write_manifest
+    from stages.io.lock import ArtifactLock
 
     tasks, settings = resolve(config)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    with ArtifactLock(out / SETTINGS_FILE, what=f"evaluation folder {out}"):
+        return _run(config, tasks, settings, out, progress)
+
+
+def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
+    from stages.io.manifest import git_commit, write_manifest
+
     _check_settings(out, settings)
     rows_by_task: dict[int, list[dict]] = {}
     todo = []

@@ -223,7 +223,15 @@ def run(config: ExecuteConfig) -> dict[str, Any]:
 
 
 def execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
-    """One attempt on ``cfg.run`` (no regrasp)."""
+    """One attempt on ``cfg.run`` (no regrasp); the folder's outcome is locked meanwhile (a
+    second ``execute`` on it is refused with the pid)."""
+    from stages.io.lock import ArtifactLock
+
+    with ArtifactLock(Path(cfg.run) / OUTCOME_FILE, what=f"run folder {cfg.run}"):
+        return _execute_once(cfg)
+
+
+def _execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     from stages.io.lineage import check_plans
     from stages.io.run_files import read_contact, read_preshape, read_scene, write_json_file
     from stages.sim.config import load_sim_config

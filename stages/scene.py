@@ -132,7 +132,15 @@ def _remove_downstream(run_dir: Path, scene_bytes: bytes) -> list[str]:
 
 
 def run(config: SceneConfig) -> SceneResult:
-    """Build the world, settle the object, render and perceive; write the run folder."""
+    """Build the world, settle the object, render and perceive; write the run folder (locked
+    while this runs: a second ``scene`` on the same folder is refused with the pid)."""
+    from stages.io.lock import ArtifactLock
+
+    with ArtifactLock(Path(config.run) / SCENE_FILE, what=f"run folder {config.run}"):
+        return _run(config)
+
+
+def _run(config: SceneConfig) -> SceneResult:
     from stages.episode.scene import place_object
     from stages.objects.registry import get_object
     from stages.perception.perceive import perceive

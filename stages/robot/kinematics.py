@@ -19,6 +19,7 @@ from stages.resources import data_path
 from stages.robot.description import (
     ARM_BASE_LINK,
     ARM_JOINTS,
+    FINGERS,
     HAND_JOINTS,
     HAND_URDF,
     PALM_LINK,
@@ -57,6 +58,46 @@ def transform_points(T: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     return p @ T[:, :3, :3].transpose(1, 2) + T[:, None, :3, 3]
 
 
+@dataclass(frozen=True)
+class LinkPointSet:
+    """Points fixed on the four moving links of the fingers, ready for :meth:`HandKinematics.
+    link_points` (build with :meth:`HandKinematics.point_set`).
+
+    ``finger`` (K,) int 0-3 (index, middle, ring, thumb), ``link`` (K,) int 0-3 (the finger's
+    ``link_<k>`` the point moves with) and ``local`` (K, 3) m, the point in that link's frame.
+    ``names`` (K,) are the links the points were given on (a fixed child such as
+    ``<finger>_biotac_skin`` is folded into its moving parent).
+    """
+
+    finger: torch.Tensor
+    link: torch.Tensor
+    local: torch.Tensor
+    names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.local.shape[0])
+
+
+@dataclass(frozen=True)
+class LinkPoints:
+    """Link points in the palm frame: ``points`` (B, K, 3) m and, when asked for, their
+    Jacobians ``jacobians`` (B, K, 3, 16) m/rad w.r.t. the hand joints (zero outside the
+    point's own finger and beyond its link)."""
+
+    points: torch.Tensor
+    jacobians: torch.Tensor | None
+
+
+def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (..., 3, 3) about unit ``axis`` (..., 3) by ``angle`` (...) rad."""
+    x, y, z = axis.unbind(-1)
+    zero = torch.zeros_like(x)
+    K = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*x.shape, 3, 3)
+    s, c = torch.sin(angle)[..., None, None], torch.cos(angle)[..., None, None]
+    eye = torch.eye(3, dtype=axis.dtype, device=axis.device).expand_as(K)
+    return eye + s * K + (1.0 - c) * (K @ K)
+
+
 class HandKinematics:
     """FK and Jacobians of the Allegro + BioTac hand, in the palm frame.
 
@@ -82,6 +123,17 @@ class HandKinematics:
             pk.SerialChain(chain32, link, PALM_LINK).to(dtype=dtype, device=self.device)
             for link in SURFACE_LINKS
         ]
+        # the four revolute joints of every finger, for the one-pass FK of link_frames:
+        # fixed offsets (4 fingers, 4 joints, 4, 4) and unit axes (4, 4, 3) in the child frame
+        offsets, axes = [], []
+        for f in range(N_FINGERS):
+            for j in range(JOINTS_PER_FINGER):
+                joint = self.chain.find_frame(_finger_link(f, j)).joint
+                offsets.append(joint.offset.get_matrix()[0])
+                axes.append(joint.axis / joint.axis.norm())
+        shape = (N_FINGERS, JOINTS_PER_FINGER)
+        self._joint_offsets = torch.stack(offsets).reshape(*shape, 4, 4)
+        self._joint_axes = torch.stack(axes).reshape(*shape, 3)
 
     def link_poses(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
         """Pose of every link in the palm frame: name -> (B, 4, 4)."""
@@ -141,6 +193,112 @@ class HandKinematics:
                 J[:, 3:], normal[:, :, None].expand(-1, -1, 4), dim=1
             )
         return J_points, J_normals
+
+
+    # ------------------------------------------------------------------------------------------
+    # points on links
+
+    def link_frames(self, q: torch.Tensor) -> torch.Tensor:
+        """Poses of every finger's ``link_0`` .. ``link_3`` in the palm frame, (B, 4, 4, 4, 4)
+        (batch, finger, link, 4 x 4), in one vectorised pass over the four fingers."""
+        q = _as_batch(q, 16, self.dtype, self.device)
+        B = q.shape[0]
+        angles = q.reshape(B, N_FINGERS, JOINTS_PER_FINGER)
+        motion = torch.zeros(B, N_FINGERS, JOINTS_PER_FINGER, 4, 4, dtype=q.dtype, device=q.device)
+        motion[..., :3, :3] = _rotation_about(self._joint_axes.expand(B, -1, -1, -1), angles)
+        motion[..., 3, 3] = 1.0
+        local = self._joint_offsets @ motion  # parent -> child of every joint
+        frames = [local[:, :, 0]]
+        for j in range(1, JOINTS_PER_FINGER):
+            frames.append(frames[-1] @ local[:, :, j])
+        return torch.stack(frames, dim=2)
+
+    def point_set(self, links, local) -> LinkPointSet:
+        """A :class:`LinkPointSet` from ``links`` (K,) link names and ``local`` (K, 3) m points
+        in those links' frames. A link must be a finger's ``link_<k>`` or a link fixed to one
+        (``<finger>_biotac_skin``, ``<finger>_biotac_surface``); its points are moved into the
+        frame of the moving link they ride on."""
+        links = tuple(links)
+        local = torch.as_tensor(np.asarray(local, dtype=float), dtype=self.dtype)
+        if local.shape != (len(links), 3):
+            raise ValueError(f"expected (K, 3) points for {len(links)} links, got {local.shape}")
+        finger, link, moved = [], [], []
+        for name, p in zip(links, local, strict=True):
+            frame, T = self.chain.find_frame(name), torch.eye(4, dtype=self.dtype)
+            if frame is None:
+                raise ValueError(f"no link {name!r} in the hand")
+            while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
+                T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
+                frame = self._parent_of(frame.name)
+            f, k = _finger_and_index(frame.name)
+            finger.append(f)
+            link.append(k)
+            moved.append(T[:3, :3] @ p + T[:3, 3])
+        return LinkPointSet(
+            torch.tensor(finger, dtype=torch.long, device=self.device),
+            torch.tensor(link, dtype=torch.long, device=self.device),
+            torch.stack(moved).to(self.device) if moved else local.to(self.device),
+            links,
+        )
+
+    def _parent_of(self, name: str):
+        for frame in self.chain._root.children if False else []:  # pragma: no cover
+            pass
+        return self._parents[name]
+
+    @cached_property
+    def _parents(self) -> dict:
+        parents = {}
+        stack = [self.chain._root]
+        while stack:
+            frame = stack.pop()
+            for child in frame.children:
+                parents[child.name] = frame
+                stack.append(child)
+        return parents
+
+    def link_points(
+        self, q: torch.Tensor, point_set: LinkPointSet, jacobians: bool = True
+    ) -> LinkPoints:
+        """Palm-frame positions (B, K, 3) m of the points of ``point_set`` at hand joints ``q``
+        (B, 16) and, with ``jacobians``, d(point)/dq (B, K, 3, 16) m/rad: for a point on link k
+        of finger f, column 4 f + j (j <= k) is ``a_j x (x - o_j)`` with ``a_j`` the joint's
+        axis and ``o_j`` its origin in the palm frame (the frame of link j); other columns
+        are zero. One FK pass (:meth:`link_frames`) for the whole batch."""
+        frames = self.link_frames(q)  # (B, 4, 4, 4, 4)
+        B = frames.shape[0]
+        T = frames[:, point_set.finger, point_set.link]  # (B, K, 4, 4)
+        p = point_set.local.to(frames.dtype)
+        points = (T[..., :3, :3] @ p[None, :, :, None])[..., 0] + T[..., :3, 3]
+        if not jacobians:
+            return LinkPoints(points, None)
+        # joint j of finger f turns about R_(link j) a_j through the origin of link j
+        axes = (frames[..., :3, :3] @ self._joint_axes[None, ..., None])[..., 0]  # (B, 4, 4, 3)
+        origins = frames[..., :3, 3]
+        a = axes[:, point_set.finger]  # (B, K, 4, 3)
+        o = origins[:, point_set.finger]
+        columns = torch.cross(a, points[:, :, None, :] - o, dim=-1)  # (B, K, 4, 3)
+        moves = torch.arange(JOINTS_PER_FINGER, device=self.device)[None, :] <= point_set.link[
+            :, None
+        ]  # (K, 4): joint j moves a point on link k when j <= k
+        columns = columns * moves[None, :, :, None].to(columns.dtype)
+        K = len(point_set)
+        J = points.new_zeros(B, K, N_FINGERS, JOINTS_PER_FINGER, 3)
+        J[:, torch.arange(K), point_set.finger] = columns
+        return LinkPoints(points, J.reshape(B, K, 16, 3).transpose(2, 3))
+
+
+def _finger_link(finger: int, k: int) -> str:
+    return f"{FINGERS[finger]}_link_{k}"
+
+
+def _finger_and_index(link: str) -> tuple[int, int]:
+    """(finger 0-3, k 0-3) of a moving link ``<finger>_link_<k>``."""
+    for f, name in enumerate(FINGERS):
+        for k in range(JOINTS_PER_FINGER):
+            if link == _finger_link(f, k):
+                return f, k
+    raise ValueError(f"{link!r} does not move with a finger joint")
 
 
 class RobotKinematics:

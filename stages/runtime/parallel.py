@@ -6,11 +6,15 @@ on Ray.
 Ray ``max_calls=1``): OMPL can be seeded once per process, so ``evaluate`` needs it for
 reproducible arm paths. A worker that dies breaks a process pool; :meth:`TaskRunner.as_completed`
 reruns the unfinished tasks once in a new pool and then reports them as failed.
+
+Pool workers die with the process that started them (Linux ``PR_SET_PDEATHSIG``): a killed
+``collect`` or ``evaluate`` leaves no worker writing on into its files.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -19,6 +23,24 @@ from stages.errors import InputError
 log = logging.getLogger(__name__)
 
 EXECUTORS = ("local", "ray")
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent: int) -> None:
+    """Pool initializer: ask the kernel to SIGKILL this worker when its parent dies (Linux;
+    elsewhere nothing), and exit at once if the parent is already gone."""
+    import ctypes
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the parent check below still runs
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
 
 
 class TaskRunner:
@@ -77,6 +99,8 @@ class TaskRunner:
             self.workers,
             mp_context=mp.get_context("spawn"),
             max_tasks_per_child=1 if self.fresh_process else None,
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
         )
 
     # ----------------------------------------------------------------------------- running

@@ -49,3 +49,39 @@ def test_bad_settings_are_input_errors():
         TaskRunner(square_or_fail, 1, executor="slurm")
     with pytest.raises(InputError, match="--workers"):
         TaskRunner(square_or_fail, -1)
+
+
+def test_pool_workers_die_with_their_parent(tmp_path):
+    """SIGKILL a process that runs a pool: its worker is gone within seconds (no orphan)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pid_file = tmp_path / "worker.pid"
+    script = (
+        "import os, time\n"
+        "from stages.runtime.parallel import TaskRunner\n"
+        "def work(path):\n"
+        "    open(path, 'w').write(str(os.getpid()))\n"
+        "    time.sleep(60)\n"
+        "if __name__ == '__main__':\n"
+        f"    TaskRunner(work, 1).map([{str(pid_file)!r}])\n"
+    )
+    (tmp_path / "parent.py").write_text(script)
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "parent.py")])
+    for _ in range(200):
+        if pid_file.is_file() and pid_file.read_text():
+            break
+        time.sleep(0.05)
+    worker = int(pid_file.read_text())
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    for _ in range(100):
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.05)
+    os.kill(worker, signal.SIGKILL)
+    raise AssertionError(f"worker {worker} outlived its killed parent")
