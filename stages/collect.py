@@ -21,6 +21,11 @@ from stages.errors import InputError, VtgraspError
 log = logging.getLogger(__name__)
 
 
+RUN_ONLY_SETTINGS = ("resume", "workers", "executor", "ray_address")
+"""How a run was carried out, not what it collects: not stored in the file's ``config``, so an
+interrupted-and-resumed file equals an uninterrupted one."""
+
+
 @dataclass
 class CollectConfig:
     """What to collect."""
@@ -140,7 +145,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         config.out,
         config.objects,
         config.seed,
-        {k: str(v) for k, v in asdict(config).items()},
+        {k: str(v) for k, v in asdict(config).items() if k not in RUN_ONLY_SETTINGS},
         config.resume,
         execution=execution,
     )

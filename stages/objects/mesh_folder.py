@@ -198,7 +198,7 @@ class MeshFolderSet:
             visual=visual_parts,
             surface=lambda: scan,
             mass_mesh=lambda: hulls,
-            display_name=info.display_name if info else entry.name,
+            display_name=entry.name,  # the user's name (the matched YCB entry is in meta)
             category=info.category if info else None,
             rgba=(0.85, 0.85, 0.85, 1.0),
             meta={
@@ -206,6 +206,7 @@ class MeshFolderSet:
                 "layout": entry.layout,
                 "mass_source": mass_source,
                 "ycb_id": info.ycb_id if info else "",
+                "ycb_like_name": info.name if info else "",
                 "watertight": bool(scan.is_watertight),
             },
         )

@@ -19,6 +19,11 @@ sits), the alignment residual is faded out over the last ``angle_fade`` metres o
 smooth factor ``|v|^2 / (|v|^2 + angle_fade^2)``; beyond a few ``angle_fade`` it is Eq. 5 as
 written. ``angle_fade = 0`` gives the bare term.
 
+Beyond the paper, :class:`LinkClearance` keeps the rest of the fingertip off SDF^: points
+sampled on the distal links' collision shapes (:func:`distal_link_points`) must satisfy
+``SDF^(x_k(q)) >= c_k``, which the solver linearises per iteration through the points'
+Jacobians (``A dq >= b`` rows of the step).
+
 The solver that minimises f is :mod:`stages.planning.contact`.
 """
 
@@ -30,10 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from scipy.spatial.transform import Rotation
+
 from stages.geometry.rigid import as_rigid_transform
 from stages.geometry.sdf import SignedDistance
+from stages.robot.description import FINGERS, Shape, hand_links_and_joints
 from stages.robot.joints import N_FINGERS
-from stages.robot.kinematics import HandKinematics
+from stages.robot.kinematics import HandKinematics, LinkPointSet
 
 N_JOINTS = 16
 N_VARS = N_JOINTS + 3 * N_FINGERS
@@ -235,3 +243,206 @@ class ContactObjective:
     def jacobian(self, x: np.ndarray, alpha: float) -> np.ndarray:
         """Jacobian (20, 28) of :meth:`residual` at x (28,)."""
         return self.jacobian_of(self.iterate(x), alpha)
+
+
+# --------------------------------------------------------------------------------------------
+# keeping the distal links off SDF^ (beyond the paper)
+
+LINK_CLEARANCE = 3e-3
+"""m; default clearance of the points on the boxes of ``link_2``, ``link_3`` and the BioTac
+base: with a point spacing of :data:`LINK_POINT_SPACING`, a 90-degree object edge cannot reach
+between four such points (it would need a gap of about 2 sqrt(2) x clearance = 8.5 mm)."""
+SKIN_CLEARANCE = 1.5e-3
+"""m; default clearance of the skin-capsule points beyond :data:`PAD_RADIUS` of the pad."""
+PAD_RADIUS = 10e-3
+"""m; skin points closer than this to the fingertip point phi_p are not constrained.
+
+Why: phi_p (the BioTac central surface point) lies 0.7 mm inside the skin capsule, and the
+capsule's outward normal there is 10 degrees off the pad normal, so with phi_p on SDF^'s zero
+level the skin around it is necessarily a little inside. On a flat face the capsule (axis
+5 degrees off perpendicular to the pad normal, the distal link boxes 3 mm behind the pad)
+first touches at its distal cap, 5.4-8 mm from phi_p, whatever the finger's pitch; a pad
+radius of 10 mm leaves that region free and constrains the proximal half of the skin, its
+proximal cap, sides and back."""
+LINK_POINT_SPACING = 7e-3
+"""m; largest spacing of the sampled points along a box edge or the capsule surface."""
+INSIDE_TOLERANCE = 5e-4
+"""m; a sampled point deeper than this inside another shape of the same link is dropped
+(it cannot touch the object first)."""
+
+
+def _grid(extent: float, spacing: float) -> np.ndarray:
+    n = int(math.ceil(extent / spacing - 1e-9)) + 1
+    return np.linspace(-extent / 2, extent / 2, max(n, 2))
+
+
+def _box_surface(size, spacing: float) -> np.ndarray:
+    """Points (N, 3) on the surface of a box of full extents ``size`` centred at the origin:
+    a lattice no coarser than ``spacing`` per axis, corners, edges and faces included."""
+    axes = [_grid(e, spacing) for e in size]
+    X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    on_face = np.zeros(len(X), dtype=bool)
+    for k, a in enumerate(axes):
+        on_face |= np.isclose(X[:, k], a[0]) | np.isclose(X[:, k], a[-1])
+    return X[on_face]
+
+
+def _capsule_surface(radius: float, length: float, spacing: float) -> np.ndarray:
+    """Points (N, 3) on a capsule along z (sphere centres at z = +-length/2): rings on the
+    cylinder and on both caps (with their poles), arcs no longer than ``spacing``."""
+    n_around = max(int(math.ceil(2 * math.pi * radius / spacing)), 6)
+    theta = np.linspace(0.0, 2 * math.pi, n_around, endpoint=False)
+    ring = np.stack([np.cos(theta), np.sin(theta)], axis=1) * radius
+    points = [np.c_[ring, np.full(n_around, z)] for z in _grid(length, spacing)]
+    n_polar = max(int(math.ceil(0.5 * math.pi * radius / spacing)), 1)
+    for end in (-1.0, 1.0):
+        for phi in np.linspace(0.0, 0.5 * math.pi, n_polar + 1)[1:-1]:
+            z = end * (length / 2 + radius * math.sin(phi))
+            points.append(np.c_[ring * math.cos(phi), np.full(n_around, z)])
+        points.append(np.array([[0.0, 0.0, end * (length / 2 + radius)]]))
+    return np.concatenate(points)
+
+
+def _pose(shape: Shape) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", shape.rpy).as_matrix()
+    T[:3, 3] = shape.xyz
+    return T
+
+
+def _shape_surface(shape: Shape, spacing: float) -> np.ndarray:
+    """Surface points (N, 3) of a box or capsule in its link's frame."""
+    if shape.kind == "box":
+        local = _box_surface(shape.dims, spacing)
+    elif shape.kind == "capsule":
+        local = _capsule_surface(shape.dims[0], shape.dims[1], spacing)
+    else:
+        raise ValueError(f"no point sampling for a {shape.kind}")
+    T = _pose(shape)
+    return local @ T[:3, :3].T + T[:3, 3]
+
+
+def _depth_inside(shape: Shape, points: np.ndarray) -> np.ndarray:
+    """How deep (N,) m points (link frame) are inside a box or capsule (negative outside)."""
+    T = _pose(shape)
+    local = (points - T[:3, 3]) @ T[:3, :3]
+    if shape.kind == "box":
+        return np.min(np.asarray(shape.dims) / 2 - np.abs(local), axis=1)
+    radius, length = shape.dims
+    z = np.clip(local[:, 2], -length / 2, length / 2)
+    axis_point = np.c_[np.zeros((len(local), 2)), z]
+    return radius - np.linalg.norm(local - axis_point, axis=1)
+
+
+def distal_link_points(
+    kinematics: HandKinematics,
+    link_clearance: float = LINK_CLEARANCE,
+    skin_clearance: float = SKIN_CLEARANCE,
+    pad_radius: float = PAD_RADIUS,
+    spacing: float = LINK_POINT_SPACING,
+) -> tuple[LinkPointSet, np.ndarray]:
+    """The constrained points of :class:`LinkClearance` and their clearances (K,) m.
+
+    Per finger (thumb included): the surface lattices of the boxes of ``link_2`` and
+    ``link_3`` (the distal link box and the BioTac base box on it), clearance
+    ``link_clearance``; and points on the skin capsule of ``<finger>_biotac_skin`` farther
+    than ``pad_radius`` from the fingertip point phi_p, clearance ``skin_clearance`` (see
+    :data:`PAD_RADIUS`). Points deeper than :data:`INSIDE_TOLERANCE` inside another shape of
+    the same link are left out. Shapes are those of :mod:`stages.robot.description`.
+    """
+    links = {link.name: link for link in hand_links_and_joints()[0]}
+    names: list[str] = []
+    local: list[np.ndarray] = []
+    clearance: list[np.ndarray] = []
+    for finger in FINGERS:
+        distal = f"{finger}_link_3"
+        skin = f"{finger}_biotac_skin"
+        # every shape in the distal link's frame (the skin link is fixed to it)
+        on_distal = kinematics.point_set([skin, f"{finger}_biotac_surface"], np.zeros((2, 3)))
+        T_skin = np.eye(4)
+        T_skin[:3, 3] = on_distal.local[0].numpy()
+        pad = on_distal.local[1].numpy()
+        groups = [(f"{finger}_link_2", links[f"{finger}_link_2"].shapes, np.eye(4), False)]
+        distal_shapes = [(s, np.eye(4)) for s in links[distal].shapes]
+        distal_shapes += [(s, T_skin) for s in links[skin].shapes]
+        for k, (shape, T) in enumerate(distal_shapes):
+            points = _shape_surface(shape, spacing) @ T[:3, :3].T + T[:3, 3]
+            keep = np.ones(len(points), dtype=bool)
+            for m, (other, T_other) in enumerate(distal_shapes):
+                if m != k:
+                    moved = (points - T_other[:3, 3]) @ T_other[:3, :3]
+                    keep &= _depth_inside(other, moved) <= INSIDE_TOLERANCE
+            is_skin = shape.kind == "capsule"
+            if is_skin:
+                keep &= np.linalg.norm(points - pad, axis=1) >= pad_radius
+            points = points[keep]
+            names += [distal] * len(points)
+            local.append(points)
+            clearance.append(np.full(len(points), skin_clearance if is_skin else link_clearance))
+        for name, shapes, _, _ in groups:
+            points = np.concatenate([_shape_surface(s, spacing) for s in shapes])
+            names += [name] * len(points)
+            local.append(points)
+            clearance.append(np.full(len(points), link_clearance))
+    return kinematics.point_set(names, np.concatenate(local)), np.concatenate(clearance)
+
+
+class LinkClearance:
+    """Inequality constraints ``g_k(q) = SDF^(x_k(q)) - c_k >= 0`` on points ``x_k`` fixed on
+    the hand's links (palm frame), for one palm pose and SDF source (those of ``objective``).
+
+    Args:
+        objective: Eq. 5 for this palm pose and SDF (its frames and SDF queries are used).
+        point_set: the points (:func:`distal_link_points`).
+        clearance: (K,) m, ``c_k``.
+    """
+
+    def __init__(
+        self, objective: ContactObjective, point_set: LinkPointSet, clearance: np.ndarray
+    ):
+        self.objective = objective
+        self.kinematics = objective.kinematics
+        self.point_set = point_set
+        self.clearance = np.asarray(clearance, dtype=float).reshape(len(point_set))
+        self.finger = point_set.finger.cpu().numpy()
+
+    def __len__(self) -> int:
+        return len(self.point_set)
+
+    def points(self, Q: np.ndarray) -> np.ndarray:
+        """Palm-frame points (B, K, 3) m at the joint rows of ``Q`` (B, 16)."""
+        Q = torch.as_tensor(np.asarray(Q, float), dtype=self.kinematics.dtype).reshape(-1, 16)
+        return self.kinematics.link_points(Q, self.point_set, jacobians=False).points.numpy()
+
+    def values(self, points: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+        """``g`` (N,) m at palm-frame points (N, 3), those of the constraints ``index`` (N,)
+        (all K when None)."""
+        c = self.clearance if index is None else self.clearance[index]
+        return self.objective.query_sdf(points)[0] - c
+
+    def linearise(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At joints ``q`` (16,): ``g`` (K,) m, its Jacobian ``G`` (K, 16) m/rad (the palm-frame
+        SDF^ gradient at each point times the point's Jacobian) and the points (K, 3)."""
+        Q = torch.as_tensor(np.asarray(q, float), dtype=self.kinematics.dtype).reshape(1, 16)
+        at = self.kinematics.link_points(Q, self.point_set)
+        points, J = at.points[0].numpy(), at.jacobians[0].numpy()
+        values, grads = self.objective.query_sdf(points)
+        return values - self.clearance, np.einsum("ki,kij->kj", grads, J), points
+
+    def feasible(self, Q: np.ndarray, g: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Per finger (B, 4) bool: at each joint row of ``Q`` (B, 16) no constraint is violated
+        that holds at the current point (values ``g`` (K,), points (K, 3)), and none that is
+        violated there got worse. SDF^ is queried only where the move of a point could have
+        taken it that far: an SDF is 1-Lipschitz, so ``g`` drops by at most the move."""
+        trial = self.points(Q)
+        floor = np.minimum(g, 0.0)
+        moved = np.linalg.norm(trial - points, axis=2)  # (B, K)
+        ask = g - moved < floor
+        ok = np.ones(moved.shape, dtype=bool)
+        if np.any(ask):
+            b, k = np.nonzero(ask)
+            ok[b, k] = self.values(trial[b, k], k) >= floor[k]
+        per_finger = np.ones((len(Q), N_FINGERS), dtype=bool)
+        for i in range(N_FINGERS):
+            per_finger[:, i] = ok[:, self.finger == i].all(axis=1)
+        return per_finger

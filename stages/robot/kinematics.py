@@ -229,7 +229,7 @@ class HandKinematics:
                 raise ValueError(f"no link {name!r} in the hand")
             while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
                 T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
-                frame = self._parent_of(frame.name)
+                frame = self._parents[frame.name]
             f, k = _finger_and_index(frame.name)
             finger.append(f)
             link.append(k)
@@ -241,13 +241,9 @@ class HandKinematics:
             links,
         )
 
-    def _parent_of(self, name: str):
-        for frame in self.chain._root.children if False else []:  # pragma: no cover
-            pass
-        return self._parents[name]
-
     @cached_property
     def _parents(self) -> dict:
+        """Link name -> parent frame (pytorch-kinematics) of the hand tree."""
         parents = {}
         stack = [self.chain._root]
         while stack:

@@ -19,11 +19,12 @@ URDF_MASSES = {  # model.urdf <mass> values of the four shared objects, kg
     "YcbMasterChefCan": 0.404,
     "YcbMustardBottle": 0.603,
 }
-# paper names via the aliases in data/objects/ycb_like.yaml
+# the matching ycb-like entries via the aliases in data/objects/ycb_like.yaml (their category
+# and list mass are used; the name shown stays the folder's)
 PAPER = {
     "YcbCrackerBox": ("cheezeit", "tall"),
-    "YcbGelatinBox": ("jello red", "low_profile"),
-    "YcbMasterChefCan": ("master chef", "tall"),
+    "YcbGelatinBox": ("jello_red", "low_profile"),
+    "YcbMasterChefCan": ("master_chef", "tall"),
     "YcbMustardBottle": ("mustard", "tall"),
 }
 
@@ -33,7 +34,8 @@ def test_reads_the_four_shared_objects(ycb_dir):
     for name, mass in URDF_MASSES.items():
         model = get_object(ycb_dir, name)
         assert model.mass == pytest.approx(mass)
-        assert (model.display_name, model.category) == PAPER[name]
+        assert model.display_name == name  # the user's name, never the built-in one
+        assert (model.meta["ycb_like_name"], model.category) == PAPER[name]
         assert model.meta["mass_source"] == "URDF <mass>"
 
 
