@@ -226,7 +226,9 @@ def execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     """One attempt on ``cfg.run`` (no regrasp); the folder's outcome is locked meanwhile (a
     second ``execute`` on it is refused with the pid)."""
     from stages.io.lock import ArtifactLock
+    from stages.io.run_files import read_scene
 
+    read_scene(cfg.run)  # a missing or foreign folder: one line, before anything is written
     with ArtifactLock(Path(cfg.run) / OUTCOME_FILE, what=f"run folder {cfg.run}"):
         return _execute_once(cfg)
 

@@ -135,7 +135,11 @@ def run(config: SceneConfig) -> SceneResult:
     """Build the world, settle the object, render and perceive; write the run folder (locked
     while this runs: a second ``scene`` on the same folder is refused with the pid)."""
     from stages.io.lock import ArtifactLock
+    from stages.objects.registry import get_object
 
+    if not math.isfinite(config.yaw_deg):
+        raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
+    get_object(config.objects, config.object)  # an unknown object: one line, nothing written
     with ArtifactLock(Path(config.run) / SCENE_FILE, what=f"run folder {config.run}"):
         return _run(config)
 
