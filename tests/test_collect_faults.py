@@ -3,6 +3,7 @@ the same file as an uninterrupted run (timings excluded), and never a lock error
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -31,7 +32,10 @@ def _collect(out, *extra: str) -> subprocess.Popen:
 def _content(path):
     with h5py.File(path, "r") as f:
         arrays = {k: f[k][()] for k in FIELDS if k != "time_total"}
-        attrs = {k: f.attrs[k] for k in ("trials_done", "committed", "no_preshape", "config")}
+        attrs = {k: f.attrs[k] for k in ("trials_done", "committed", "no_preshape")}
+        config = json.loads(f.attrs["config"])
+        config.pop("out")  # the file's own path
+        attrs["config"] = config
     return arrays, attrs
 
 
