@@ -72,8 +72,10 @@ class PlanPreshapeConfig:
     """Best-ranked preshapes tried for IK, collisions and an arm path (one batched IK)."""
     clearance: float = 0.004
     """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
-    path_timeout: float = 2.0
-    """s of RRT-Connect per candidate."""
+    path_timeout: float = 60.0
+    """s of wall time per candidate's arm path: a safety net only. The planner's budget is
+    counted in validity checks (:class:`stages.planning.arm_path.ArmPathOptions.max_checks`),
+    so the same seed gives the same path under any load."""
     contact_checks: int = 4
     """Beyond the paper (``ours`` only, off with ``paper_faithful``): feasible candidates (a
     valid arm goal included) are checked by solving Eq. 5 with alpha = 0 on PointSDF from their

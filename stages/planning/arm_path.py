@@ -7,16 +7,17 @@ comes within ``clearance`` of an obstacle and the robot does not touch itself (P
 self-collision, with the URDF's allowed pairs filtered, as in :class:`~stages.sim.world.World`).
 The goal state itself sits next to the object: there the *uninflated* box is the obstacle and
 the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may already reach
-around the box (the contact planner closes them from there); the same rule holds within 0.05
-rad of the goal in every joint, the final approach. Elsewhere the inflated box applies to every
-link (:meth:`ArmPathPlanner.valid_on_path`).
+around the box (the contact planner closes them from there); the same rule holds within
+``approach`` rad of the goal in every joint, the final approach. Elsewhere the inflated box
+applies to every link (:meth:`ArmPathPlanner.valid_on_path`).
 
 The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
 the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
-on an idle or a loaded machine (a wall-clock ``timeout`` far above normal is only a safety net,
-status ``timeout``). A motion is valid when its states every ``resolution`` x the joint space's
+on an idle or a loaded machine; a wall-clock ``timeout`` far above normal is only a safety net
+(status ``timeout``). A motion is valid when its states every ``resolution`` x the joint space's
 extent are; the returned, interpolated path is checked again by that rule (every waypoint and
-the segments between them), and one that fails is planned again with 4x denser motion checks.
+the states between them), and one that fails is planned again with 4x denser motion checks
+(``REPAIR_SEGMENT_FACTOR``); if that one fails too, the status is ``no_path``.
 
 OMPL is imported only here, lazily: it prints reference-leak lines at interpreter exit.
 """
@@ -35,8 +36,6 @@ from stages.robot.description import arm_joint_limits
 log = logging.getLogger(__name__)
 
 FINGER_PREFIXES = ("index_", "middle_", "ring_", "thumb_")
-GOAL_APPROACH = 0.05
-"""rad; within this of the goal in every joint the goal's obstacle rule applies."""
 REPAIR_SEGMENT_FACTOR = 4
 """Motion checks per ``resolution`` step of the plan made again when a path fails its check."""
 _BOUNDS_EPS = float(np.finfo(float).eps)  # OMPL's RealVectorBounds test (satisfiesBounds)
@@ -46,25 +45,35 @@ _BOUNDS_EPS = float(np.finfo(float).eps)  # OMPL's RealVectorBounds test (satisf
 class ArmPathOptions:
     """Settings of :class:`ArmPathPlanner`."""
 
-    max_checks: int = 40_000
-    """State-validity checks RRT-Connect may spend on one search (its budget, counted in work:
-    the result does not depend on the machine's load). The search stops between iterations, so
-    it may overrun by one iteration's checks."""
+    max_checks: int = 20_000
+    """State-validity checks one RRT-Connect search may spend (its budget, counted in work so
+    that the result does not depend on the machine's load; about 3 s on one idle core). It
+    looks at the budget between iterations, so it may overrun by one iteration's checks. On the
+    90 arm-path problems of the 54 ycb-like survey scenes (3 plans each), successful searches
+    took 341 checks (median), 3,230 (95th percentile); all but the two hardest goals (pringles
+    at 0 deg, whose plans failed in the old 2 s too) took at most 8,006."""
     simplify_checks: int = 20_000
-    """State-validity checks the shortcutting of a found path may spend at most (it usually
-    ends by itself, with no shortcut left to find, well before)."""
+    """State-validity checks the shortcutting of a found path may spend at most; it ends by
+    itself, with no shortcut left to find, well before (at most 7,095 on the survey problems)."""
     timeout: float = 60.0
-    """s of wall time a plan may take at most: a safety net far above the budgets' cost, hit
-    only on a stalled machine (status ``timeout``, no path: its result would depend on load)."""
+    """s of wall time a plan may take at most: a safety net far above what the budgets cost
+    (status ``timeout``, no path, as its result would depend on the machine's load)."""
     clearance: float = 0.005
     """m the robot keeps from the table and the box along the path."""
     box_inflation: float = 0.01
     """m added to every side of the perceived box for the motion (not for the goal)."""
     resolution: float = 0.002
     """OMPL's longest valid segment, as a fraction of the joint space's extent (13.4 rad for the
-    LBR4, so a check every 0.027 rad)."""
+    LBR4: a check every 0.027 rad). Sampled every 0.005 rad, the survey's paths planned at the
+    old 0.01 broke the rule by up to 19 mm away from the goal (82 of 879 paths); at 0.002 by at
+    most 2.7 mm (14 of 270), for 3x the checks (0.4 s instead of 0.08 s a plan, median)."""
     waypoints: int = 40
     """States of the returned (interpolated) path."""
+    approach: float = 0.15
+    """rad; within this of the goal in every joint (the final approach) the goal's obstacle rule
+    applies. At the old 0.05, with checks every 0.027 rad, the goals of tall objects (pitcher,
+    pringles) were pockets that 27 of 30 searches of 200,000 checks did not leave; their old
+    paths had jumped the band between checks 0.13 rad apart, fingers inside the inflated box."""
 
 
 @dataclass
@@ -217,15 +226,17 @@ class ArmPathPlanner:
 
     def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
         """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's
-        box (uninflated, distal finger links exempt) within ``GOAL_APPROACH`` of the goal in
+        box (uninflated, distal finger links exempt) within ``options.approach`` of the goal in
         every joint, the inflated box elsewhere."""
-        near_goal = np.abs(np.asarray(q_arm) - np.asarray(q_goal)).max() < GOAL_APPROACH
+        near_goal = np.abs(np.asarray(q_arm) - np.asarray(q_goal)).max() < self.options.approach
         return self.valid(q_arm, box="goal" if near_goal else "motion")
 
     def plan(self, q_start: np.ndarray, q_goal: np.ndarray, seed: int = 0) -> ArmPath:
-        """RRT-Connect from ``q_start`` to ``q_goal`` (7,) rad; the path is simplified and
-        interpolated to ``options.waypoints`` states. A start or goal beyond the joint limits
-        or in collision is refused before any search (``start_invalid`` / ``goal_invalid``)."""
+        """RRT-Connect from ``q_start`` to ``q_goal`` (7,) rad; the path is simplified,
+        interpolated to ``options.waypoints`` states and checked (see the module docstring).
+        A start or goal beyond the joint limits or in collision is refused before any search
+        (``start_invalid`` / ``goal_invalid``); ``no_path`` when a search spends its
+        ``max_checks``, ``timeout`` past ``options.timeout`` s of wall time."""
         from ompl import util as ou
 
         t0, c0 = time.perf_counter(), self.checks
@@ -281,20 +292,22 @@ class ArmPathPlanner:
         si = setup.getSpaceInformation()
         setup.setPlanner(og.RRTConnect(si))
         budget = _Budget(self, opts.max_checks, deadline)
+        # no polling period: a PTC with one evaluates the callable in a thread (it deadlocks)
         solved = setup.solve(ob.PlannerTerminationCondition(budget))
+        used = budget.used
         if budget.timed_out:
-            return "timeout", np.zeros((0, 7)), budget.used
+            return "timeout", np.zeros((0, 7)), used
         if not (solved and setup.haveExactSolutionPath()):
-            return "no_path", np.zeros((0, 7)), budget.used
+            return "no_path", np.zeros((0, 7)), used
         path = og.PathGeometric(setup.getSolutionPath())
         shortcut = _Budget(self, opts.simplify_checks, deadline)
         og.PathSimplifier(si).simplify(path, ob.PlannerTerminationCondition(shortcut))
         if shortcut.timed_out:
-            return "timeout", np.zeros((0, 7)), budget.used
+            return "timeout", np.zeros((0, 7)), used
         path.interpolate(opts.waypoints)
         q = np.array([[path.getState(k)[i] for i in range(7)] for k in range(path.getStateCount())])
         q[0], q[-1] = start, goal
-        return "ok", q, budget.used
+        return "ok", q, used
 
     def _follows_rule(self, q: np.ndarray, goal: np.ndarray) -> bool:
         """True when every waypoint of ``q`` (K, 7) rad after the first, and the states between

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-PATH_FAILURES = ("no_path", "goal_invalid", "start_invalid")
+PATH_FAILURES = ("no_path", "goal_invalid", "start_invalid", "timeout")
 """Rejection reasons that make a plan without a chosen candidate a ``no_path`` (not a
 ``no_preshape``)."""
 
