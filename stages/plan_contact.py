@@ -1,8 +1,9 @@
 """``vtgrasp plan-contact``: fingertip contacts on the estimated object surface (paper §IV-B).
 
 From ``preshape.json`` (palm pose and hand joints) Eq. 5 is solved by Gauss-Newton
-(:mod:`stages.planning.contact`; alpha = 1/j², line search projected out of self-collision)
-against a signed distance SDF^ of the object:
+(:mod:`stages.planning.contact`; alpha = 1/j², line search projected out of self-collision;
+beyond the paper, the distal links, BioTac bases and skins kept off SDF^ except at the pads,
+``link_clearance``) against a signed distance SDF^ of the object:
 
 - ``pointsdf`` (default): PointSDF's estimate of the *whole* object from the one partial view
   (``cloud.ply``), from ``pointsdf.pt`` in the models folder;
@@ -68,11 +69,31 @@ class PlanContactConfig:
     """m; beyond the paper, SDF^ is cut this far above the table so that no fingertip is
     planned onto the object's bottom edge (:class:`stages.geometry.sdf.AboveTableSDF`); None:
     the paper's Eq. 5 on SDF^ alone."""
+    link_clearance: bool = False
+    """Beyond the paper (opt-in, ``--link-clearance``): keep the distal links, the BioTac base
+    and the skin off SDF^ except at the pad
+    (:attr:`stages.planning.contact.ContactOptions.link_clearance`). Measured on 18 true-mesh
+    scenes: non-skin links on the object after closing 9/18 -> 0/18, >= 3 skins on it 7/18 ->
+    16/18, but all tips within 5 mm of SDF^ 17/18 -> 12/18 and solves 3.4x slower."""
+
+    def contact_options(self, alpha: str | None = None):
+        """The :class:`~stages.planning.contact.ContactOptions` of this plan's solves (alpha
+        schedule ``alpha``, the config's own when None)."""
+        from stages.planning.contact import ContactOptions
+
+        return ContactOptions(
+            alpha=self.alpha if alpha is None else alpha, link_clearance=self.uses_link_clearance
+        )
+
+    @property
+    def uses_link_clearance(self) -> bool:
+        """Whether the solves keep the links off SDF^."""
+        return bool(self.link_clearance)
 
 
 def run(config: PlanContactConfig) -> dict:
     """Plan and write ``contact.json``; returns its record."""
-    from stages.planning.contact import ContactOptions, solve_contact
+    from stages.planning.contact import solve_contact
     from stages.robot.self_collision import HandSelfCollision
 
     if config.sdf not in SDF_SOURCES:
@@ -88,6 +109,7 @@ def run(config: PlanContactConfig) -> dict:
         "alpha": config.alpha,
         "preshape_status": preshape["status"],
         "table_clearance": config.table_clearance,
+        "link_clearance": config.uses_link_clearance,
     }
     inputs = {"scene": run_dir / "scene.json", "preshape": run_dir / "preshape.json"}
     if preshape["status"] not in EXECUTABLE_PRESHAPES:
@@ -107,7 +129,7 @@ def run(config: PlanContactConfig) -> dict:
                 q0,
                 T_world_palm,
                 sdf,
-                ContactOptions(alpha=config.alpha),
+                config.contact_options(),
                 self_collision=self_collision,
             )
             first = {
@@ -117,7 +139,7 @@ def run(config: PlanContactConfig) -> dict:
             }
             polished = config.polish and str(result.status) != "converged"
             if polished:  # alpha = 0 from the unconverged result and from the preshape: best
-                zero = ContactOptions(alpha="zero")
+                zero = config.contact_options("zero")
                 tries = [
                     solve_contact(start, T_world_palm, sdf, zero, self_collision=self_collision)
                     for start in (result.q, q0)
@@ -136,6 +158,7 @@ def run(config: PlanContactConfig) -> dict:
             fingertip_normals=result.fingertip_normals.tolist(),
             sdf_at_fingertips=result.sdf_at_fingertips.tolist(),
             residual=float(result.residual),
+            link_gap=result.as_dict()["link_gap"],
             iterations=int(result.iterations),
             first_solve=first,
             polished=polished,

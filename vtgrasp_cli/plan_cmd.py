@@ -63,6 +63,12 @@ def plan_contact_command(
     paper_faithful: bool = typer.Option(
         False, "--paper-faithful", help="The paper's Eq. 5 on SDF^ alone (no table cut)."
     ),
+    link_clearance: bool = typer.Option(
+        False,
+        "--link-clearance",
+        help="Beyond the paper: keep the distal links, BioTac base and skin (but the pad) off "
+        "SDF^ (more skins on the object, fewer tips reaching it; slower).",
+    ),
 ) -> None:
     """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
     from stages import plan_contact as stage
@@ -76,6 +82,7 @@ def plan_contact_command(
             seed=seed,
             polish=not no_polish,
             table_clearance=None if paper_faithful else table_clearance,
+            link_clearance=link_clearance and not paper_faithful,
         )
     )
     line = f"contact: {record['status']}"

@@ -21,12 +21,22 @@ The solver is damped Gauss-Newton (:mod:`stages.planning.least_squares`) on the 
   joints) and added as a cut ``c(q) >= margin`` to the step's least-squares problem, which is
   solved again (the fingers a cut couples then share a step length); after ``max_cuts`` cuts
   the colliding fingers' steps are shrunk towards the current, collision-free iterate;
+- beyond the paper (``link_clearance``, opt-in): the distal links (``link_2``,
+  ``link_3``), the BioTac base box and the skin outside its pad kept off SDF^ by inequality
+  constraints ``SDF^(x_k(q)) >= c_k`` on points sampled on those shapes
+  (:class:`~stages.planning.contact_objective.LinkClearance`). The points near their bound
+  are linearised at each iterate through their Jacobians and added to the step as
+  ``A dx >= b`` rows (solved as a least-distance problem; a row never asks a point for more
+  room than it has, so the step still descends), and a finger's trial step is accepted only
+  where all its points keep their bound. A point that starts within its clearance keeps the
+  room it starts with; a finger that starts inside SDF^ is left to the paper's Eq. 5;
 - stopping rules: contact tolerance (converged); step below ``step_tol``, relative decrease
   below ``stall_rtol`` over ``stall_window`` iterations, no acceptable step, ``max_iters``
   (stalled).
 
 Every ``q`` a solve returns (converged or stalled) is within the joint limits and, with
-``check_self_collision`` (default), free of self-collision. An expected failure (a start in
+``check_self_collision`` (default), free of self-collision; with ``link_clearance``,
+its link points keep their clearance unless they started without it. An expected failure (a start in
 self-collision, non-finite joints, a stalled solve) is a :class:`ContactResult` with a status;
 bad input (wrong shapes, an invalid transform or options) raises
 :class:`~stages.errors.InputError`.
@@ -50,12 +60,19 @@ from stages.geometry.sdf import MeshSDF, SignedDistance
 from stages.planning.contact_objective import (
     CONTACT_ROWS,
     DEFAULT_ANGLE_FADE,
+    LINK_CLEARANCE,
+    LINK_POINT_SPACING,
     N_FINGERS,
     N_JOINTS,
     N_RESIDUALS,
     N_VARS,
+    PAD_RADIUS,
+    SKIN_CLEARANCE,
     ContactObjective,
     Iterate,
+    LinkClearance,
+    LinkState,
+    distal_link_points,
     expand_per_finger,
     finger_columns,
     finger_objectives,
@@ -75,7 +92,7 @@ from stages.planning.least_squares import (
     project_trials,
 )
 from stages.robot.description import FINGERS
-from stages.robot.kinematics import HandKinematics
+from stages.robot.kinematics import HandKinematics, LinkPointSet
 from stages.robot.self_collision import HandSelfCollision, SelfCollision
 
 log = logging.getLogger(__name__)
@@ -159,6 +176,30 @@ class ContactOptions:
     """rad; finite-difference step of the clearance gradient."""
     check_self_collision: bool = True
     """Project the line search out of self-collision (paper); False skips the checks."""
+    link_clearance: bool = False
+    """Beyond the paper (opt-in): keep the distal links, the BioTac base and the skin (except
+    its pad) at least their clearance off SDF^ (see the module docstring); False: the paper's
+    Eq. 5."""
+    link_box_clearance: float = LINK_CLEARANCE
+    """m; clearance of the points on the boxes of link 2, link 3 and the BioTac base."""
+    skin_clearance: float = SKIN_CLEARANCE
+    """m; clearance of the skin points outside the pad."""
+    pad_radius: float = PAD_RADIUS
+    """m; skin points this close to the fingertip point (and the skin beyond it towards the
+    tip, palmar side) carry no clearance
+    (:func:`~stages.planning.contact_objective.skin_pad_mask`)."""
+    link_point_spacing: float = LINK_POINT_SPACING
+    """m; spacing of the sampled link points."""
+    link_margin: float = 2e-4
+    """m; a point with more room than this keeps at least this much in the linearised step
+    (slack for the curvature of SDF^ and of the finger's motion)."""
+    link_activation: float = 0.01
+    """m; only points closer than this to their clearance enter the step's constraints (and
+    only those are queried at each iterate, see
+    :class:`~stages.planning.contact_objective.LinkClearance`)."""
+    link_rows: int = 32
+    """Most constraint rows per finger in a step (the points with the least room first; a
+    finger's four joints leave at most four of them independent)."""
     clamp_start: bool = True
     """Clamp a start outside the joint limits onto them; False reports it infeasible."""
 
@@ -188,6 +229,7 @@ class ContactOptions:
             "max_iters": self.max_iters,
             "contact_tol": self.contact_tol,
             "max_backtracks": self.max_backtracks,
+            "link_rows": self.link_rows,
             "max_joint_step": self.max_joint_step,
             "max_point_step": self.max_point_step,
             "stall_window": self.stall_window,
@@ -209,9 +251,16 @@ class ContactOptions:
             self.max_retries,
             self.max_cuts,
             self.clearance_margin,
+            self.link_box_clearance,
+            self.skin_clearance,
+            self.pad_radius,
+            self.link_margin,
+            self.link_activation,
         )
         if min(non_negative) < 0 or not self.clearance_step > 0:
             raise InputError("contact options: tolerances, damping and counts must be >= 0")
+        if not self.link_point_spacing > 0:
+            raise InputError("contact option link_point_spacing must be positive")
         return self
 
 
@@ -244,6 +293,10 @@ class ContactResult:
     contact_history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     solve_time: float = 0.0
     """s, wall time of the solve."""
+    link_gap: float = math.nan
+    """m, the smallest ``SDF(x_k) - c_k`` over the constrained link points at ``q`` (>= 0: every
+    link point keeps its clearance; beyond ``link_activation`` a lower bound); nan when
+    ``link_clearance`` is off."""
 
     def in_contact(self, tol: float = 2e-3) -> np.ndarray:
         """(4,) bool: fingertip within ``tol`` m of the surface."""
@@ -262,6 +315,7 @@ class ContactResult:
             "status": str(self.status),
             "message": self.message,
             "solve_time": float(self.solve_time),
+            "link_gap": None if math.isnan(self.link_gap) else float(self.link_gap),
         }
 
 
@@ -325,6 +379,17 @@ class ContactSolver:
             self._collision = HandSelfCollision()
             self._owns_collision = True
         return self._collision
+
+    def link_points(self, options: ContactOptions) -> tuple[LinkPointSet, np.ndarray]:
+        """The constrained link points and their clearances (K,) m for ``options`` (built once
+        per hand model and set of clearances)."""
+        key = (
+            options.link_box_clearance,
+            options.skin_clearance,
+            options.pad_radius,
+            options.link_point_spacing,
+        )
+        return _distal_link_points(self.kinematics, *key)
 
     def close(self) -> None:
         """Disconnect the self-collision client if this solver made it."""
@@ -408,7 +473,19 @@ class ContactSolver:
         if not (np.all(np.isfinite(it.sdf)) and np.all(np.isfinite(it.sdf_grad))):
             return infeasible(q, "SDF is not finite at the start auxiliary points")
         checker = self.self_collision if opts.check_self_collision else None
-        problem = _ContactProblem(objective, opts, self._lower, self._upper, checker)
+        links = LinkClearance(objective, *self.link_points(opts)) if opts.link_clearance else None
+        problem = _ContactProblem(objective, opts, self._lower, self._upper, checker, links)
+        if links is not None:
+            at = problem.start_links(q)
+            if not np.all(np.isfinite(at.g)):
+                return infeasible(q, "SDF is not finite at the start link points")
+            if at.g.min() < 0:
+                log.debug(
+                    "start link points lack clearance by up to %.2g m; fingers %s start in "
+                    "SDF^ and are not kept off it",
+                    -at.g.min(),
+                    links.inactive_fingers,
+                )
         run = levenberg_marquardt(problem, it, opts.gauss_newton())
         it, j = run.point, run.iterations
         if run.termination is Termination.CONVERGED:
@@ -432,6 +509,7 @@ class ContactSolver:
                 [float(r[CONTACT_ROWS] @ r[CONTACT_ROWS]) for r in run.residual_history]
             ),
             solve_time=time.perf_counter() - start,
+            link_gap=math.nan if links is None else problem.link_gap(it.q),
         )
         log.debug(
             "contact solve %s after %d iterations (%s): max |SDF(tip)| %.2e m, %.3f s",
@@ -454,6 +532,7 @@ class _ContactProblem:
         opts: validated solver settings.
         lower, upper: (16,) rad, hand joint limits.
         checker: the self-collision checker; None when ``opts.check_self_collision`` is off.
+        links: the link clearance constraints; None when ``opts.link_clearance`` is off.
     """
 
     def __init__(
@@ -463,12 +542,15 @@ class _ContactProblem:
         lower: np.ndarray,
         upper: np.ndarray,
         checker: HandSelfCollision | None,
+        links: LinkClearance | None = None,
     ):
         self.objective = objective
         self.opts = opts
         self._lower = lower
         self._upper = upper
         self.checker = checker
+        self.links = links
+        self._at: LinkState | None = None
 
     def residual(self, it: Iterate, iteration: int) -> np.ndarray:
         """(20,) at ``it`` under the alpha of step ``iteration + 1``."""
@@ -505,13 +587,17 @@ class _ContactProblem:
         grad = J.T @ r
         free = np.ones(N_VARS, dtype=bool)
         free[:N_JOINTS] = bound_free_mask(it.q, grad[:N_JOINTS], self._lower, self._upper)
+        link_A, link_b = self._link_rows(it.q)
         cuts_A: list[np.ndarray] = []
         cuts_b: list[float] = []
         search = _Search(None, f)
         for _ in range(opts.max_retries + 1):
             while True:
-                cons = (np.array(cuts_A), np.array(cuts_b)) if cuts_A else None
-                dx = gauss_newton_step(J, r, damping, free, cons, scaled=True)
+                rows_A, rows_b = [*link_A, *cuts_A], [*link_b, *cuts_b]
+                cons = (np.array(rows_A), np.array(rows_b)) if rows_A else None
+                # hundreds of link rows, four independent directions per finger: the dual
+                method = "dual" if link_A else "active_set"
+                dx = gauss_newton_step(J, r, damping, free, cons, scaled=True, method=method)
                 cutting = len(cuts_A) < opts.max_cuts
                 # with the cuts used up, fingers shrink their steps one by one again
                 group = _finger_groups(cuts_A) if cutting else np.arange(N_FINGERS)
@@ -528,6 +614,65 @@ class _ContactProblem:
                 return search.accepted, search.f, damping
             damping *= opts.damping_growth
         return search.accepted, search.f, damping
+
+    def start_links(self, q: np.ndarray) -> LinkState:
+        """The link state at the start ``q`` (16,) (:meth:`LinkClearance.start`)."""
+        self._at = self.links.start(q, self.opts.link_activation)
+        return self._at
+
+    def link_gap(self, q: np.ndarray) -> float:
+        """m, the smallest ``g`` at ``q`` (16,) (exact when below ``link_activation``; above,
+        a lower bound)."""
+        return float(self._link_state(q).g.min())
+
+    def _link_rows(self, q: np.ndarray) -> tuple[list[np.ndarray], list[float]]:
+        """The link clearance at ``q`` (16,) as rows ``a . dx >= b`` of the step (28,): the
+        points within ``link_activation`` of their bound (at most ``link_rows`` per finger)
+        keep ``link_margin`` of room or, with less, lose none (``b <= 0``: the zero step is
+        feasible, so the constrained step still descends; :meth:`LinkClearance.rows`). The
+        state is kept for the line search and the next iterate."""
+        if self.links is None:
+            return [], []
+        self._at = self._link_state(q)
+        opts = self.opts
+        _, G, b = self.links.rows(self._at, opts.link_activation, opts.link_rows, opts.link_margin)
+        rows = np.zeros((len(b), N_VARS))
+        rows[:, :N_JOINTS] = G
+        keep = np.abs(G).sum(axis=1) > 0
+        return list(rows[keep]), list(b[keep])
+
+    def _link_state(self, q: np.ndarray) -> LinkState:
+        """The link state at ``q``, from the previous one (queries only the near points)."""
+        at = self._at
+        if at is not None and np.array_equal(at.q, q):
+            return at
+        return self.links.state(q, at, self.opts.link_activation)
+
+    def _link_aware(self, it: Iterate, X: np.ndarray, acceptable: np.ndarray, index: np.ndarray):
+        """``next_level(g, after)``: the first trial after ``after`` (rows of ``X`` (K, 28))
+        that ``acceptable`` (K, G) accepts for group ``g`` and, with the link constraints on,
+        where every finger of the group keeps its links clear
+        (:meth:`LinkClearance.feasible` from ``it``, one trial at a time and only where asked:
+        mostly the full step alone), or -1. Trials found infeasible are struck from
+        ``acceptable``."""
+        if self.links is None:
+            return lambda g, after: next_acceptable(acceptable, g, after)
+        self._at = self._link_state(it.q)
+        clear: dict[int, np.ndarray] = {}
+
+        def next_level(g: int, after: int) -> int:
+            while True:
+                k = next_acceptable(acceptable, g, after)
+                if k < 0:
+                    return k
+                if k not in clear:
+                    clear[k] = self.links.feasible(X[k : k + 1, :N_JOINTS], self._at)[0]
+                if clear[k][index == g].all():
+                    return k
+                acceptable[k, g] = False
+                after = k
+
+        return next_level
 
     def _clearance_cut(
         self, q: np.ndarray, q_c: np.ndarray, collision: SelfCollision
@@ -583,7 +728,8 @@ class _ContactProblem:
         # acceptable[k, g]: step length t[k] satisfies Armijo for group g
         index, acceptable = blockwise_armijo(per_finger, slopes, f0, group, opts.armijo)
         n_groups = acceptable.shape[1]
-        level = np.array([next_acceptable(acceptable, g, -1) for g in range(n_groups)])
+        next_level = self._link_aware(it, X, acceptable, index)
+        level = np.array([next_level(g, -1) for g in range(n_groups)])
 
         def combine() -> tuple[Iterate, float]:
             """The point whose finger i sits at its group's chosen level (current if none)."""
@@ -618,7 +764,7 @@ class _ContactProblem:
             involved = {int(index[f]) for f in _colliding_fingers(collision)}
             for g in involved or range(n_groups):
                 if level[g] >= 0:
-                    level[g] = next_acceptable(acceptable, g, level[g])
+                    level[g] = next_level(g, level[g])
             trial, f_t = combine()
         if first is None:
             return _Search(None, float(f0.sum()))
@@ -644,6 +790,12 @@ def _cap_steps(dx: np.ndarray, group: np.ndarray, max_joint: float, max_point: f
     for label in np.unique(group):
         scale[group == label] = scale[group == label].min()
     return dx * expand_per_finger(scale)
+
+
+@functools.lru_cache(maxsize=8)
+def _distal_link_points(kinematics: HandKinematics, *key: float):
+    """:func:`distal_link_points`, cached (the point sets are read-only)."""
+    return distal_link_points(kinematics, *key)
 
 
 @functools.cache

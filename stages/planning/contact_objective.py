@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-
 from scipy.spatial.transform import Rotation
 
 from stages.geometry.rigid import as_rigid_transform
@@ -248,24 +247,22 @@ class ContactObjective:
 # --------------------------------------------------------------------------------------------
 # keeping the distal links off SDF^ (beyond the paper)
 
-LINK_CLEARANCE = 3e-3
+LINK_CLEARANCE = 2e-3
 """m; default clearance of the points on the boxes of ``link_2``, ``link_3`` and the BioTac
-base: with a point spacing of :data:`LINK_POINT_SPACING`, a 90-degree object edge cannot reach
-between four such points (it would need a gap of about 2 sqrt(2) x clearance = 8.5 mm)."""
-SKIN_CLEARANCE = 1.5e-3
-"""m; default clearance of the skin-capsule points beyond :data:`PAD_RADIUS` of the pad."""
+base."""
+SKIN_CLEARANCE = 1e-3
+"""m; default clearance of the skin-capsule points outside the pad (:func:`skin_pad_mask`)."""
 PAD_RADIUS = 10e-3
-"""m; skin points closer than this to the fingertip point phi_p are not constrained.
-
-Why: phi_p (the BioTac central surface point) lies 0.7 mm inside the skin capsule, and the
-capsule's outward normal there is 10 degrees off the pad normal, so with phi_p on SDF^'s zero
-level the skin around it is necessarily a little inside. On a flat face the capsule (axis
-5 degrees off perpendicular to the pad normal, the distal link boxes 3 mm behind the pad)
-first touches at its distal cap, 5.4-8 mm from phi_p, whatever the finger's pitch; a pad
-radius of 10 mm leaves that region free and constrains the proximal half of the skin, its
-proximal cap, sides and back."""
+"""m; skin points closer than this to the fingertip point phi_p are not constrained, nor are
+those on the palmar half of the skin beyond phi_p towards the tip (see :func:`skin_pad_mask`)."""
 LINK_POINT_SPACING = 7e-3
-"""m; largest spacing of the sampled points along a box edge or the capsule surface."""
+"""m; largest spacing of the sampled points on a shape (see :data:`EDGE_SPACING`)."""
+EDGE_SPACING = 2.5
+"""Points on a shape with clearance c are spaced at most this times c apart (and at most
+:data:`LINK_POINT_SPACING`): a 90-degree object edge that reaches depth p into a face between
+two rows of points spaced h apart is ``(h/2 - p)/sqrt(2)`` from them, so with ``h < 2 sqrt(2) c``
+no such edge gets in while the points keep their clearance (2.5 leaves room for the sag of
+the skin capsule between its points, 0.1 mm at its 2.5 mm spacing)."""
 INSIDE_TOLERANCE = 5e-4
 """m; a sampled point deeper than this inside another shape of the same link is dropped
 (it cannot touch the object first)."""
@@ -303,6 +300,11 @@ def _capsule_surface(radius: float, length: float, spacing: float) -> np.ndarray
     return np.concatenate(points)
 
 
+def _spacing(spacing: float, clearance: float) -> float:
+    """Point spacing (m) on a shape with ``clearance`` m (see :data:`EDGE_SPACING`)."""
+    return min(spacing, EDGE_SPACING * clearance) if clearance > 0 else spacing
+
+
 def _pose(shape: Shape) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler("xyz", shape.rpy).as_matrix()
@@ -334,6 +336,34 @@ def _depth_inside(shape: Shape, points: np.ndarray) -> np.ndarray:
     return radius - np.linalg.norm(local - axis_point, axis=1)
 
 
+def skin_pad_mask(
+    points: np.ndarray, capsule: Shape, T_capsule: np.ndarray, pad: np.ndarray, radius: float
+) -> np.ndarray:
+    """(N,) bool: which of ``points`` (N, 3) on a skin capsule (posed at ``T_capsule`` (4, 4)
+    in the distal link's frame, like ``pad``) belong to the pad around the fingertip point
+    ``pad`` (3,), and so carry no clearance.
+
+    The pad is the skin within ``radius`` of phi_p, plus the palmar half of the skin beyond
+    phi_p towards the tip (axial coordinate past phi_p's, on phi_p's side of the axis).
+    Why: phi_p lies 0.7 mm inside the capsule, so with phi_p on SDF^'s zero level the skin
+    around it is a little inside; and the capsule's axis is tilted 15 degrees towards the pad
+    from the distal link's, whose boxes stand 2.9 mm behind phi_p in the link's palmar
+    direction, so on a flat face (any pitch that keeps those boxes off it) the skin first
+    touches at its distal end, 5-12 mm from phi_p. What stays constrained is the proximal
+    skin (beyond ``radius``), its proximal cap, its sides and back.
+    """
+    T = np.asarray(T_capsule, float)
+    _, length = capsule.dims
+    to_local = lambda x: (np.asarray(x, float) - T[:3, 3]) @ T[:3, :3]  # noqa: E731
+    local, p = to_local(points), to_local(pad)
+    # phi_p's side of the axis, perpendicular to it
+    side = np.array([p[0], p[1], 0.0])
+    side /= max(np.linalg.norm(side), 1e-12)
+    z_pad = float(np.clip(p[2], -length / 2, length / 2))
+    beyond = (local[:, 2] >= z_pad) & (local[:, :2] @ side[:2] > 0.0)
+    return (np.linalg.norm(local - p, axis=1) < radius) | beyond
+
+
 def distal_link_points(
     kinematics: HandKinematics,
     link_clearance: float = LINK_CLEARANCE,
@@ -345,9 +375,10 @@ def distal_link_points(
 
     Per finger (thumb included): the surface lattices of the boxes of ``link_2`` and
     ``link_3`` (the distal link box and the BioTac base box on it), clearance
-    ``link_clearance``; and points on the skin capsule of ``<finger>_biotac_skin`` farther
-    than ``pad_radius`` from the fingertip point phi_p, clearance ``skin_clearance`` (see
-    :data:`PAD_RADIUS`). Points deeper than :data:`INSIDE_TOLERANCE` inside another shape of
+    ``link_clearance``; and points on the skin capsule of ``<finger>_biotac_skin`` outside
+    the pad (:func:`skin_pad_mask` with ``pad_radius``), clearance ``skin_clearance``. On each
+    shape the points are spaced at most ``spacing`` and :data:`EDGE_SPACING` times its
+    clearance apart. Points deeper than :data:`INSIDE_TOLERANCE` inside another shape of
     the same link are left out. Shapes are those of :mod:`stages.robot.description`.
     """
     links = {link.name: link for link in hand_links_and_joints()[0]}
@@ -358,38 +389,65 @@ def distal_link_points(
         distal = f"{finger}_link_3"
         skin = f"{finger}_biotac_skin"
         # every shape in the distal link's frame (the skin link is fixed to it)
-        on_distal = kinematics.point_set([skin, f"{finger}_biotac_surface"], np.zeros((2, 3)))
-        T_skin = np.eye(4)
-        T_skin[:3, 3] = on_distal.local[0].numpy()
-        pad = on_distal.local[1].numpy()
-        groups = [(f"{finger}_link_2", links[f"{finger}_link_2"].shapes, np.eye(4), False)]
+        T_skin = kinematics.chain.find_frame(skin).joint.offset.get_matrix()[0].cpu().numpy()
+        pad = kinematics.point_set([f"{finger}_biotac_surface"], np.zeros((1, 3))).local[0]
+        pad = pad.cpu().numpy()
         distal_shapes = [(s, np.eye(4)) for s in links[distal].shapes]
         distal_shapes += [(s, T_skin) for s in links[skin].shapes]
         for k, (shape, T) in enumerate(distal_shapes):
-            points = _shape_surface(shape, spacing) @ T[:3, :3].T + T[:3, 3]
+            is_skin = shape.kind == "capsule"
+            c = skin_clearance if is_skin else link_clearance
+            points = _shape_surface(shape, _spacing(spacing, c)) @ T[:3, :3].T + T[:3, 3]
             keep = np.ones(len(points), dtype=bool)
             for m, (other, T_other) in enumerate(distal_shapes):
                 if m != k:
                     moved = (points - T_other[:3, 3]) @ T_other[:3, :3]
                     keep &= _depth_inside(other, moved) <= INSIDE_TOLERANCE
-            is_skin = shape.kind == "capsule"
             if is_skin:
-                keep &= np.linalg.norm(points - pad, axis=1) >= pad_radius
+                T_capsule = T_skin @ _pose(shape)
+                keep &= ~skin_pad_mask(points, shape, T_capsule, pad, pad_radius)
             points = points[keep]
             names += [distal] * len(points)
             local.append(points)
-            clearance.append(np.full(len(points), skin_clearance if is_skin else link_clearance))
-        for name, shapes, _, _ in groups:
-            points = np.concatenate([_shape_surface(s, spacing) for s in shapes])
-            names += [name] * len(points)
-            local.append(points)
-            clearance.append(np.full(len(points), link_clearance))
+            clearance.append(np.full(len(points), c))
+        middle = f"{finger}_link_2"
+        h = _spacing(spacing, link_clearance)
+        points = np.concatenate([_shape_surface(s, h) for s in links[middle].shapes])
+        names += [middle] * len(points)
+        local.append(points)
+        clearance.append(np.full(len(points), link_clearance))
     return kinematics.point_set(names, np.concatenate(local)), np.concatenate(clearance)
+
+
+@dataclass(frozen=True)
+class LinkState:
+    """The link clearance at one hand configuration ``q`` (16,): ``points`` (K, 3) palm frame;
+    ``g`` (K,) m, exact where ``exact`` (K,) bool and a lower bound elsewhere (see
+    :meth:`LinkClearance.state`); ``grads`` (K, 3), palm-frame SDF^ gradients where exact
+    (zero elsewhere); ``frames`` the link poses."""
+
+    q: np.ndarray
+    points: np.ndarray
+    g: np.ndarray
+    exact: np.ndarray
+    grads: np.ndarray
+    frames: np.ndarray
+    """(4, 4, 4, 4) poses of every finger's link_0 .. link_3, palm frame."""
 
 
 class LinkClearance:
     """Inequality constraints ``g_k(q) = SDF^(x_k(q)) - c_k >= 0`` on points ``x_k`` fixed on
     the hand's links (palm frame), for one palm pose and SDF source (those of ``objective``).
+
+    A solve starts with :meth:`start`: a point that starts within its clearance need only
+    keep the room it has (``g_k >= floor_k = min(0, g_k(q_0))``), and a finger that starts
+    with a link point inside SDF^ is not constrained at all (no motion can be asked not to
+    take any of its points deeper: a finger through a thin wall could not move).
+
+    SDF^ is assumed 1-Lipschitz (exact for a mesh distance and its table cut; a learned SDF is
+    only about so): a point that moved by ``d`` lost at most ``d`` of its ``g``, which lets
+    :meth:`state` and :meth:`feasible` query SDF^ only for the points that could be near
+    their bound.
 
     Args:
         objective: Eq. 5 for this palm pose and SDF (its frames and SDF queries are used).
@@ -397,51 +455,120 @@ class LinkClearance:
         clearance: (K,) m, ``c_k``.
     """
 
-    def __init__(
-        self, objective: ContactObjective, point_set: LinkPointSet, clearance: np.ndarray
-    ):
+    def __init__(self, objective: ContactObjective, point_set: LinkPointSet, clearance: np.ndarray):
         self.objective = objective
         self.kinematics = objective.kinematics
         self.point_set = point_set
         self.clearance = np.asarray(clearance, dtype=float).reshape(len(point_set))
         self.finger = point_set.finger.cpu().numpy()
+        self.link = point_set.link.cpu().numpy()
+        self._local = point_set.local.cpu().numpy()
+        self._radius = np.linalg.norm(self._local, axis=1)
+        body = self.finger * 4 + self.link
+        self._links = [body == b for b in np.unique(body)]
+        self.floor = np.zeros(len(point_set))
+        """(K,) m, the least ``g`` each point may take (see :meth:`start`)."""
+        self.active = np.ones(len(point_set), dtype=bool)
+        """(K,) the points that are constrained (see :meth:`start`)."""
 
     def __len__(self) -> int:
         return len(self.point_set)
 
+    def _joints(self, Q: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(Q, float), dtype=self.kinematics.dtype).reshape(-1, 16)
+
     def points(self, Q: np.ndarray) -> np.ndarray:
         """Palm-frame points (B, K, 3) m at the joint rows of ``Q`` (B, 16)."""
-        Q = torch.as_tensor(np.asarray(Q, float), dtype=self.kinematics.dtype).reshape(-1, 16)
-        return self.kinematics.link_points(Q, self.point_set, jacobians=False).points.numpy()
+        return self.kinematics.link_points(self._joints(Q), self.point_set, False).points.numpy()
 
-    def values(self, points: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
-        """``g`` (N,) m at palm-frame points (N, 3), those of the constraints ``index`` (N,)
-        (all K when None)."""
-        c = self.clearance if index is None else self.clearance[index]
-        return self.objective.query_sdf(points)[0] - c
+    def values(self, q: np.ndarray) -> np.ndarray:
+        """Exact ``g`` (K,) m at joints ``q`` (16,)."""
+        return self.objective.query_sdf(self.points(q)[0])[0] - self.clearance
 
-    def linearise(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """At joints ``q`` (16,): ``g`` (K,) m, its Jacobian ``G`` (K, 16) m/rad (the palm-frame
-        SDF^ gradient at each point times the point's Jacobian) and the points (K, 3)."""
-        Q = torch.as_tensor(np.asarray(q, float), dtype=self.kinematics.dtype).reshape(1, 16)
-        at = self.kinematics.link_points(Q, self.point_set)
-        points, J = at.points[0].numpy(), at.jacobians[0].numpy()
-        values, grads = self.objective.query_sdf(points)
-        return values - self.clearance, np.einsum("ki,kij->kj", grads, J), points
+    def start(self, q: np.ndarray, near: float = 0.0) -> LinkState:
+        """Set :attr:`floor` and :attr:`active` from the start joints ``q`` (16,) and return
+        the state there (every point that could be within ``near`` m of its clearance
+        queried)."""
+        self.floor = np.zeros(len(self))
+        self.active = np.ones(len(self), dtype=bool)
+        at = self.state(q, near=near)
+        self.floor = np.minimum(at.g, 0.0)
+        inside = at.g + self.clearance < 0.0
+        self.active = ~np.isin(self.finger, np.unique(self.finger[inside]))
+        return at
 
-    def feasible(self, Q: np.ndarray, g: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Per finger (B, 4) bool: at each joint row of ``Q`` (B, 16) no constraint is violated
-        that holds at the current point (values ``g`` (K,), points (K, 3)), and none that is
-        violated there got worse. SDF^ is queried only where the move of a point could have
-        taken it that far: an SDF is 1-Lipschitz, so ``g`` drops by at most the move."""
-        trial = self.points(Q)
-        floor = np.minimum(g, 0.0)
-        moved = np.linalg.norm(trial - points, axis=2)  # (B, K)
-        ask = g - moved < floor
-        ok = np.ones(moved.shape, dtype=bool)
+    @property
+    def inactive_fingers(self) -> list[int]:
+        """Fingers (0-3) left unconstrained by :meth:`start`."""
+        return sorted(set(self.finger[~self.active].tolist()))
+
+    def state(
+        self, q: np.ndarray, previous: LinkState | None = None, near: float = 0.0
+    ) -> LinkState:
+        """The constraints at joints ``q`` (16,): only the points whose lower bound on the
+        room ``g - floor`` is below ``near`` (m) are queried, the others keep that bound. The
+        bound on ``g`` is ``g_previous - |moved|`` from ``previous``, or without it
+        ``SDF^(centre) - |x_k - centre| - c_k`` from one query at the centre of each link's
+        points."""
+        frames = self.kinematics.link_frames(self._joints(q))
+        points = self.kinematics.link_points(self._joints(q), self.point_set, False)
+        frames, points = frames[0].numpy(), points.points[0].numpy()
+        if previous is None:
+            # one query per link: SDF^ at the centre of its points bounds them all
+            centres = np.stack([points[m].mean(axis=0) for m in self._links])
+            at_centre = self.objective.query_sdf(centres)[0]
+            bound = np.empty(len(self))
+            for m, c, d in zip(self._links, centres, at_centre, strict=True):
+                bound[m] = d - np.linalg.norm(points[m] - c, axis=1) - self.clearance[m]
+        else:
+            bound = previous.g - np.linalg.norm(points - previous.points, axis=1)
+        exact = (bound - self.floor < near) & self.active
+        g, grads = bound.copy(), np.zeros_like(points)
+        if np.any(exact):
+            values, grads[exact] = self.objective.query_sdf(points[exact])
+            g[exact] = values - self.clearance[exact]
+        return LinkState(np.array(q, dtype=float), points, g, exact, grads, frames)
+
+    def rows(self, state: LinkState, near: float, per_finger: int, margin: float):
+        """The linearised constraints at ``state`` as ``G dq >= b``: the active points with
+        less room ``h = g - floor`` than ``near`` m (at most ``per_finger`` per finger, least
+        room first) each keep ``min(margin, h)`` of it, ``h + G_k dq >= min(margin, h)`` (so
+        ``b <= 0``: the zero step is feasible). Returns ``(index (R,), G (R, 16) m/rad,
+        b (R,) m)``: the points' indices, ``G`` the SDF^ gradient times each point's
+        Jacobian."""
+        room = state.g - self.floor
+        candidates = np.flatnonzero(self.active & state.exact & (room < near))
+        chosen = []
+        for i in range(N_FINGERS):
+            mine = candidates[self.finger[candidates] == i]
+            chosen.append(mine[np.argsort(room[mine], kind="stable")[:per_finger]])
+        index = np.sort(np.concatenate(chosen))
+        if len(index) == 0:
+            return index, np.zeros((0, 16)), np.zeros(0)
+        subset = self.point_set.subset(index)
+        J = self.kinematics.link_points(self._joints(state.q), subset).jacobians[0].numpy()
+        h = room[index]
+        G = np.einsum("ki,kij->kj", state.grads[index], J)
+        return index, G, np.minimum(margin, h) - h
+
+    def feasible(self, Q: np.ndarray, state: LinkState) -> np.ndarray:
+        """Per finger (B, 4) bool: at each joint row of ``Q`` (B, 16) every active point keeps
+        ``g >= floor`` (``state`` is the current point). SDF^ is queried only where the move
+        of a point from ``state`` could have taken it that far; the move of a point ``p``
+        (link frame) on a link that moved from ``(R, t)`` to ``(R', t')`` is at most
+        ``|t' - t| + |R' - R|_F |p|``, so only those points are placed."""
+        frames = self.kinematics.link_frames(self._joints(Q)).numpy()  # (B, 4, 4, 4, 4)
+        dt = np.linalg.norm(frames[..., :3, 3] - state.frames[..., :3, 3], axis=-1)
+        dR = np.linalg.norm(frames[..., :3, :3] - state.frames[..., :3, :3], axis=(-2, -1))
+        moved = dt[:, self.finger, self.link] + dR[:, self.finger, self.link] * self._radius
+        ask = (state.g - moved < self.floor) & self.active  # (B, K)
+        ok = np.ones(ask.shape, dtype=bool)
         if np.any(ask):
             b, k = np.nonzero(ask)
-            ok[b, k] = self.values(trial[b, k], k) >= floor[k]
+            T = frames[b, self.finger[k], self.link[k]]  # (N, 4, 4)
+            points = np.einsum("nij,nj->ni", T[:, :3, :3], self._local[k]) + T[:, :3, 3]
+            g = self.objective.query_sdf(points)[0] - self.clearance[k]
+            ok[b, k] = g >= self.floor[k]
         per_finger = np.ones((len(Q), N_FINGERS), dtype=bool)
         for i in range(N_FINGERS):
             per_finger[:, i] = ok[:, self.finger == i].all(axis=1)

@@ -3,7 +3,8 @@
 Minimises ``f(x) = |r(x)|^2`` over x (n,) for a residual r (m,) with Jacobian J (m, n):
 
 - :func:`gauss_newton_step`: the damped step ``min |J dx + r|^2 + lambda dx^T D dx`` on the
-  free variables, optionally under linear inequalities ``A dx >= b`` (small active-set loop);
+  free variables, optionally under linear inequalities ``A dx >= b`` (a small active-set loop
+  for a few constraints, or the dual as non-negative least squares for many redundant ones);
 - :func:`bound_free_mask` and :func:`project_trials`: box bounds by an active set (a variable at
   a bound whose descent direction points out of the box is frozen for the step) and projection
   of every trial point onto the box;
@@ -25,9 +26,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Generic, Protocol, TypeVar
+from typing import Generic, Literal, Protocol, TypeVar
 
 import numpy as np
+from scipy.linalg import cho_factor, solve_triangular
+from scipy.optimize import nnls
 
 from stages.errors import InputError
 
@@ -39,14 +42,21 @@ def gauss_newton_step(
     free: np.ndarray | None = None,
     constraints: tuple[np.ndarray, np.ndarray] | None = None,
     scaled: bool = False,
+    method: Literal["active_set", "dual"] = "active_set",
 ) -> np.ndarray:
     """Damped Gauss-Newton step on the free variables.
 
     Minimises ``|J dx + r|^2 + damping dx^T D dx`` over ``dx`` (n,) with the variables not in
     ``free`` (n,) bool held at 0, subject to linear constraints ``A dx >= b`` when
-    ``constraints = (A (k, n), b (k,))`` is given (a small active-set loop); without
-    constraints this is ``(J^T J + damping D) dx = -J^T r``. ``D`` is the identity, or
-    ``diag(J^T J)`` (floored at 1e-12) when ``scaled``. ``J`` (m, n), ``r`` (m,).
+    ``constraints = (A (k, n), b (k,))`` is given; without constraints this is
+    ``(J^T J + damping D) dx = -J^T r``. ``D`` is the identity, or ``diag(J^T J)`` (floored at
+    1e-12) when ``scaled``. ``J`` (m, n), ``r`` (m,).
+
+    ``method`` picks the constrained solver: ``"active_set"`` adds the worst violated
+    constraint at a time (fine for a few cuts), ``"dual"`` solves the problem as a
+    least-distance program by non-negative least squares (:func:`least_distance_step`),
+    which is exact and fast for hundreds of linearly dependent constraints (points on one
+    rigid link); it falls back to the active set where the dual finds no feasible step.
     """
     n = J.shape[1]
     free = np.ones(n, dtype=bool) if free is None else np.asarray(free, dtype=bool)
@@ -62,6 +72,11 @@ def gauss_newton_step(
         dx[free] = _solve(H, -g)
         return dx
     A, b = np.asarray(constraints[0])[:, free], np.asarray(constraints[1], dtype=float)
+    if method == "dual":
+        step = least_distance_step(H, g, A, b)
+        if step is not None:
+            dx[free] = step
+            return dx
     active: list[int] = []
     step = _solve(H, -g)
     for _ in range(2 * len(b) + 1):
@@ -82,6 +97,40 @@ def gauss_newton_step(
             active.pop(int(np.argmin(mu)))  # a constraint that pulls the wrong way is not active
     dx[free] = step
     return dx
+
+
+def least_distance_step(
+    H: np.ndarray, g: np.ndarray, A: np.ndarray, b: np.ndarray
+) -> np.ndarray | None:
+    """``argmin 0.5 x^T H x + g^T x`` subject to ``A x >= b``, for ``H`` (n, n) positive
+    definite, ``g`` (n,), ``A`` (k, n), ``b`` (k,); None when the constraints admit no ``x``
+    (or ``H`` is not positive definite).
+
+    With ``H = L L^T`` and ``z = L^T x + L^-1 g`` this is the least-distance program
+    ``min |z|`` subject to ``G z >= h``, ``G = A L^-T``, ``h = b + A H^-1 g``, solved through
+    the non-negative least-squares problem ``min |E u - e|, u >= 0`` with ``E = [G^T; h^T]``
+    (n + 1, k) and ``e`` the last unit vector (Lawson & Hanson, Solving Least Squares
+    Problems, 1974, ch. 23): then ``z = -(E u - e)[:n] / (E u - e)[n]``. Redundant and
+    linearly dependent constraints need no special care.
+    """
+    n = len(g)
+    try:
+        L, _ = cho_factor(H, lower=True)
+    except np.linalg.LinAlgError:
+        return None
+    L = np.tril(L)
+    w = solve_triangular(L, g, lower=True)  # L^-1 g
+    G = solve_triangular(L, A.T, lower=True).T  # A L^-T, (k, n)
+    h = b + G @ w
+    E = np.vstack([G.T, h[None, :]])
+    e = np.zeros(n + 1)
+    e[n] = 1.0
+    u, _ = nnls(E, e, maxiter=50 * (n + len(b)))
+    res = E @ u - e
+    if not res[n] < -1e-12:  # |res| = 0: no feasible z
+        return None
+    z = -res[:n] / res[n]
+    return solve_triangular(L.T, z - w, lower=False)
 
 
 def _solve(H: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -77,6 +77,14 @@ class LinkPointSet:
     def __len__(self) -> int:
         return int(self.local.shape[0])
 
+    def subset(self, index) -> LinkPointSet:
+        """The points ``index`` (an int array or bool mask over the K points) as a set."""
+        index = torch.as_tensor(np.asarray(index), device=self.local.device)
+        if index.dtype == torch.bool:
+            index = torch.nonzero(index).reshape(-1)
+        names = tuple(self.names[i] for i in index.tolist())
+        return LinkPointSet(self.finger[index], self.link[index], self.local[index], names)
+
 
 @dataclass(frozen=True)
 class LinkPoints:
@@ -194,7 +202,6 @@ class HandKinematics:
             )
         return J_points, J_normals
 
-
     # ------------------------------------------------------------------------------------------
     # points on links
 
@@ -274,9 +281,9 @@ class HandKinematics:
         a = axes[:, point_set.finger]  # (B, K, 4, 3)
         o = origins[:, point_set.finger]
         columns = torch.cross(a, points[:, :, None, :] - o, dim=-1)  # (B, K, 4, 3)
-        moves = torch.arange(JOINTS_PER_FINGER, device=self.device)[None, :] <= point_set.link[
-            :, None
-        ]  # (K, 4): joint j moves a point on link k when j <= k
+        moves = (
+            torch.arange(JOINTS_PER_FINGER, device=self.device)[None, :] <= point_set.link[:, None]
+        )  # (K, 4): joint j moves a point on link k when j <= k
         columns = columns * moves[None, :, :, None].to(columns.dtype)
         K = len(point_set)
         J = points.new_zeros(B, K, N_FINGERS, JOINTS_PER_FINGER, 3)
@@ -290,7 +297,7 @@ def _finger_link(finger: int, k: int) -> str:
 
 def _finger_and_index(link: str) -> tuple[int, int]:
     """(finger 0-3, k 0-3) of a moving link ``<finger>_link_<k>``."""
-    for f, name in enumerate(FINGERS):
+    for f in range(N_FINGERS):
         for k in range(JOINTS_PER_FINGER):
             if link == _finger_link(f, k):
                 return f, k

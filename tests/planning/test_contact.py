@@ -1,6 +1,12 @@
 """The Eq. 5 contact solver: Jacobian and Gauss-Newton step against finite differences, success
 rates on simple objects, bounds, self-collision, monotone objective, frames, determinism,
-infeasible starts and bad input (the generic constrained step: test_least_squares.py).
+infeasible starts and bad input (the generic constrained step: test_least_squares.py; the
+link clearance term on its own: test_contact_links.py).
+
+The success rates are those of the paper's Eq. 5 (``link_clearance=False``) and, with their
+own numbers, of the default solver, which keeps the distal links off the object: where a pad
+cannot face the surface (a thumb at its joint limits poking at a box face) it stops short
+instead of driving the link in.
 
 The objects sit between the fingers and the opposed thumb, 9 cm out of the palm (+x) and
 5.5 cm along the fingers (+z), long axes across the fingers (palm y). To rerun the success-rate
@@ -123,8 +129,17 @@ def run_starts(solver: ContactSolver, name: str, n: int, options: ContactOptions
     return [solver.solve(q0, T, sdf, options) for q0, T in starts]
 
 
-def check_results(results: list[ContactResult], solver: ContactSolver, checker) -> float:
-    """Assert the invariants every solve keeps; return the success rate."""
+PAPER = ContactOptions(link_clearance=False)
+"""The paper's Eq. 5 under its alpha schedule (no link clearance term)."""
+PAPER_ALPHA_ZERO = ContactOptions(alpha="zero", link_clearance=False)
+"""... with alpha = 0 (data collection, paper §V-A)."""
+
+
+def check_results(
+    results: list[ContactResult], solver: ContactSolver, checker, tol: float = CONTACT_TOL
+) -> float:
+    """Assert the invariants every solve keeps; return the fraction with every fingertip within
+    ``tol`` m of the surface."""
     lower, upper = solver.joint_limits
     for res in results:
         assert res.status is not ContactStatus.INFEASIBLE
@@ -134,10 +149,12 @@ def check_results(results: list[ContactResult], solver: ContactSolver, checker) 
         assert len(hist) == res.iterations + 1
         assert np.all(np.diff(hist) <= 1e-12 * hist[0])  # the line search only goes down
         assert res.contact_history[-1] <= res.contact_history[0]
-    return float(np.mean([np.all(r.in_contact(CONTACT_TOL)) for r in results]))
+    return float(np.mean([np.all(r.in_contact(tol)) for r in results]))
 
 
-def _summary(name: str, results: list[ContactResult], rate: float, label: str) -> None:
+def _summary(
+    name: str, results: list[ContactResult], rate: float, label: str, tol: float = CONTACT_TOL
+) -> None:
     its = np.array([r.iterations for r in results])
     times = np.array([r.solve_time for r in results])
     log.info(
@@ -145,7 +162,7 @@ def _summary(name: str, results: list[ContactResult], rate: float, label: str) -
         label,
         name,
         100 * rate,
-        1e3 * CONTACT_TOL,
+        1e3 * tol,
         np.median(its),
         its.max(),
         times.mean(),
@@ -209,8 +226,9 @@ def test_names_stay_importable_from_contact():
 
 @pytest.mark.parametrize("name", sorted(OBJECTS))
 def test_alpha_zero_closes_on_simple_objects(solver, checker, name):
-    """Data-collection setting (alpha = 0): all four tips within 2 mm in >= 80 % of starts."""
-    results = run_starts(solver, name, N_STARTS, ContactOptions(alpha="zero"), seed=10)
+    """Data-collection setting (alpha = 0), the paper's Eq. 5: all four tips within 2 mm in
+    >= 80 % of starts."""
+    results = run_starts(solver, name, N_STARTS, PAPER_ALPHA_ZERO, seed=10)
     rate = check_results(results, solver, checker)
     _summary(name, results, rate, "alpha=0")
     assert rate >= MIN_SUCCESS
@@ -218,10 +236,41 @@ def test_alpha_zero_closes_on_simple_objects(solver, checker, name):
 
 def test_paper_alpha_schedule_closes_on_the_box(solver, checker):
     """alpha = 1/j^2 (paper), a few starts (the full run is the slow test below)."""
-    results = run_starts(solver, "box_6x6x12", 10, ContactOptions(), seed=11)
+    results = run_starts(solver, "box_6x6x12", 10, PAPER, seed=11)
     rate = check_results(results, solver, checker)
     _summary("box_6x6x12", results, rate, "alpha=1/j^2")
     assert rate >= 0.7
+
+
+LINK_CLEARANCE_MIN_WITHIN_5MM = {"box_6x6x12": 0.65, "cylinder_d75_h250": 0.85, "sphere_d70": 0.75}
+"""With the link clearance (default), alpha = 0, 50 starts: all four tips within 5 mm
+(measured 76 / 94 / 84 %; the paper's Eq. 5 has 98 / 98 / 88 % within 2 mm). On the box nearly
+every miss is a thumb at its joint limits whose pad cannot face the surface: the paper's
+solution drives its tip cap 5-12 mm into the box, this one stops 4-10 mm short of it."""
+
+
+def _link_rates(solver, checker, name: str, n: int) -> tuple[float, list[ContactResult]]:
+    results = run_starts(
+        solver, name, n, ContactOptions(alpha="zero", link_clearance=True), seed=10
+    )
+    rate = check_results(results, solver, checker, tol=5e-3)
+    _summary(name, results, rate, "alpha=0 + link clearance", tol=5e-3)
+    return rate, results
+
+
+def test_link_clearance_closes_on_the_box(solver, checker):
+    """The default solver (links kept off), 10 starts (the full run is the slow test below);
+    a start whose links are clear of the box ends with them clear."""
+    rate, results = _link_rates(solver, checker, "box_6x6x12", 10)
+    assert rate >= 0.6
+    assert sum(r.link_gap >= 0 for r in results) >= 6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(OBJECTS))
+def test_link_clearance_closes_on_simple_objects(solver, checker, name):
+    rate, _ = _link_rates(solver, checker, name, N_STARTS)
+    assert rate >= LINK_CLEARANCE_MIN_WITHIN_5MM[name]
 
 
 PAPER_ALPHA_MIN_SUCCESS = {"box_6x6x12": 0.8, "cylinder_d75_h250": 0.8, "sphere_d70": 0.6}
@@ -233,19 +282,23 @@ where they jam against each other (self-collision) in about a quarter of the sta
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(OBJECTS))
 def test_paper_alpha_schedule_closes_on_simple_objects(solver, checker, name):
-    results = run_starts(solver, name, N_STARTS, ContactOptions(), seed=12)
+    results = run_starts(solver, name, N_STARTS, PAPER, seed=12)
     rate = check_results(results, solver, checker)
     _summary(name, results, rate, "alpha=1/j^2")
     assert rate >= PAPER_ALPHA_MIN_SUCCESS[name]
 
 
-def test_solution_does_not_depend_on_the_world_frame(solver):
+@pytest.mark.parametrize("links", [False, True])
+def test_solution_does_not_depend_on_the_world_frame(solver, links):
     obj = OBJECTS["box_6x6x12"]
     mesh = obj.make()
     q0 = HAND_OPEN.copy()
-    in_palm = solver.solve(q0, np.eye(4), MeshSDF(mesh, obj.T_palm_object))
-    in_world = solver.solve(q0, T_WORLD_PALM, MeshSDF(mesh, T_WORLD_PALM @ obj.T_palm_object))
-    assert in_palm.status is ContactStatus.CONVERGED
+    opts = ContactOptions(link_clearance=links)
+    in_palm = solver.solve(q0, np.eye(4), MeshSDF(mesh, obj.T_palm_object), opts)
+    in_world = solver.solve(q0, T_WORLD_PALM, MeshSDF(mesh, T_WORLD_PALM @ obj.T_palm_object), opts)
+    if not links:
+        assert in_palm.status is ContactStatus.CONVERGED
+    assert in_world.status is in_palm.status
     np.testing.assert_allclose(in_world.q, in_palm.q, atol=1e-6)
     R, t = T_WORLD_PALM[:3, :3], T_WORLD_PALM[:3, 3]
     np.testing.assert_allclose(

@@ -112,3 +112,72 @@ def test_zero_pose_palm_matches_the_reference(robot):
 def test_wrong_shape_is_rejected(hand):
     with pytest.raises(ValueError, match=r"\(B, 16\)"):
         hand.fingertips(torch.zeros(15))
+
+
+# --------------------------------------------------------------------------------------------
+# points on links (link_frames, point_set, link_points)
+
+
+def test_link_frames_match_pybullet(hand, bullet_hand):
+    q = _random_hand(hand, 50, seed=7)
+    frames = hand.link_frames(q)
+    assert frames.shape == (50, 4, 4, 4, 4)
+    worst = 0.0
+    for b in range(50):
+        bullet_hand.set(HAND_JOINTS, q[b].numpy())
+        for f, finger in enumerate(FINGERS):
+            for k in range(4):
+                T = bullet_hand.link_pose(f"{finger}_link_{k}")
+                worst = max(worst, np.abs(T - frames[b, f, k].numpy()).max())
+    assert worst < 1e-6
+
+
+def test_link_points_on_fixed_children_match_the_fingertips(hand):
+    """A point at the origin of ``<finger>_biotac_surface`` is the fingertip point: same
+    position and Jacobian as :meth:`fingertips` / :meth:`fingertip_jacobians`."""
+    q = _random_hand(hand, 10, seed=8)
+    surfaces = [f"{finger}_biotac_surface" for finger in FINGERS]
+    points = hand.point_set(surfaces, np.zeros((4, 3)))
+    assert points.link.tolist() == [3, 3, 3, 3] and points.finger.tolist() == [0, 1, 2, 3]
+    at = hand.link_points(q, points)
+    J_tips, _ = hand.fingertip_jacobians(q)
+    torch.testing.assert_close(at.points, hand.fingertips(q).points, atol=1e-12, rtol=0)
+    torch.testing.assert_close(at.jacobians, J_tips, atol=1e-12, rtol=0)
+
+
+def test_link_point_jacobians_match_finite_differences(hand):
+    q = _random_hand(hand, 10, seed=9)
+    g = np.random.default_rng(9)
+    names = [f"{finger}_{link}" for finger in FINGERS for link in ("link_1", "link_2", "link_3")]
+    names += [f"{finger}_biotac_skin" for finger in FINGERS]
+    points = hand.point_set(names, g.uniform(-0.02, 0.05, (len(names), 3)))
+    at = hand.link_points(q, points)
+    assert at.points.shape == (10, len(names), 3)
+    assert at.jacobians.shape == (10, len(names), 3, 16)
+    h, worst = 1e-6, 0.0
+    for j in range(16):
+        dq = torch.zeros(16, dtype=hand.dtype)
+        dq[j] = h
+        plus = hand.link_points(q + dq, points, jacobians=False).points
+        minus = hand.link_points(q - dq, points, jacobians=False).points
+        worst = max(worst, ((plus - minus) / (2 * h) - at.jacobians[..., j]).abs().max().item())
+    assert worst < 1e-8
+    # a point moves only with its own finger's joints up to its link
+    for k in range(len(names)):
+        f, link = int(points.finger[k]), int(points.link[k])
+        moving = set(range(4 * f, 4 * f + link + 1))
+        still = [j for j in range(16) if j not in moving]
+        assert at.jacobians[:, k, :, still].abs().max() == 0
+
+
+def test_point_set_subset_and_bad_links(hand):
+    points = hand.point_set(["index_link_2", "thumb_biotac_skin"], [[0, 0, 0.01], [0, 0, 0.03]])
+    one = points.subset([1])
+    assert len(one) == 1 and one.names == ("thumb_biotac_skin",) and int(one.finger[0]) == 3
+    torch.testing.assert_close(one.local, points.local[1:])
+    with pytest.raises(ValueError, match="finger joint"):
+        hand.point_set([PALM_LINK], np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="no link"):
+        hand.point_set(["index_link_9"], np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=r"\(K, 3\)"):
+        hand.point_set(["index_link_2"], np.zeros((2, 3)))
