@@ -63,12 +63,15 @@ class SqueezeConfig:
     0.7 N*m joint cap gives at a 0.1 m lever; mu 0.8 x 4 x 5 N holds 1.6 kg, above every
     object of the sets)."""
     force_gain: float = 4.0
-    """1/s, the integral gain on the force error (N of command per N*s of error)."""
+    """1/s, the integral gain on the force error (N of command per N*s of error). ESTIMATE,
+    set before any run: a time constant of 0.25 s, slower than the sensor's 50 ms lag and the
+    0.5 s ramp's rise; not tuned on an evaluation."""
     push: float = 0.3
     """rad past the contact angle of the flexor's position target (the torque cap, not this
     angle, sets the force: the anchors' 0.3 rad)."""
     cap_margin: float = 0.8
-    """Share of a joint's torque cap a target may use."""
+    """Share of a joint's torque cap a target may use (ESTIMATE, set before any run: 20 % of
+    the cap left for the integral correction; not tuned on an evaluation)."""
 
 
 def squeeze_offsets(config: SqueezeConfig | None = None) -> np.ndarray:

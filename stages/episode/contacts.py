@@ -1,27 +1,69 @@
-"""Contact queries between the robot and the object's bodies (PyBullet's current contacts)."""
+"""Contact queries between the robot and the object's bodies: which links touch it, where each
+BioTac skin touches it and how hard.
+
+All from PyBullet's contact points of the last physics step (``getContactPoints``: position on
+the robot link, world frame, m; normal force, N). Finger order: index, middle, ring, thumb.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import pybullet as p
 
 from stages.robot.description import SKIN_LINKS
 
 
-def skin_contacts(world, bodies) -> list[bool]:
-    """(4,) per finger (index, middle, ring, thumb): its BioTac skin link touches any of
-    ``bodies`` now."""
-    return [
-        any(
-            p.getContactPoints(
-                world.robot,
-                body,
-                linkIndexA=world.link_index[skin],
-                physicsClientId=world.client,
-            )
+@dataclass(frozen=True)
+class SkinContacts:
+    """Per finger: ``touching`` (4,) bool, ``points`` (4, 3) m world (force-weighted mean of the
+    skin's contact points; NaN where it does not touch), ``normal_force`` (4,) N (sum over the
+    skin's contact points)."""
+
+    touching: np.ndarray
+    points: np.ndarray
+    normal_force: np.ndarray
+
+
+def skin_contact_state(world, bodies) -> SkinContacts:
+    """Where and how hard each BioTac skin touches any of ``bodies`` now."""
+    touching = np.zeros(4, bool)
+    points = np.full((4, 3), np.nan)
+    force = np.zeros(4)
+    for f, skin in enumerate(SKIN_LINKS):
+        hits = [
+            hit
             for body in bodies
-        )
-        for skin in SKIN_LINKS
-    ]
+            for hit in p.getContactPoints(
+                world.robot, body, linkIndexA=world.link_index[skin], physicsClientId=world.client
+            )
+        ]
+        if not hits:
+            continue
+        touching[f] = True
+        weights = np.array([max(hit[9], 0.0) for hit in hits])
+        where = np.array([hit[5] for hit in hits])
+        total = weights.sum()
+        points[f] = (weights[:, None] * where).sum(0) / total if total > 0 else where.mean(0)
+        force[f] = float(weights.sum())
+    return SkinContacts(touching, points, force)
+
+
+def links_touching(world, bodies) -> list[str]:
+    """Names of the robot links touching any of ``bodies`` now (sorted)."""
+    names = {index: name for name, index in world.link_index.items()}
+    hit = {
+        names.get(c[3], str(c[3]))
+        for body in bodies
+        for c in p.getContactPoints(world.robot, body, physicsClientId=world.client)
+    }
+    return sorted(hit)
+
+
+def skin_contacts(world, bodies) -> list[bool]:
+    """(4,) per finger: its BioTac skin link touches any of ``bodies`` now."""
+    return skin_contact_state(world, bodies).touching.tolist()
 
 
 def touching(world, bodies) -> bool:

@@ -31,15 +31,8 @@ from typing import Any
 import numpy as np
 
 from stages.episode.config import EpisodeConfig
-from stages.episode.contacts import skin_contacts, touching
-from stages.episode.grip import (
-    grip_margin,
-    links_touching,
-    object_friction,
-    object_mass,
-    plan_error_mm,
-    skin_contact_state,
-)
+from stages.episode.contacts import links_touching, skin_contact_state, skin_contacts, touching
+from stages.episode.grip import grip_margin, object_friction, object_mass, plan_error_mm
 from stages.episode.judge import judge_lift
 from stages.geometry.interpolation import along_arc_length, along_waypoints
 from stages.io.episode import EpisodeLog
@@ -226,8 +219,8 @@ def run_episode(
         on_step=lambda cmd, q, raw, flags: tick("close", cmd, raw=raw, contact_flags=flags),
     )
     pose_after = spawned.pose_world_obj()
-    true_tips = skin_contacts(world, bodies)
     closed = skin_contact_state(world, bodies)
+    true_tips = closed.touching.tolist()
     friction = world.config.robot_contact.skin_lateral_friction * object_friction(world, bodies)
     mass = object_mass(world, bodies)
     grip: dict[str, Any] = {
@@ -305,7 +298,7 @@ def run_episode(
         "margin": grip_margin(squeezed.normal_force, friction, mass),
         "object_displacement_m": float(np.linalg.norm(pose_squeezed[:3, 3] - pose_after[:3, 3])),
     }
-    result["fingertips_in_contact"]["after_squeeze_true"] = int(sum(skin_contacts(world, bodies)))
+    result["fingertips_in_contact"]["after_squeeze_true"] = int(squeezed.touching.sum())
     result["object_tilt_after_squeeze_deg"] = _angle_deg(
         pose_before[:3, 2], spawned.pose_world_obj()[:3, 2]
     )

@@ -1,68 +1,19 @@
-"""Measurements of a grasp in the simulated world: which links touch the object, where each
-BioTac skin touches it, how hard, and the friction margin against the object's weight.
-
-All from PyBullet's contact points of the last physics step (``getContactPoints``: position on
-the robot link, world frame, m; normal force, N). Finger order: index, middle, ring, thumb.
+"""Measurements of a grasp in the simulated world: the object's mass and friction, the friction
+margin against its weight, and how far the skins touch from the planned contact points (the
+contacts themselves: :mod:`stages.episode.contacts`). Finger order: index, middle, ring, thumb.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
-from stages.robot.description import SKIN_LINKS
+from stages.episode.contacts import SkinContacts
 
 GRAVITY = 9.81
 """m/s^2."""
-
-
-@dataclass(frozen=True)
-class SkinContacts:
-    """Per finger: ``touching`` (4,) bool, ``points`` (4, 3) m world (force-weighted mean of the
-    skin's contact points; NaN where it does not touch), ``normal_force`` (4,) N (sum over the
-    skin's contact points)."""
-
-    touching: np.ndarray
-    points: np.ndarray
-    normal_force: np.ndarray
-
-
-def skin_contact_state(world, bodies) -> SkinContacts:
-    """Where and how hard each BioTac skin touches any of ``bodies`` now."""
-    touching = np.zeros(4, bool)
-    points = np.full((4, 3), np.nan)
-    force = np.zeros(4)
-    for f, skin in enumerate(SKIN_LINKS):
-        hits = [
-            hit
-            for body in bodies
-            for hit in p.getContactPoints(
-                world.robot, body, linkIndexA=world.link_index[skin], physicsClientId=world.client
-            )
-        ]
-        if not hits:
-            continue
-        touching[f] = True
-        weights = np.array([max(hit[9], 0.0) for hit in hits])
-        where = np.array([hit[5] for hit in hits])
-        total = weights.sum()
-        points[f] = (weights[:, None] * where).sum(0) / total if total > 0 else where.mean(0)
-        force[f] = float(weights.sum())
-    return SkinContacts(touching, points, force)
-
-
-def links_touching(world, bodies) -> list[str]:
-    """Names of the robot links touching any of ``bodies`` now (sorted)."""
-    names = {index: name for name, index in world.link_index.items()}
-    hit = {
-        names.get(c[3], str(c[3]))
-        for body in bodies
-        for c in p.getContactPoints(world.robot, body, physicsClientId=world.client)
-    }
-    return sorted(hit)
 
 
 def object_mass(world, bodies) -> float:

@@ -49,15 +49,6 @@ def finger_slice(f: int) -> slice:
     return slice(JOINTS_PER_FINGER * f, JOINTS_PER_FINGER * (f + 1))
 
 
-def parse_joint_vector(text: str) -> np.ndarray:
-    """Parse ``"0.1,0.2,..."`` (commas and/or spaces) into a float array."""
-    parts = [t for t in text.replace(",", " ").split() if t]
-    try:
-        return np.array([float(t) for t in parts])
-    except ValueError:
-        raise InputError(f"could not read {text!r} as a list of numbers") from None
-
-
 def check_hand_joints(q, what: str = "hand joints") -> np.ndarray:
     """Validate a hand joint vector (16,); see :func:`check_within_limits`."""
     return check_within_limits(q, hand_joint_limits(), what)

@@ -11,7 +11,6 @@ from stages.robot.joints import (
     HAND_OPEN,
     check_arm_joints,
     check_hand_joints,
-    parse_joint_vector,
 )
 
 
@@ -31,9 +30,3 @@ def test_defaults_are_valid():
 def test_bad_hand_vectors(values, message):
     with pytest.raises(InputError, match=message):
         check_hand_joints(values)
-
-
-def test_parse():
-    np.testing.assert_array_equal(parse_joint_vector("0.1, 0.2 0.3"), [0.1, 0.2, 0.3])
-    with pytest.raises(InputError, match="could not read"):
-        parse_joint_vector("0.1,x")
