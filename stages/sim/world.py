@@ -31,13 +31,28 @@ from stages.robot.description import (
     ROBOT_URDF,
     SKIN_LINKS,
 )
-from stages.sim.config import SimConfig
+from stages.sim.config import RobotContactConfig, SimConfig
 from stages.sim.tactile import BioTacArray, BioTacConfig
 
 if TYPE_CHECKING:
     from stages.objects.model import ObjectModel, SpawnedObject
 
 log = logging.getLogger(__name__)
+
+
+def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int) -> None:
+    """Give link ``link`` of ``body`` the BioTac skin's contact of ``rc`` (lateral, spinning and
+    rolling friction, friction anchor): the robot's skins and the pads of
+    :mod:`stages.sim.pinch_rig` are made the same way."""
+    p.changeDynamics(
+        body,
+        link,
+        lateralFriction=rc.skin_lateral_friction,
+        spinningFriction=rc.skin_spinning_friction,
+        rollingFriction=rc.skin_rolling_friction,
+        frictionAnchor=int(rc.skin_friction_anchor),
+        physicsClientId=client,
+    )
 
 
 @dataclass(frozen=True)
@@ -171,15 +186,7 @@ class World:
                 self.robot, link, lateralFriction=rc.link_lateral_friction, physicsClientId=c
             )
         for link in skins:
-            p.changeDynamics(
-                self.robot,
-                link,
-                lateralFriction=rc.skin_lateral_friction,
-                spinningFriction=rc.skin_spinning_friction,
-                rollingFriction=rc.skin_rolling_friction,
-                frictionAnchor=int(rc.skin_friction_anchor),
-                physicsClientId=c,
-            )
+            apply_skin_contact(rc, c, self.robot, link)
         self.tactile = BioTacArray(
             c, self.robot, skins, self.config.physics.time_step, tactile, seed=seed
         )

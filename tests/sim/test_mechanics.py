@@ -1,0 +1,72 @@
+"""The physics config's skin contact against answers known on paper (Coulomb friction, the
+soft-finger torsional limit, creep), on the two-pad pinch rig :mod:`stages.sim.pinch_rig`."""
+
+from dataclasses import replace
+
+import pytest
+
+from stages.sim.config import SimConfig
+from stages.sim.pinch_rig import pair_friction, pinch
+
+G = 9.81
+
+
+def _config(skin_friction: float) -> SimConfig:
+    cfg = SimConfig()
+    return replace(
+        cfg, robot_contact=replace(cfg.robot_contact, skin_lateral_friction=skin_friction)
+    )
+
+
+def test_pair_friction_is_bullets_combination():
+    mu, s = pair_friction(SimConfig())
+    assert mu == pytest.approx(0.8 * 1.0)
+    assert s == pytest.approx(0.003 * 1.0 + 0.001 * 0.8)
+
+
+@pytest.mark.parametrize("mass", [0.1, 0.4])
+@pytest.mark.parametrize("skin_friction", [0.5, 0.8])
+def test_pinch_holds_at_coulomb_and_slips_20_percent_below(mass, skin_friction):
+    cfg = _config(skin_friction)
+    mu, _ = pair_friction(cfg)
+    at_limit = mass * G / (2 * mu)  # N per pad where mu * 2N = m g
+    held = pinch(mass, 1.05 * at_limit, cfg)
+    assert held.held, held
+    assert sum(held.normal_force_n) == pytest.approx(2 * 1.05 * at_limit, rel=0.02)
+    slipped = pinch(mass, 0.8 * at_limit, cfg)
+    assert slipped.drop_m > 0.05, slipped
+
+
+@pytest.mark.parametrize("mass", [0.1, 0.3])
+def test_point_pad_turns_once_gravity_torque_exceeds_the_torsional_limit(mass):
+    """A rod pinched at its middle by two point pads, its centre of mass d off the pinch axis:
+    it stays while m g d < 2 s N and turns above (the lateral friction has a margin of 3)."""
+    cfg = SimConfig()
+    mu, s = pair_friction(cfg)
+    normal = 3 * mass * G / (2 * mu)
+    limit_offset = 2 * s * normal / (mass * G)  # m, where m g d = 2 s N
+    rod = (0.02, 0.2, 0.02)
+    below = pinch(mass, normal, cfg, pad="tip", box_size=rod, com_offset=0.8 * limit_offset)
+    assert below.held, below
+    above = pinch(mass, normal, cfg, pad="tip", box_size=rod, com_offset=1.25 * limit_offset)
+    assert above.turn_deg > 20.0, above
+
+
+def test_skin_pad_resists_at_least_a_point_pads_torque():
+    """The skin's capsule touches along a line, so it holds at least what a point pad holds."""
+    cfg = SimConfig()
+    mu, s = pair_friction(cfg)
+    mass = 0.2
+    normal = 3 * mass * G / (2 * mu)
+    offset = 0.8 * 2 * s * normal / (mass * G)
+    result = pinch(mass, normal, cfg, pad="skin", box_size=(0.02, 0.2, 0.02), com_offset=offset)
+    assert result.held, result
+
+
+def test_held_box_creeps_less_than_2_mm_over_5_s():
+    cfg = SimConfig()
+    mu, _ = pair_friction(cfg)
+    mass = 0.35
+    result = pinch(mass, 1.5 * mass * G / (2 * mu), cfg, hold_time=5.0, creep_window=5.0)
+    assert result.creep_m < 0.002, result
+    assert result.held, result
