@@ -89,11 +89,11 @@
     <collision><origin xyz="0 0 0.0192" rpy="0 0 0"/><geometry><box size="0.0196 0.0275 0.0384"/></geometry></collision>
   </link>
   <link name="index_link_3">
-    <inertial><origin xyz="0 1.926831801e-05 0.01076952017" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.847059e-06" ixy="4.857984e-24" ixz="-0.000000e+00" iyy="3.353735e-06" iyz="-4.961607e-09" izz="2.196434e-06"/></inertial>
+    <inertial><origin xyz="-0.0001781189783 0.000237491971 0.009553742158" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.774598e-06" ixy="2.665143e-09" ixz="5.446887e-08" iyy="3.243971e-06" iyz="-7.262515e-08" izz="2.051041e-06"/></inertial>
     <visual><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry><material name="index_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
     <collision><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry></collision>
-    <visual><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry><material name="index_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry></collision>
+    <visual><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry><material name="index_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
+    <collision><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry></collision>
   </link>
   <link name="index_biotac_skin">
     <inertial><origin xyz="0.00255 0.0008 0.0425" rpy="0 0 0"/><mass value="0.004"/><inertia ixx="5.081369e-07" ixy="1.412387e-24" ixz="-9.573300e-08" iyy="5.336927e-07" iyz="4.519639e-23" izz="1.750739e-07"/></inertial>
@@ -119,11 +119,11 @@
     <collision><origin xyz="0 0 0.0192" rpy="0 0 0"/><geometry><box size="0.0196 0.0275 0.0384"/></geometry></collision>
   </link>
   <link name="middle_link_3">
-    <inertial><origin xyz="0 1.926831801e-05 0.01076952017" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.847059e-06" ixy="4.857984e-24" ixz="-0.000000e+00" iyy="3.353735e-06" iyz="-4.961607e-09" izz="2.196434e-06"/></inertial>
+    <inertial><origin xyz="-0.0001781189783 0.000237491971 0.009553742158" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.774598e-06" ixy="2.665143e-09" ixz="5.446887e-08" iyy="3.243971e-06" iyz="-7.262515e-08" izz="2.051041e-06"/></inertial>
     <visual><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry><material name="middle_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
     <collision><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry></collision>
-    <visual><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry><material name="middle_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry></collision>
+    <visual><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry><material name="middle_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
+    <collision><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry></collision>
   </link>
   <link name="middle_biotac_skin">
     <inertial><origin xyz="0.00255 0.0008 0.0425" rpy="0 0 0"/><mass value="0.004"/><inertia ixx="5.081369e-07" ixy="1.412387e-24" ixz="-9.573300e-08" iyy="5.336927e-07" iyz="4.519639e-23" izz="1.750739e-07"/></inertial>
@@ -149,11 +149,11 @@
     <collision><origin xyz="0 0 0.0192" rpy="0 0 0"/><geometry><box size="0.0196 0.0275 0.0384"/></geometry></collision>
   </link>
   <link name="ring_link_3">
-    <inertial><origin xyz="0 1.926831801e-05 0.01076952017" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.847059e-06" ixy="4.857984e-24" ixz="-0.000000e+00" iyy="3.353735e-06" iyz="-4.961607e-09" izz="2.196434e-06"/></inertial>
+    <inertial><origin xyz="-0.0001781189783 0.000237491971 0.009553742158" rpy="0 0 0"/><mass value="0.0266"/><inertia ixx="3.774598e-06" ixy="2.665143e-09" ixz="5.446887e-08" iyy="3.243971e-06" iyz="-7.262515e-08" izz="2.051041e-06"/></inertial>
     <visual><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry><material name="ring_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
     <collision><origin xyz="0 0 0.0047" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.022"/></geometry></collision>
-    <visual><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry><material name="ring_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision><origin xyz="0 5e-05 0.02045" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry></collision>
+    <visual><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry><material name="ring_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
+    <collision><origin xyz="-0.0006 0.0008 0.02105" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry></collision>
   </link>
   <link name="ring_biotac_skin">
     <inertial><origin xyz="0.00255 0.0008 0.0425" rpy="0 0 0"/><mass value="0.004"/><inertia ixx="5.081369e-07" ixy="1.412387e-24" ixz="-9.573300e-08" iyy="5.336927e-07" iyz="4.519639e-23" izz="1.750739e-07"/></inertial>
@@ -179,11 +179,11 @@
     <collision><origin xyz="0 0 0.0255" rpy="0 0 0"/><geometry><box size="0.0196 0.0275 0.051"/></geometry></collision>
   </link>
   <link name="thumb_link_3">
-    <inertial><origin xyz="0 1.282091151e-05 0.01745532117" rpy="0 0 0"/><mass value="0.0558"/><inertia ixx="1.515676e-05" ixy="-0.000000e+00" ixz="-0.000000e+00" iyy="1.394000e-05" iyz="-1.287352e-08" izz="4.789447e-06"/></inertial>
+    <inertial><origin xyz="-0.0001130704302 0.0001507605736 0.01592357778" rpy="0 0 0"/><mass value="0.0558"/><inertia ixx="1.456150e-05" ixy="4.096266e-09" ixz="1.269842e-07" iyy="1.327813e-05" iyz="-1.693123e-07" izz="4.613595e-06"/></inertial>
     <visual><origin xyz="0 0 0.01125" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.04"/></geometry><material name="thumb_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
     <collision><origin xyz="0 0 0.01125" rpy="0 0 0"/><geometry><box size="0.0196 0.0269 0.04"/></geometry></collision>
-    <visual><origin xyz="0 5e-05 0.03545" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry><material name="thumb_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
-    <collision><origin xyz="0 5e-05 0.03545" rpy="0 0 0"/><geometry><box size="0.0196 0.0205 0.0181"/></geometry></collision>
+    <visual><origin xyz="-0.0006 0.0008 0.03605" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry><material name="thumb_link_3_colour"><color rgba="0.15 0.15 0.17 1"/></material></visual>
+    <collision><origin xyz="-0.0006 0.0008 0.03605" rpy="0 0 0"/><geometry><cylinder radius="0.009" length="0.0193"/></geometry></collision>
   </link>
   <link name="thumb_biotac_skin">
     <inertial><origin xyz="0.00255 0.0008 0.0575" rpy="0 0 0"/><mass value="0.004"/><inertia ixx="5.081369e-07" ixy="1.412387e-24" ixz="-9.573300e-08" iyy="5.336927e-07" iyz="-1.355892e-22" izz="1.750739e-07"/></inertial>

@@ -156,6 +156,11 @@ _THUMB_BASE = ((-0.0182, 0.022333, -0.045987), (0.0, -1.65806278845, -1.41796325
 # 15 mm further out along its distal link (S3b thumb_end_link_3).
 _THUMB_BIOTAC_DZ = 0.015
 _BIOTAC_BASE_BOX = ((0.0196, 0.0205, 0.0181), (0.0, 0.00005, 0.02045))  # rigid base (M)
+_BIOTAC_BASE_BOTTOM = _BIOTAC_BASE_BOX[1][2] - _BIOTAC_BASE_BOX[0][2] / 2  # m, z of its bottom
+"""The rigid base is modelled as a cylinder of the skin's radius on the skin capsule's axis
+foot, from the box's bottom up to the capsule's lower sphere centre: flush with the skin where
+they meet. (M's 19.6 x 20.5 mm box stood 1.5 mm proud of the 9 mm skin on the pad side near
+the skin's base, so touches there hit the base, which has no sensing.)"""
 _BIOTAC_SKIN_CAPSULE = (0.009, (-0.0006, 0.0008, 0.0307), (0.0057, 0.0008, 0.0543))  # M fit
 _BIOTAC_SURFACE_POINT = (0.01271, 0.00199, 0.04875)  # origin of <f>_biotac_surface (S3)
 _BIOTAC_SURFACE_NORMAL = (0.9394, -0.0015, -0.3427)  # outward = -z of that S3 frame (M)
@@ -183,9 +188,9 @@ def _shift_z(xyz, dz: float) -> tuple[float, float, float]:
 
 def _biotac(finger: str, distal: str, dz: float) -> tuple[list[Shape], list[Link], list[Joint]]:
     """BioTac on ``distal``: base box (on the distal link), skin link, surface frame link."""
-    size, xyz = _BIOTAC_BASE_BOX
-    base = box(size, _shift_z(xyz, dz))
     radius, p0, p1 = _BIOTAC_SKIN_CAPSULE
+    height = p0[2] - _BIOTAC_BASE_BOTTOM
+    base = cylinder(radius, height, (p0[0], p0[1], _BIOTAC_BASE_BOTTOM + height / 2 + dz))
     skin = Link(
         f"{finger}_biotac_skin",
         _BIOTAC_SKIN_MASS,
