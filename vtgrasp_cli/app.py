@@ -12,6 +12,7 @@ import sys
 import typer
 
 from stages.errors import InputError
+from stages.runtime.quiet import import_pybullet_quietly
 from vtgrasp_cli import (
     collect_cmd,
     demo_cmd,
@@ -46,21 +47,6 @@ app.command("evaluate")(evaluate_cmd.evaluate_command)
 app.command("demo")(demo_cmd.demo_command)
 
 
-def _import_pybullet_quietly() -> None:
-    """Import PyBullet with its "pybullet build time" banner (printed to stderr by the C
-    extension) silenced, so that a command's output and its one-line errors stay clean."""
-    if "pybullet" in sys.modules:
-        return
-    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(null, 2)
-        import pybullet  # noqa: F401
-    finally:
-        os.dup2(saved, 2)
-        os.close(null)
-        os.close(saved)
-
-
 @app.callback()
 def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
     # one thread for torch (and the BLAS under numpy), whatever the environment says: the small
@@ -79,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     """Console-script entry point; returns the exit code (2 on bad input)."""
     args = sys.argv[1:] if argv is None else list(argv)
     if args and "--help" not in args:  # a command will run (help imports nothing heavy)
-        _import_pybullet_quietly()
+        import_pybullet_quietly()
     try:
         app(args=argv, standalone_mode=False)
     except InputError as err:

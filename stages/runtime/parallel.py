@@ -28,10 +28,13 @@ _PR_SET_PDEATHSIG = 1
 
 def die_with_parent(parent: int) -> None:
     """Pool initializer: ask the kernel to SIGKILL this worker when its parent dies (Linux;
-    elsewhere nothing), and exit at once if the parent is already gone."""
+    elsewhere nothing), exit at once if the parent is already gone, and import PyBullet
+    without its banner."""
     import ctypes
     import signal
     import sys
+
+    from stages.runtime.quiet import import_pybullet_quietly
 
     if sys.platform.startswith("linux"):
         try:
@@ -41,6 +44,7 @@ def die_with_parent(parent: int) -> None:
             pass
     if os.getppid() != parent:
         os._exit(1)
+    import_pybullet_quietly()
 
 
 class TaskRunner:

@@ -85,3 +85,31 @@ def test_pool_workers_die_with_their_parent(tmp_path):
         time.sleep(0.05)
     os.kill(worker, signal.SIGKILL)
     raise AssertionError(f"worker {worker} outlived its killed parent")
+
+
+def pybullet_connects(_: int) -> bool:
+    import pybullet as p
+
+    client = p.connect(p.DIRECT)
+    p.disconnect(client)
+    return True
+
+
+def test_pool_workers_import_pybullet_without_its_banner():
+    """The worker initializer imports PyBullet with fd 2 silenced: the "pybullet build time"
+    banner, printed by its C extension, would otherwise interleave with the command's output."""
+    import subprocess
+    import sys
+
+    code = (
+        "from stages.runtime.parallel import TaskRunner\n"
+        "from tests.runtime.test_parallel import pybullet_connects\n"
+        "with TaskRunner(pybullet_connects, 1) as pool:\n"
+        "    assert pool.map([0]) == [True]\n"
+    )
+    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=repo, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "pybullet build time" not in done.stderr
