@@ -13,9 +13,10 @@ h_c gate, lift 15 cm, hold 1 s, judge (Lu's rule). ``regrasp > 0`` replans and r
 h_c rejection (:mod:`stages.regrasp`).
 
 Writes ``episode.h5`` (:mod:`stages.io.episode`), ``outcome.json`` (schema
-:data:`OUTCOME_SCHEMA`), ``grasp.png`` (the hand on the object at the end of closing) and
-``tactile.png`` (tared P_DC of the four tips over time), each with a manifest. A plan that
-cannot be executed (preshape or contact status not usable) gives outcome status
+:data:`OUTCOME_SCHEMA`), ``grasp.png`` (the hand on the object at the end of closing; below it,
+after the lift and hold), ``tactile.png`` (tared P_DC of the four tips over time) and
+``episode.png`` (:mod:`stages.show`'s figure of the whole run), each with a manifest. A plan
+that cannot be executed (preshape or contact status not usable) gives outcome status
 ``not_executed``, written, without an exception.
 
 ``outcome.json`` keys: ``status`` (``lifted`` / ``dropped`` / ``rejected`` / ``not_executed`` /
@@ -101,7 +102,8 @@ class ExecuteConfig:
     regrasp: int = 0
     """After an h_c rejection, replan and retry up to this many times."""
     pictures: bool = True
-    """Write grasp.png and tactile.png."""
+    """Write grasp.png (the hand at the end of closing, above it after the lift and hold),
+    tactile.png and episode.png."""
     force: bool = False
     """Run even if outcome.json exists for the same config and inputs."""
 
@@ -264,6 +266,12 @@ def _execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     else:
         outcome.update(_execute(cfg, sim, run_dir, scene, preshape, contact))
     write_json_file(outcome_path, OUTCOME_SCHEMA, outcome)
+    from stages.show import SHOW_FILE
+
+    if SHOW_FILE in outcome.get("files", []):
+        from stages import show
+
+        show.run(show.ShowConfig(run=run_dir, out=run_dir / SHOW_FILE))
     _write_manifests(cfg, run_dir, outcome, physics)
     log.info("%s %s: %s", run_dir, cfg.controller, outcome["status"])
     return {"schema": OUTCOME_SCHEMA, **outcome}
@@ -309,7 +317,7 @@ def _execute(
         from stages.models.bundle import hc_gate_for_run
 
         gate = hc_gate_for_run(run_dir, cfg.models)
-    episode_cfg = replace(cfg.episode, snapshots=("closed",) if cfg.pictures else ())
+    episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if cfg.pictures else ())
     kinematics = RobotKinematics()
     with World(sim, robot="full", seed=cfg.seed) as world:
         _, spawned, check = rebuild_scene(world, scene, where=str(run_dir / "scene.json"))
@@ -343,7 +351,8 @@ def _execute(
     )
     files = [EPISODE_FILE]
     if cfg.pictures and "closed" in episode.pictures:
-        write_bytes(run_dir / "grasp.png", png_bytes(episode.pictures["closed"]))
+        views = [episode.pictures[k] for k in ("closed", "lifted") if k in episode.pictures]
+        write_bytes(run_dir / "grasp.png", png_bytes(np.concatenate(views, axis=0)))
         tips = result["fingertips_in_contact"]["tactile"]
         title = (
             f"{scene['object'].get('name')} / {cfg.controller}: {result['status']}, "
@@ -355,5 +364,9 @@ def _execute(
         )
         files += ["grasp.png", "tactile.png"]
     result["files"] = files
+    if cfg.pictures:
+        from stages.show import SHOW_FILE
+
+        files.append(SHOW_FILE)  # drawn once outcome.json is written (_execute_once)
     result["timing"]["total"] = time.perf_counter() - t_start
     return result

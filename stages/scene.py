@@ -94,6 +94,7 @@ DOWNSTREAM_FILES = (
     "episode.h5",
     "grasp.png",
     "tactile.png",
+    "episode.png",
 )
 """What the later stages add to a run folder (each with its manifest), made from its scene;
 ``regrasp*`` (``regrasp.json``, ``regrasp-k/``) too."""

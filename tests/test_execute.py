@@ -111,8 +111,9 @@ def test_ours_stops_fingers_on_contact_and_steps_the_others(planned_run, tmp_pat
         outcomes[controller] = execute.run(
             _config(run, controller, object_offset=OFFSET, sdf="true-mesh", hc=True)
         )
-        for name in ("episode.h5", "outcome.json", "grasp.png", "tactile.png"):
+        for name in ("episode.h5", "outcome.json", "grasp.png", "tactile.png", "episode.png"):
             assert (run / name).is_file()
+            assert (run / f"{name}.manifest.json").is_file()
     ours, b5 = outcomes["ours"], outcomes["b5"]
     assert ours["scene_check"]["position_error_m"] < 1e-3
     assert ours["status"] in ("lifted", "dropped") and ours["hc_probability"] == 0.9

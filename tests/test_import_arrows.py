@@ -10,8 +10,8 @@ too. The rules:
 (b) no part package (``stages/<pkg>/``) imports a stage module (``stages/<name>.py``);
 (c) ``stages.geometry`` imports no other ``stages`` module (the exception tree
     ``stages.errors``, which imports nothing, sits below it: geometry raises its ``InputError``);
-(d) ``vtgrasp_cli`` imports stage modules, ``stages.errors``, ``stages.resources`` and
-    ``stages.config`` only, never a part package;
+(d) ``vtgrasp_cli`` imports stage modules, ``stages.errors``, ``stages.resources``,
+    ``stages.config`` and ``stages.quiet`` only, never a part package;
 (e) nothing in ``stages`` imports ``vtgrasp_cli``.
 """
 
@@ -26,9 +26,11 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 ROOTS = ("stages", "vtgrasp_cli")
 
-SHARED_LEAVES = frozenset({"stages", "stages.errors", "stages.resources", "stages.config"})
+SHARED_LEAVES = frozenset(
+    {"stages", "stages.errors", "stages.resources", "stages.config", "stages.quiet"}
+)
 """Top-level ``stages`` modules that are not stages: the package itself, the exception tree, the
-data resolver and a small config module (where one exists)."""
+data resolver, a small config module (where one exists) and the banner-free PyBullet import."""
 BELOW_GEOMETRY = frozenset({"stages.errors"})
 """What ``stages.geometry`` may import from ``stages``: the exception tree only."""
 NO_PLANNING_OR_PERCEPTION = frozenset({"stages.models", "stages.control", "stages.sim"})

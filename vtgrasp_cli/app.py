@@ -12,7 +12,7 @@ import sys
 import typer
 
 from stages.errors import InputError
-from stages.runtime.quiet import import_pybullet_quietly
+from stages.quiet import import_pybullet_quietly
 from vtgrasp_cli import (
     collect_cmd,
     demo_cmd,
@@ -21,6 +21,7 @@ from vtgrasp_cli import (
     plan_cmd,
     robot_cmd,
     scene_cmd,
+    show_cmd,
     train_cmd,
     train_sdf_cmd,
 )
@@ -45,6 +46,7 @@ app.command("plan-contact")(plan_cmd.plan_contact_command)
 app.command("execute")(execute_cmd.execute_command)
 app.command("evaluate")(evaluate_cmd.evaluate_command)
 app.command("demo")(demo_cmd.demo_command)
+app.command("show")(show_cmd.show_command)
 
 
 @app.callback()

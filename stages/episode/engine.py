@@ -333,7 +333,8 @@ def run_episode(
     if "lifted" in cfg.snapshots:
         from stages.episode.pictures import snapshot
 
-        pictures["lifted"] = snapshot(world, aim)
+        palm_now = world.link_pose(PALM_LINK).position
+        pictures["lifted"] = snapshot(world, 0.5 * (spawned.pose_world_obj()[:3, 3] + palm_now))
     timing["squeeze_lift"] = time.perf_counter() - t0
     result["grip"] = grip
     result["lost_in"] = lost_in(result, grip)

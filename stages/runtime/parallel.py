@@ -34,7 +34,7 @@ def die_with_parent(parent: int) -> None:
     import signal
     import sys
 
-    from stages.runtime.quiet import import_pybullet_quietly
+    from stages.quiet import import_pybullet_quietly
 
     if sys.platform.startswith("linux"):
         try:

@@ -21,6 +21,7 @@ COMMANDS = [
     ["execute"],
     ["evaluate"],
     ["demo"],
+    ["show"],
     ["robot", "show"],
 ]
 
