@@ -136,6 +136,12 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
 
     if config.grasps < 1:
         raise InputError(f"--grasps must be at least 1, got {config.grasps}")
+    from stages.runtime.parallel import EXECUTORS
+
+    if config.executor not in EXECUTORS:  # before the writer creates the file
+        raise InputError(
+            f"--executor must be one of {', '.join(EXECUTORS)}, not {config.executor!r}"
+        )
     names = list(load_object_set(config.objects))
     execution = _execution_record(config)
     # locks the file (a live writer is refused, a killed one's lock taken over), refuses a

@@ -8,10 +8,13 @@ the outcome and the pictures written (rgb.png of the scene, grasp.png, tactile.p
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+from stages.errors import InputError
 
 
 @dataclass
@@ -30,10 +33,37 @@ class DemoConfig:
     """Physics config file (TOML / YAML); None: the defaults."""
 
 
+def _validate(config: DemoConfig) -> None:
+    """InputError (one line) for an unknown object, a bad number, physics file or models."""
+    from stages.models.bundle import (
+        AUTOENCODER_FILE,
+        CLASSIFIERS_FILE,
+        POINTSDF_FILE,
+        default_models_dir,
+    )
+    from stages.objects.registry import get_object
+    from stages.sim.config import load_sim_config
+
+    if not math.isfinite(config.yaw_deg):
+        raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
+    if config.seed < 0:
+        raise InputError(f"--seed must be 0 or more, got {config.seed}")
+    get_object(config.objects, config.object)
+    load_sim_config(config.physics)
+    folder = Path(config.models) if config.models is not None else default_models_dir()
+    if not folder.is_dir():
+        raise InputError(f"models folder not found: {folder}")
+    needed = (AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE)
+    missing = [name for name in needed if not (folder / name).is_file()]
+    if missing:
+        raise InputError(f"models folder {folder} lacks {', '.join(missing)}")
+
+
 def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None) -> dict:
     """Run every stage; ``progress(stage, summary)`` is called after each. Returns a summary."""
     from stages import execute, plan_contact, plan_preshape, scene
 
+    _validate(config)  # bad input: one line, before the run folder is cleared or written
     run_dir = Path(config.out) / config.object
     if run_dir.exists():  # a demo always starts from a clean run folder
         for name in ("preshape.json", "contact.json", "outcome.json", "episode.h5"):

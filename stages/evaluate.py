@@ -452,6 +452,8 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
 
     tasks, settings = resolve(config)
     out = Path(config.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
     with ArtifactLock(out / SETTINGS_FILE, what=f"evaluation folder {out}"):
         return _run(config, tasks, settings, out, progress)

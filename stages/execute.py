@@ -120,6 +120,8 @@ class ExecuteConfig:
             raise InputError(f"--object-offset must be 3 finite numbers, got {self.object_offset}")
         if self.regrasp < 0:
             raise InputError(f"--regrasp must be 0 or more, got {self.regrasp}")
+        if self.models is not None and not Path(self.models).is_dir():
+            raise InputError(f"models folder not found: {self.models}")
         return self
 
     def gate_on(self) -> bool:

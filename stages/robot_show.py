@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stages.errors import InputError
 from stages.io.atomic import write_bytes
 from stages.io.manifest import write_manifest
 from stages.resources import data_path
@@ -53,6 +54,10 @@ def run(config: RobotShowConfig) -> Path:
     from stages.robot.description import ROBOT_URDF
     from stages.robot.joints import check_arm_joints, check_hand_joints
 
+    if Path(config.out).suffix.lower() != ".png":
+        raise InputError(f"--out {config.out}: robot show writes a PNG; name it *.png")
+    if Path(config.out).is_dir():
+        raise InputError(f"--out {config.out} is a folder, not a PNG file")
     q_hand = check_hand_joints(config.hand_joints, "--joints (hand)")
     q_arm = check_arm_joints(config.arm_joints, "--arm")
     from stages.robot.render import render_robot  # PyBullet only once the input is known good

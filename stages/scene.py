@@ -140,6 +140,10 @@ def run(config: SceneConfig) -> SceneResult:
 
     if not math.isfinite(config.yaw_deg):
         raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
+    if config.seed < 0:
+        raise InputError(f"--seed must be 0 or more, got {config.seed}")
+    if Path(config.run).exists() and not Path(config.run).is_dir():
+        raise InputError(f"--run {config.run} is a file, not a folder")
     get_object(config.objects, config.object)  # an unknown object: one line, nothing written
     with ArtifactLock(Path(config.run) / SCENE_FILE, what=f"run folder {config.run}"):
         return _run(config)

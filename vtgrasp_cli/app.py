@@ -79,9 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo("aborted", err=True)
         return 130
     except Exception as err:
-        # usage errors of typer's bundled click: print their message, keep their exit code (2)
-        if hasattr(err, "show") and isinstance(getattr(err, "exit_code", None), int):
-            err.show()
+        # usage errors of typer's bundled click: their message on one line, their exit code (2)
+        if hasattr(err, "format_message") and isinstance(getattr(err, "exit_code", None), int):
+            typer.echo(f"error: {' '.join(err.format_message().split())}", err=True)
             return err.exit_code
         raise
     return 0

@@ -121,6 +121,8 @@ def read_voxels(run: str | Path, name: str = "voxels.npy") -> np.ndarray:
         raise InputError(f"{path}: not a .npy array ({err})") from None
     if grid.shape != (32, 32, 32):
         raise InputError(f"{path}: expected a (32, 32, 32) grid, got {grid.shape}")
+    if grid.dtype.kind not in "biuf" or not np.isin(grid, (0, 1)).all():
+        raise InputError(f"{path}: an occupancy grid holds only 0 and 1 (NaN or other values)")
     return grid.astype(np.uint8)
 
 

@@ -84,8 +84,15 @@ def _source_sdf(source: str, scene: dict, run_dir: Path, models: Path | None, se
         from stages.geometry.sdf import MeshSDF
         from stages.objects.registry import get_object
 
-        obj = scene["object"]
-        T_true = np.asarray(scene["truth"]["T_world_object"], dtype=float)
-        mesh = get_object(obj["set"], obj["name"]).surface_mesh().apply_transform(T_true)
+        try:
+            obj_set, obj_name = scene["object"]["set"], scene["object"]["name"]
+            T_true = np.asarray(scene["truth"]["T_world_object"], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise InputError(
+                f"{run_dir}/scene.json: no object set, name and true pose (run vtgrasp scene)"
+            ) from None
+        if T_true.shape != (4, 4) or not np.isfinite(T_true).all():
+            raise InputError(f"{run_dir}/scene.json: the true object pose is malformed")
+        mesh = get_object(obj_set, obj_name).surface_mesh().apply_transform(T_true)
         return MeshSDF(mesh), {}
     raise InputError(f"--sdf must be one of {', '.join(SDF_SOURCES)}, got {source!r}")
