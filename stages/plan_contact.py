@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 EXECUTABLE_PRESHAPES = ("ok", "table_collision")
 """Preshape statuses the contact planner plans from (a table collision is found at execution,
 as on the paper's robot)."""
+ALPHAS = ("inverse_square", "zero")
+"""Values of ``--alpha`` (:attr:`stages.planning.contact.ContactOptions.alpha`)."""
 
 
 @dataclass
@@ -94,16 +96,21 @@ class PlanContactConfig:
 def run(config: PlanContactConfig) -> dict:
     """Plan and write ``contact.json``; returns its record."""
     from stages.planning.contact import solve_contact
+    from stages.planning.opposition import opposition_angle
     from stages.robot.self_collision import HandSelfCollision
 
     if config.sdf not in SDF_SOURCES:
         raise InputError(f"--sdf must be one of {', '.join(SDF_SOURCES)}, got {config.sdf!r}")
+    if config.alpha not in ALPHAS:
+        raise InputError(f"--alpha must be one of {', '.join(ALPHAS)}, got {config.alpha!r}")
     run_dir = Path(config.run)
     t0 = time.perf_counter()
     scene = read_scene(run_dir)
     preshape = read_preshape(run_dir)
     # the preshape must have been planned on this folder's scene (not one written over it)
     check_inputs(run_dir, PRESHAPE_FILE, PLAN_INPUTS[PRESHAPE_FILE])
+    if not isinstance(preshape.get("status"), str):
+        raise InputError(f"{run_dir}/preshape.json: no status")
     record: dict = {
         "sdf": config.sdf,
         "alpha": config.alpha,
@@ -115,9 +122,16 @@ def run(config: PlanContactConfig) -> dict:
     if preshape["status"] not in EXECUTABLE_PRESHAPES:
         record.update(status="no_preshape", timing={"total": time.perf_counter() - t0})
     else:
-        q0 = np.asarray(preshape["q_hand"], dtype=float)
-        T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
-        if q0.shape != (16,) or T_world_palm.shape != (4, 4):
+        try:
+            q0 = np.asarray(preshape["q_hand"], dtype=float)
+            T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            q0 = T_world_palm = np.zeros(0)
+        if (
+            q0.shape != (16,)
+            or T_world_palm.shape != (4, 4)
+            or not (np.isfinite(q0).all() and np.isfinite(T_world_palm).all())
+        ):
             raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
         sdf, sdf_inputs = build_sdf(
             config.sdf, scene, run_dir, config.models, config.seed, config.table_clearance
@@ -148,6 +162,8 @@ def run(config: PlanContactConfig) -> dict:
                     [result, *tries], key=lambda r: float(np.abs(r.sdf_at_fingertips).max())
                 )
         solve_time = time.perf_counter() - t1
+        tips = np.asarray(result.fingertip_points, dtype=float)
+        record["opposition_deg"] = opposition_angle(tips, sdf.query(tips).gradients)
         record.update(
             status=str(result.status),
             message=result.message,

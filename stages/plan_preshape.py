@@ -86,6 +86,17 @@ class PlanPreshapeConfig:
     (out of its reach from the chosen palm pose). 0 turns the check off."""
     contact_tolerance: float = 0.005
     """m; the worst fingertip |SDF^| the check accepts (issue 6's 5 mm)."""
+    opposition: bool = False
+    """Beyond the paper, opt-in (``--opposition``, with the contact check): a candidate whose
+    hand at the preshape comes closer to SDF^ than ``clearance`` (``preshape_touches``: its
+    approach would touch the object) or whose checked contacts do not oppose (the thumb
+    against the fingers' virtual finger, outside the friction cone of the planning friction
+    0.8, :mod:`stages.planning.opposition`; ``not_opposed``) is passed over as well, using up
+    the same budget. Measured (18 objects x 3 yaws, true-mesh contact plans, budget 8): 15/54
+    lifted against 14/54 without; the learned preshapes seldom give opposed contacts (most
+    scenes spend the budget), and the lower-ranked candidates it then takes touch the object
+    on the approach more often (9 approach failures against 1). Off until the preshape
+    optimiser itself aims for opposition."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -223,6 +234,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     from stages.planning import preshape_candidates as pc
     from stages.planning import preshape_optimiser as po
     from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
+    from stages.planning.opposition import friction_cone_deg
     from stages.robot.arm_ik import ArmIK
     from stages.robot.joints import ARM_HOME
     from stages.robot.kinematics import RobotKinematics
@@ -272,6 +284,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         "candidates": [],
     }
     record["contact_checks"] = budget = _contact_budget(config, models_dir)
+    record["opposition_check"] = bool(budget and config.opposition)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
         def make_planner(rank: int) -> ArmPathPlanner:
@@ -294,6 +307,8 @@ def run(config: PlanPreshapeConfig) -> dict:
             lambda: pc.ContactReachCheck(run_dir, scene, models_dir, config.seed, self_collision),
             budget,
             config.contact_tolerance,
+            friction_cone_deg() if config.opposition else None,
+            config.clearance if config.opposition else None,
         )
         filters = [
             pc.SelfCollisionFilter(self_collision),

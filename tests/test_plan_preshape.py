@@ -123,15 +123,18 @@ class _FakeCheck:
     """Stands in for the PointSDF contact check: candidate ranks in ``bad`` cannot reach."""
 
     bad: set[int] = set()
+    crossed: set[int] = set()
     calls: list[int] = []
 
     def __init__(self, *args, **kwargs):
         pass
 
-    def worst_tip_sdf(self, q_hand, T_world_palm):
+    def check(self, q_hand, T_world_palm):
         rank = len(_FakeCheck.calls)
         _FakeCheck.calls.append(rank)
-        return 0.05 if rank in _FakeCheck.bad else 0.001
+        return preshape_candidates.ContactCheckResult(
+            0.05 if rank in _FakeCheck.bad else 0.001, 80.0 if rank in _FakeCheck.crossed else 10.0
+        )
 
 
 def _shipped_models_with_fake_check(monkeypatch, bad):
@@ -153,6 +156,24 @@ def test_contact_check_skips_candidates_whose_tips_cannot_reach(scene_run, tmp_p
     chosen = checked[1]
     assert "rejected" not in chosen and chosen["path_status"] == "ok"
     assert record["q_hand"] is not None and record["contact_checks"] == 4
+
+
+def test_opposition_check_is_opt_in(scene_run, tmp_path, monkeypatch):
+    models = _shipped_models_with_fake_check(monkeypatch, bad=set())
+    _FakeCheck.crossed = {0}
+    try:
+        for opposition, first in ((False, None), (True, "not_opposed")):
+            _FakeCheck.calls = []
+            run = tmp_path / f"opposition_{opposition}"
+            shutil.copytree(scene_run, run)
+            config = plan_preshape.PlanPreshapeConfig(run=run, models=models, opposition=opposition)
+            record = plan_preshape.run(config)
+            checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
+            assert record["status"] == "ok" and record["opposition_check"] == opposition
+            assert checked[0].get("rejected") == first
+            assert checked[0]["contact_check_opposition_deg"] == 80.0
+    finally:
+        _FakeCheck.crossed = set()
 
 
 def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
@@ -184,3 +205,14 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
         plan_preshape.PlanPreshapeConfig(run=run, models=models, paper_faithful=True)
     )
     assert faithful["contact_checks"] == 0
+
+
+def test_cli_defaults_are_the_configs():
+    """plan_cmd cannot import the config (torch) at help time: its literals must match."""
+    import inspect
+
+    from vtgrasp_cli.plan_cmd import plan_preshape_command
+
+    params = inspect.signature(plan_preshape_command).parameters
+    for name in ("contact_checks", "opposition", "samples", "seed", "method"):
+        assert params[name].default.default == getattr(plan_preshape.PlanPreshapeConfig, name)

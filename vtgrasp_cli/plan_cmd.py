@@ -19,10 +19,17 @@ def plan_preshape_command(
         help="The paper's planner: no table-aware term or check, no contact check.",
     ),
     contact_checks: int = typer.Option(
-        4,
+        4,  # PlanPreshapeConfig.contact_checks (stages.plan_preshape imports torch)
         "--contact-checks",
         min=0,
-        help="Candidates checked by Eq. 5 (alpha 0) on PointSDF before the arm path; 0: off.",
+        help="Failed checks allowed of candidates (Eq. 5, alpha 0, on PointSDF) before the "
+        "arm path; 0: off.",
+    ),
+    opposition: bool = typer.Option(
+        False,  # PlanPreshapeConfig.opposition
+        "--opposition/--no-opposition",
+        help="Beyond the paper (opt-in): the check also passes over preshapes that touch SDF^ "
+        "and contacts whose thumb does not oppose the fingers (within atan 0.8).",
     ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
@@ -36,6 +43,7 @@ def plan_preshape_command(
         samples=samples,
         paper_faithful=paper_faithful,
         contact_checks=contact_checks,
+        opposition=opposition,
     )
     record = stage.run(config)
     line = f"preshape: {record['status']}"

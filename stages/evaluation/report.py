@@ -450,6 +450,35 @@ def _lost_section(rows: list[dict]) -> list[str]:
     return lines + [""]
 
 
+def _opposition_section(rows: list[dict]) -> list[str]:
+    """Success of executed episodes by whether the contact plan's thumb opposes its fingers."""
+    from stages.planning.opposition import friction_cone_deg
+
+    executed = [r for r in rows if r.get("executed") and r.get("opposition_deg") is not None]
+    if not executed:
+        return []
+    cone = friction_cone_deg()
+    lines = [
+        "## Opposed contact plans",
+        "",
+        "Executed episodes by the opposition angle of their contact plan on the SDF^ it was "
+        "planned on (the thumb against the fingers' virtual finger; opposed: within the "
+        f"friction cone atan(0.8) = {cone:.1f} deg, `stages/planning/opposition.py`).",
+        "",
+    ]
+    body = []
+    for method in _methods(executed):
+        mine = _select(executed, method=method)
+        cells = [method_label(method)]
+        for opposed in (True, False):
+            group = [r for r in mine if (r["opposition_deg"] <= cone) == opposed]
+            cells.append(f"{sum(bool(r.get('success')) for r in group)}/{len(group)}")
+        cells.append(_median([r.get("opposition_deg") for r in mine]))
+        body.append(cells)
+    lines += _table(["method", "lifted, opposed", "lifted, not opposed", "median angle"], body)
+    return lines + [""]
+
+
 def _hc_section(rows: list[dict]) -> list[str]:
     methods = [m for m in HC_METHODS if _select(rows, method=m)]
     if not methods:
@@ -549,6 +578,7 @@ def render_report(
     if figures.get("tips"):
         lines += [f"![fingertips in contact]({figures['tips']})", ""]
     lines += _lost_section(rows)
+    lines += _opposition_section(rows)
     lines += _hc_section(rows)
     if figures.get("hc"):
         lines += [f"![h_c precision-recall]({figures['hc']})", ""]

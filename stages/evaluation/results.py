@@ -77,6 +77,7 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("displacement_closing_mm", float),
     ("displacement_squeeze_mm", float),
     ("grip_margin", float),
+    ("opposition_deg", float),
     ("hc_probability", float),
     ("hc_threshold", float),
     ("t_scene_s", float),

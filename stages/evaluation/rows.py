@@ -64,6 +64,7 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         "preshape_status": (preshape or {}).get("status"),
         "contact_sdf": (contact or {}).get("sdf"),
         "contact_status": (contact or {}).get("status"),
+        "opposition_deg": (contact or {}).get("opposition_deg"),
         "controller": pipeline.controller,
         "t_scene_s": timing.get("scene"),
         "t_preshape_s": _total_time(preshape),

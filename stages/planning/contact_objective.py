@@ -300,6 +300,20 @@ def _capsule_surface(radius: float, length: float, spacing: float) -> np.ndarray
     return np.concatenate(points)
 
 
+def _cylinder_surface(radius: float, length: float, spacing: float) -> np.ndarray:
+    """Points (N, 3) on a cylinder along z (end faces at z = +-length/2): rings on its side,
+    its two rims, and rings and centres on both end faces, arcs no longer than ``spacing``."""
+    n_around = max(int(math.ceil(2 * math.pi * radius / spacing)), 6)
+    theta = np.linspace(0.0, 2 * math.pi, n_around, endpoint=False)
+    ring = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    points = [np.c_[ring * radius, np.full(n_around, z)] for z in _grid(length, spacing)]
+    for z in (-length / 2, length / 2):
+        for r in np.linspace(0.0, radius, max(int(math.ceil(radius / spacing)), 1) + 1)[1:-1]:
+            points.append(np.c_[ring * r, np.full(n_around, z)])
+        points.append(np.array([[0.0, 0.0, z]]))
+    return np.concatenate(points)
+
+
 def _spacing(spacing: float, clearance: float) -> float:
     """Point spacing (m) on a shape with ``clearance`` m (see :data:`EDGE_SPACING`)."""
     return min(spacing, EDGE_SPACING * clearance) if clearance > 0 else spacing
@@ -313,11 +327,13 @@ def _pose(shape: Shape) -> np.ndarray:
 
 
 def _shape_surface(shape: Shape, spacing: float) -> np.ndarray:
-    """Surface points (N, 3) of a box or capsule in its link's frame."""
+    """Surface points (N, 3) of a box, capsule or cylinder in its link's frame."""
     if shape.kind == "box":
         local = _box_surface(shape.dims, spacing)
     elif shape.kind == "capsule":
         local = _capsule_surface(shape.dims[0], shape.dims[1], spacing)
+    elif shape.kind == "cylinder":
+        local = _cylinder_surface(shape.dims[0], shape.dims[1], spacing)
     else:
         raise ValueError(f"no point sampling for a {shape.kind}")
     T = _pose(shape)
@@ -325,12 +341,16 @@ def _shape_surface(shape: Shape, spacing: float) -> np.ndarray:
 
 
 def _depth_inside(shape: Shape, points: np.ndarray) -> np.ndarray:
-    """How deep (N,) m points (link frame) are inside a box or capsule (negative outside)."""
+    """How deep (N,) m points (link frame) are inside a box, capsule or cylinder (negative
+    outside)."""
     T = _pose(shape)
     local = (points - T[:3, 3]) @ T[:3, :3]
     if shape.kind == "box":
         return np.min(np.asarray(shape.dims) / 2 - np.abs(local), axis=1)
     radius, length = shape.dims
+    if shape.kind == "cylinder":
+        radial = radius - np.linalg.norm(local[:, :2], axis=1)
+        return np.minimum(radial, length / 2 - np.abs(local[:, 2]))
     z = np.clip(local[:, 2], -length / 2, length / 2)
     axis_point = np.c_[np.zeros((len(local), 2)), z]
     return radius - np.linalg.norm(local - axis_point, axis=1)
@@ -373,8 +393,8 @@ def distal_link_points(
 ) -> tuple[LinkPointSet, np.ndarray]:
     """The constrained points of :class:`LinkClearance` and their clearances (K,) m.
 
-    Per finger (thumb included): the surface lattices of the boxes of ``link_2`` and
-    ``link_3`` (the distal link box and the BioTac base box on it), clearance
+    Per finger (thumb included): the surface lattices of the shapes of ``link_2`` and
+    ``link_3`` (the distal link box and the BioTac base cylinder on it), clearance
     ``link_clearance``; and points on the skin capsule of ``<finger>_biotac_skin`` outside
     the pad (:func:`skin_pad_mask` with ``pad_radius``), clearance ``skin_clearance``. On each
     shape the points are spaced at most ``spacing`` and :data:`EDGE_SPACING` times its

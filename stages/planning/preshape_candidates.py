@@ -13,7 +13,9 @@ filter                            rejection reason (``preshape.json`` ``rejected
 :class:`TableFilter`              ``table``: the robot at the goal touches the table
 :class:`ArmGoalFilter`            ``goal_invalid``: the arm goal is in collision
 :class:`ContactReachFilter`       ``contact_out_of_reach``: Eq. 5 (alpha = 0) on PointSDF
-                                  leaves a fingertip off the surface (deferred, see below)
+                                  leaves a fingertip off the surface (deferred, see below);
+                                  ``not_opposed``: its contacts do not oppose
+                                  (:mod:`stages.planning.opposition`; deferred)
 :class:`ArmPathFilter`            the arm path status: ``no_path``, ``start_invalid``, ...
 ================================  =========================================================
 
@@ -205,24 +207,49 @@ class ArmGoalFilter:
         return None
 
 
-class WorstTipCheck(Protocol):
-    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float: ...
+@dataclass(frozen=True)
+class ContactCheckResult:
+    """What one contact check measured: ``worst_sdf`` m, the largest fingertip |SDF^| after
+    Eq. 5; ``opposition_deg`` deg, :func:`stages.planning.opposition.opposition_angle` of the
+    solved fingertip points on SDF^ (None: not measured)."""
+
+    worst_sdf: float
+    opposition_deg: float | None = None
+    preshape_clearance: float | None = None
+    """m; the smallest SDF^ over the hand's distal link points and fingertip points at the
+    preshape itself (None: not measured)."""
+
+
+class ContactCheck(Protocol):
+    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult: ...
 
 
 class ContactReachFilter:
-    """Rejects (deferred) a preshape whose fingertips do not all reach the estimated surface:
-    Eq. 5 with alpha = 0 from its hand joints, and the worst fingertip |SDF^| (m, recorded)
-    above ``tolerance`` m. Only failed checks use up the ``budget``; once it is spent, or with
-    a budget of 0, every candidate passes unchecked. ``make_check`` builds the check (PointSDF)
-    on first use."""
+    """Rejects (deferred) a preshape whose contacts would not hold: Eq. 5 with alpha = 0 from
+    its hand joints, then ``preshape_touches`` when the hand at the preshape comes closer to
+    SDF^ than ``min_preshape_clearance`` m (None: not checked; the arm's approach would touch
+    the object), ``contact_out_of_reach`` when the worst fingertip |SDF^| (m, recorded) is
+    above ``tolerance`` m, or ``not_opposed`` when the solved contacts' opposition angle (deg,
+    recorded) is above ``max_opposition_deg`` (None: not checked). Only failed
+    checks use up the ``budget``; once it is spent, or with a budget of 0, every candidate
+    passes unchecked. ``make_check`` builds the check (PointSDF) on first use."""
 
     name = "contact_reach"
 
-    def __init__(self, make_check: Callable[[], WorstTipCheck], budget: int, tolerance: float):
+    def __init__(
+        self,
+        make_check: Callable[[], ContactCheck],
+        budget: int,
+        tolerance: float,
+        max_opposition_deg: float | None = None,
+        min_preshape_clearance: float | None = None,
+    ):
         self.make_check = make_check
         self.budget = budget
         self.tolerance = tolerance
-        self.check: WorstTipCheck | None = None
+        self.max_opposition_deg = max_opposition_deg
+        self.min_preshape_clearance = min_preshape_clearance
+        self.check: ContactCheck | None = None
 
     @property
     def used(self) -> bool:
@@ -234,12 +261,31 @@ class ContactReachFilter:
             return None
         if self.check is None:
             self.check = self.make_check()
-        worst = self.check.worst_tip_sdf(candidate.q_hand, candidate.T_world_palm)
-        candidate.entry["contact_check_worst_sdf_m"] = worst
-        if worst <= self.tolerance:
+        measured = self.check.check(candidate.q_hand, candidate.T_world_palm)
+        candidate.entry["contact_check_worst_sdf_m"] = measured.worst_sdf
+        if measured.opposition_deg is not None:
+            candidate.entry["contact_check_opposition_deg"] = measured.opposition_deg
+        if measured.preshape_clearance is not None:
+            candidate.entry["contact_check_preshape_clearance_m"] = measured.preshape_clearance
+        reason = None
+        if (
+            self.min_preshape_clearance is not None
+            and measured.preshape_clearance is not None
+            and measured.preshape_clearance < self.min_preshape_clearance
+        ):
+            reason = "preshape_touches"
+        elif measured.worst_sdf > self.tolerance:
+            reason = "contact_out_of_reach"
+        elif (
+            self.max_opposition_deg is not None
+            and measured.opposition_deg is not None
+            and measured.opposition_deg > self.max_opposition_deg
+        ):
+            reason = "not_opposed"
+        if reason is None:
             return None
         self.budget -= 1
-        return Rejection("contact_out_of_reach", deferred=True)
+        return Rejection(reason, deferred=True)
 
 
 class ArmPathFilter:
@@ -262,9 +308,9 @@ class ArmPathFilter:
 
 
 class ContactReachCheck:
-    """Eq. 5 with alpha = 0 on PointSDF from a candidate's hand joints (the check of
-    :class:`ContactReachFilter`); PointSDF is loaded from ``models_dir`` and the run folder's
-    ``cloud.ply`` when this is made.
+    """Eq. 5 with alpha = 0 on PointSDF from a candidate's hand joints, and the opposition of
+    the solved fingertip points on SDF^ (the check of :class:`ContactReachFilter`); PointSDF is
+    loaded from ``models_dir`` and the run folder's ``cloud.ply`` when this is made.
 
     Args:
         run_dir: run folder (``cloud.ply``, ``scene.json``'s perception).
@@ -279,12 +325,32 @@ class ContactReachCheck:
 
         self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
         self.self_collision = self_collision
+        self._hand_points = None
 
-    def worst_tip_sdf(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
-        """m; the largest |SDF^| over the four fingertips after the solve from ``q_hand`` (16,)
-        rad with the palm at ``T_world_palm`` (4, 4) world."""
-        from stages.planning.contact import ContactOptions, solve_contact
+    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult:
+        """The largest |SDF^| (m) over the four fingertips after the solve from ``q_hand`` (16,)
+        rad with the palm at ``T_world_palm`` (4, 4) world, the opposition angle (deg) of the
+        solved fingertip points with SDF^'s gradients there as the outward normals, and the
+        smallest SDF^ (m) over the distal link points (:func:`~stages.planning.
+        contact_objective.distal_link_points`) and fingertip points of the preshape itself."""
+        import torch
 
+        from stages.planning.contact import ContactOptions, shared_kinematics, solve_contact
+        from stages.planning.contact_objective import distal_link_points
+        from stages.planning.opposition import opposition_angle
+
+        kinematics = shared_kinematics()
+        if self._hand_points is None:
+            self._hand_points = distal_link_points(kinematics)[0]
+        q = torch.as_tensor(np.asarray(q_hand, float), dtype=kinematics.dtype)[None]
+        palm = np.concatenate(
+            [
+                kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
+                kinematics.fingertips(q).points[0].numpy(),
+            ]
+        )
+        R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
+        clearance = float(self.sdf.query(palm @ R.T + t).values.min())
         result = solve_contact(
             q_hand,
             T_world_palm,
@@ -292,7 +358,13 @@ class ContactReachCheck:
             ContactOptions(alpha="zero"),
             self_collision=self.self_collision,
         )
-        return float(np.abs(result.sdf_at_fingertips).max())
+        tips = np.asarray(result.fingertip_points, dtype=float)
+        normals = self.sdf.query(tips).gradients
+        return ContactCheckResult(
+            worst_sdf=float(np.abs(result.sdf_at_fingertips).max()),
+            opposition_deg=opposition_angle(tips, normals),
+            preshape_clearance=clearance,
+        )
 
 
 # ------------------------------------------------------------------------------------------

@@ -81,6 +81,15 @@ class RobotContactConfig:
     """The probe: friction anchors on the tips halved in-hand tilt (7 vs 14 deg)."""
     link_lateral_friction: float = _bounded(0.5, ge=0.0)
     """Aluminium links and the palm (PyBullet's default, facts [S18])."""
+    skin_contact_stiffness: float | None = _bounded(None, gt=0.0)
+    """N/m; a compliant skin (PyBullet's penetration spring on every contact of the skin
+    links); ``None`` keeps the rigid contact."""
+    skin_contact_damping: float | None = _bounded(None, ge=0.0)
+    """N*s/m; set together with ``skin_contact_stiffness``."""
+
+    def __post_init__(self) -> None:
+        if (self.skin_contact_stiffness is None) != (self.skin_contact_damping is None):
+            raise ValueError("skin_contact_stiffness and skin_contact_damping must be set together")
 
 
 @dataclass(frozen=True)

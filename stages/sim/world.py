@@ -44,6 +44,11 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
     """Give link ``link`` of ``body`` the BioTac skin's contact of ``rc`` (lateral, spinning and
     rolling friction, friction anchor): the robot's skins and the pads of
     :mod:`stages.sim.pinch_rig` are made the same way."""
+    compliance = {}
+    if rc.skin_contact_stiffness is not None:
+        compliance = dict(
+            contactStiffness=rc.skin_contact_stiffness, contactDamping=rc.skin_contact_damping
+        )
     p.changeDynamics(
         body,
         link,
@@ -52,6 +57,7 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
         rollingFriction=rc.skin_rolling_friction,
         frictionAnchor=int(rc.skin_friction_anchor),
         physicsClientId=client,
+        **compliance,
     )
 
 

@@ -229,3 +229,21 @@ def test_plan_contact_link_clearance_is_opt_in(tmp_path):
     assert paper.contact_options("zero").alpha == "zero"
     forced = PlanContactConfig(run=tmp_path, link_clearance=True)
     assert forced.contact_options().link_clearance is True and forced.uses_link_clearance
+
+
+def test_cylinder_points_lie_on_its_surface_and_cover_it():
+    """The BioTac base is a cylinder: its sampled points are on its surface (depth 0) and no
+    surface point is farther than the spacing from one of them."""
+    from stages.planning.contact_objective import _depth_inside, _shape_surface
+    from stages.robot.description import cylinder
+
+    shape = cylinder(0.009, 0.019, (0.001, 0.002, 0.02))
+    points = _shape_surface(shape, 0.002)
+    assert np.abs(_depth_inside(shape, points)).max() < 1e-12
+    rng = np.random.default_rng(0)
+    theta, z = rng.uniform(0, 2 * np.pi, 200), rng.uniform(-0.0095, 0.0095, 200)
+    side = np.c_[0.009 * np.cos(theta), 0.009 * np.sin(theta), z] + shape.xyz
+    nearest = np.linalg.norm(side[:, None] - points[None], axis=2).min(axis=1)
+    assert nearest.max() <= 0.002
+    inside = np.asarray(shape.xyz)[None] + [[0.0, 0.0, 0.0], [0.0, 0.0, 0.009]]
+    assert _depth_inside(shape, inside) == pytest.approx([0.009, 0.0005])

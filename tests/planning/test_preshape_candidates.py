@@ -47,15 +47,18 @@ class FakeChecker:
 
 
 class FakeContact:
-    """Worst fingertip |SDF^| per rank (m)."""
+    """Worst fingertip |SDF^| (m) and opposition angle (deg) per rank."""
 
-    def __init__(self, worst: dict):
-        self.worst, self.calls = worst, []
+    def __init__(self, worst: dict, opposition: dict | None = None, clear: dict | None = None):
+        self.worst, self.opposition, self.clear = worst, opposition or {}, clear or {}
+        self.calls = []
 
-    def worst_tip_sdf(self, q_hand, T_world_palm):
+    def check(self, q_hand, T_world_palm):
         rank = int(q_hand[0])
         self.calls.append(rank)
-        return self.worst.get(rank, 0.001)
+        return pc.ContactCheckResult(
+            self.worst.get(rank, 0.001), self.opposition.get(rank, 10.0), self.clear.get(rank, 0.01)
+        )
 
 
 N = 10
@@ -69,6 +72,10 @@ def _scenario(
     table=(),
     goal=(),
     far=None,
+    opposed_badly=None,
+    max_opposition=None,
+    touching=None,
+    min_clearance=None,
     path=None,
     budget=4,
     reject_table=True,
@@ -102,8 +109,10 @@ def _scenario(
     lift = SimpleNamespace(
         reachable=np.array([r not in no_lift for r in range(N)]), height=np.full(N, 0.07)
     )
-    contact = FakeContact(far or {})
-    contact_filter = pc.ContactReachFilter(lambda: contact, budget, 0.005)
+    contact = FakeContact(far or {}, opposed_badly, touching)
+    contact_filter = pc.ContactReachFilter(
+        lambda: contact, budget, 0.005, max_opposition, min_clearance
+    )
     filters = [
         pc.SelfCollisionFilter(FakeChecker(set(colliding))),
         pc.ArmReachFilter(reachable),
@@ -151,9 +160,14 @@ def test_every_tried_candidate_gets_exactly_one_reason_in_filter_order():
     assert entries[3]["lift_height_reached"] == pytest.approx(0.07)
     assert list(entries[5]) == ["rank", "sample", "rejected", "path_status"]
     assert entries[5]["path_status"] == "goal_invalid"
-    assert list(entries[6]) == ["rank", "sample", "contact_check_worst_sdf_m", "rejected"]
-    assert list(entries[7])[2:] == ["contact_check_worst_sdf_m", "path_status", "rejected"]
-    assert list(entries[8]) == ["rank", "sample", "contact_check_worst_sdf_m", "path_status"]
+    checked = [
+        "contact_check_worst_sdf_m",
+        "contact_check_opposition_deg",
+        "contact_check_preshape_clearance_m",
+    ]
+    assert list(entries[6]) == ["rank", "sample", *checked, "rejected"]
+    assert list(entries[7])[2:] == [*checked, "path_status", "rejected"]
+    assert list(entries[8]) == ["rank", "sample", *checked, "path_status"]
     # planners: made from the table check on, each closed once
     assert FakePlanner.made == [4, 5, 6, 7, 8] and sorted(FakePlanner.closed) == [4, 5, 6, 7, 8]
     assert contact.calls == [6, 7, 8] and contact_filter.used and contact_filter.budget == 3
@@ -200,3 +214,28 @@ def test_paper_faithful_table_is_noted_not_rejected():
     selection, _, _, _ = _scenario(table={0}, reject_table=False)
     assert selection.chosen.rank == 0 and selection.chosen.table_hit
     assert "rejected" not in selection.chosen.entry
+
+
+def test_contacts_that_do_not_oppose_are_passed_over_and_use_up_the_budget():
+    selection, _, contact, contact_filter = _scenario(
+        far={0: 0.05}, opposed_badly={1: 60.0, 2: 45.0}, max_opposition=38.7
+    )
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["contact_out_of_reach", "not_opposed", "not_opposed", None]
+    assert selection.chosen.rank == 3 and contact.calls == [0, 1, 2, 3]
+    assert selection.tried[1].entry["contact_check_opposition_deg"] == 60.0
+    assert contact_filter.budget == 1
+
+
+def test_opposition_is_not_checked_without_a_limit():
+    selection, _, _, _ = _scenario(opposed_badly={0: 90.0}, max_opposition=None)
+    assert selection.chosen.rank == 0
+
+
+def test_a_preshape_that_touches_the_estimate_is_passed_over_first():
+    selection, _, _, _ = _scenario(
+        far={0: 0.05}, touching={0: -0.002, 1: 0.001}, min_clearance=0.004
+    )
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["preshape_touches", "preshape_touches", None]
+    assert selection.tried[0].entry["contact_check_preshape_clearance_m"] == -0.002

@@ -70,3 +70,29 @@ def test_held_box_creeps_less_than_2_mm_over_5_s():
     result = pinch(mass, 1.5 * mass * G / (2 * mu), cfg, hold_time=5.0, creep_window=5.0)
     assert result.creep_m < 0.002, result
     assert result.held, result
+
+
+def test_a_compliant_skin_is_applied_and_still_obeys_coulomb():
+    """skin_contact_stiffness / _damping reach every skin link; the pinch still holds at 1.05
+    and slips at 0.8 of the Coulomb limit (the spring changes the normal force's path only)."""
+    import pybullet as p
+
+    from stages.robot.description import SKIN_LINKS
+    from stages.sim.world import World
+
+    cfg = SimConfig()
+    soft = replace(
+        cfg,
+        robot_contact=replace(
+            cfg.robot_contact, skin_contact_stiffness=6000.0, skin_contact_damping=30.0
+        ),
+    )
+    with World(soft, robot="hand") as world:
+        link = world.link_index[SKIN_LINKS[0]]
+        info = p.getDynamicsInfo(world.robot, link, physicsClientId=world.client)
+        assert info[9] == pytest.approx(6000.0) and info[8] == pytest.approx(30.0)
+    mu, _ = pair_friction(soft)
+    mass = 0.3
+    at_limit = mass * G / (2 * mu)
+    assert pinch(mass, 1.05 * at_limit, soft).held
+    assert pinch(mass, 0.8 * at_limit, soft).drop_m > 0.05
