@@ -555,7 +555,7 @@ def _errors_section(rows: list[dict]) -> list[str]:
 
 
 def render_report(
-    rows: list[dict[str, Any]], meta: dict[str, Any], figures: dict[str, str | None] | None = None
+    rows: list[dict[str, Any]], meta: dict[str, Any], figures: dict[str, Any] | None = None
 ) -> str:
     """The Markdown of ``report.md``.
 
@@ -563,7 +563,8 @@ def render_report(
         rows: results rows (:mod:`stages.evaluation.results` columns).
         meta: ``experiment``, ``command``, ``commit``, ``date`` and optional ``settings``
             (dict printed as a list).
-        figures: key of :data:`FIGURES` -> file name written (None: not drawn, with why).
+        figures: key of :data:`FIGURES` -> file name written (None: not drawn, with why);
+            ``sheets``: method -> file name of its contact sheet.
     """
     figures = figures or {}
     experiment = meta.get("experiment", "grasping")
@@ -588,6 +589,16 @@ def render_report(
             "failed lifted grasps.)",
             "",
         ]
+    sheets = figures.get("sheets") or {}
+    if sheets:
+        lines += ["## Every episode at a glance", ""]
+        lines += [
+            "One thumbnail per episode (the hand after the lift and hold), green when lifted, "
+            "red when not, labelled with the object, yaw, outcome and where it was lost.",
+            "",
+        ]
+        for method, name in sheets.items():
+            lines += [f"### {method_label(method)}", "", f"![{method} episodes]({name})", ""]
     lines += _timing_section(rows)
     lines += _errors_section(rows)
     return "\n".join(lines)
@@ -597,7 +608,7 @@ def write_report(rows: list[dict[str, Any]], out: str | Path, meta: dict[str, An
     """Write the plots and ``report.md`` into folder ``out``; returns the files written."""
     out = Path(out)
     written: list[Path] = []
-    figures: dict[str, str | None] = {}
+    figures: dict[str, Any] = {}
     if rows:
         drawn = {"success": plot_success(rows), "hc": plot_hc(rows)}
         if any(r.get("executed") for r in rows):
@@ -606,5 +617,15 @@ def write_report(rows: list[dict[str, Any]], out: str | Path, meta: dict[str, An
             if data is not None:
                 written.append(write_bytes(out / FIGURES[key], data))
                 figures[key] = FIGURES[key]
+        from stages.evaluation.contact_sheet import SHEET_FILE, contact_sheet
+
+        sheets = {}
+        for method in _methods(rows):
+            data = contact_sheet(rows, out, method)
+            if data is not None:
+                name = SHEET_FILE.format(method=method)
+                written.append(write_bytes(out / name, data))
+                sheets[method] = name
+        figures["sheets"] = sheets
     written.append(write_text(out / "report.md", render_report(rows, meta, figures)))
     return written
