@@ -4,7 +4,9 @@ Writes into the run folder ``DIR``:
 
 - ``scene.json``   what was set up and what perception found (schema ``vtgrasp.scene/1``):
   the object (set, name, yaw), camera intrinsics and pose, the perceived object frame
-  ``T_world_object``, its ``size`` and voxel size, the table plane, and under ``truth`` the
+  ``T_world_object``, its ``size`` and voxel size, the table plane, ``warnings`` (a perceived
+  object implausible for the view, also logged: :func:`stages.perception.perceive.
+  view_warnings`), and under ``truth`` the
   settled object pose (for the oracle and for evaluation only: planning never reads it);
 - ``rgb.png``      the colour image; ``depth.png`` 16-bit depth in millimetres (0 = missing);
 - ``cloud.ply``    the segmented object cloud, world frame, metres;
@@ -152,7 +154,7 @@ def run(config: SceneConfig) -> SceneResult:
 def _run(config: SceneConfig) -> SceneResult:
     from stages.episode.scene import place_object
     from stages.objects.registry import get_object
-    from stages.perception.perceive import perceive
+    from stages.perception.perceive import perceive, view_warnings
     from stages.sim.camera import CameraConfig, render
     from stages.sim.config import load_sim_config
     from stages.sim.world import World
@@ -176,6 +178,9 @@ def _run(config: SceneConfig) -> SceneResult:
     perception = perceive(
         frame.depth, frame.intrinsics, frame.T_world_camera, expected_object_xyz=target
     )
+    warnings = view_warnings(perception.object_cloud_world, perception.table_plane)
+    for line in warnings:
+        log.warning("%s/%s: %s", config.objects, model.name, line)
     mesh_world = model.surface_mesh().apply_transform(T_world_obj_true)
     full = perception.full_voxels(mesh_world, mesh_frame="world")
     intr = frame.intrinsics
@@ -206,6 +211,7 @@ def _run(config: SceneConfig) -> SceneResult:
             "table_plane": perception.table_plane.tolist(),
             "n_object_points": int(len(perception.object_indices)),
             "n_scene_points": int(len(perception.cloud_world)),
+            "warnings": warnings,
         },
         "truth": {
             "T_world_object": T_world_obj_true.tolist(),

@@ -109,6 +109,25 @@ class Perception:
         return occupancy_from_mesh(mesh, self.grid, mesh_frame=mesh_frame)
 
 
+FLOATING_HEIGHT = 0.02
+"""m; an object cloud whose lowest point is higher than this above the table plane is seen only
+in part (every ycb-like object's cloud reaches within 6.4 mm of the table at yaws 0/120/240)."""
+
+
+def view_warnings(object_points: np.ndarray, table_plane: np.ndarray) -> list[str]:
+    """One line per reason the perceived object is implausible for a table-top view (empty
+    when none): its points start more than :data:`FLOATING_HEIGHT` above the table."""
+    from stages.perception.segmentation import height_above_plane
+
+    lowest = float(height_above_plane(object_points, table_plane).min())
+    if lowest > FLOATING_HEIGHT:
+        return [
+            f"the object's cloud starts {lowest * 100:.1f} cm above the table: it is seen "
+            "only in part (planning uses what is seen)"
+        ]
+    return []
+
+
 def perceive(
     depth: np.ndarray,
     intrinsics: CameraIntrinsics,

@@ -40,6 +40,10 @@ class SegmentationConfig:
         search_radius: the object cluster must come within this horizontal distance (m) of the
             expected object location, when one is given.
         min_object_points: fewest points an object cluster may have.
+        stack_overlap: another cluster joins the object when at least this share of its points
+            lies over (or under) the object's horizontal footprint: the parts of one tall
+            object whose middle the camera cannot see (a drill's battery under its body) come
+            out as separate clusters stacked on the same footprint. None: no merging.
         seed: seed of open3d's RANSAC sampler.
     """
 
@@ -52,6 +56,7 @@ class SegmentationConfig:
     cluster_min_points: int = 10
     search_radius: float = 0.15
     min_object_points: int = 30
+    stack_overlap: float | None = 0.5
     seed: int = 0
 
 
@@ -137,6 +142,7 @@ def segment_object(
     Removes the table plane and everything below ``min_height`` above it, clusters the rest
     with DBSCAN and keeps the largest cluster that comes within ``search_radius`` (horizontal
     distance) of ``expected_object_xyz``; without an expected location, the largest cluster.
+    Clusters stacked on that cluster's horizontal footprint join it (``stack_overlap``).
 
     Args:
         cloud_world: (N, 3) world cloud (m), usually cropped to the workspace.
@@ -179,7 +185,10 @@ def segment_object(
             f"no object cluster of >= {config.min_object_points} points found{where} "
             f"({n_clusters} clusters above the table)"
         )
-    object_indices = above[labels == best]
+    members = labels == best
+    if config.stack_overlap is not None:
+        members = _join_stacked(pts[above], labels, best, config.stack_overlap)
+    object_indices = above[members]
     log.debug(
         "object cluster: %d points (%d clusters, %d table inliers)",
         len(object_indices),
@@ -187,6 +196,37 @@ def segment_object(
         len(inliers),
     )
     return Segmentation(object_indices, plane, len(inliers), n_clusters)
+
+
+def _inside_footprint(footprint: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
+    """(N,) bool: which of ``points_xy`` (N, 2) lie inside the convex hull of ``footprint``
+    (K, 2) (all False when the footprint is degenerate)."""
+    from scipy.spatial import Delaunay, QhullError
+
+    try:
+        return Delaunay(footprint).find_simplex(points_xy) >= 0
+    except (QhullError, ValueError):
+        return np.zeros(len(points_xy), dtype=bool)
+
+
+def _join_stacked(points: np.ndarray, labels: np.ndarray, best: int, overlap: float) -> np.ndarray:
+    """(N,) bool: cluster ``best`` of ``points`` (N, 3) with ``labels`` (N,), and every other
+    cluster at least ``overlap`` of whose points lie inside its horizontal footprint, or that
+    holds ``overlap`` of its points inside its own (parts of one object stacked on one
+    footprint, the camera blind to what joins them)."""
+    members = labels == best
+    chosen_xy = points[members, :2]
+    for label in range(int(labels.max()) + 1):
+        other = labels == label
+        if label == best or not other.any():
+            continue
+        other_xy = points[other, :2]
+        over = _inside_footprint(chosen_xy, other_xy).mean() >= overlap
+        under = _inside_footprint(other_xy, chosen_xy).mean() >= overlap
+        if over or under:
+            log.info("joined a cluster of %d points stacked on the object's footprint", other.sum())
+            members |= other
+    return members
 
 
 def _refine_plane(
