@@ -252,8 +252,10 @@ def run_episode(
         "true_fingers": true_tips,
     }
     result["object_tilt_deg"] = tilt
-    result["tilted"] = tilt > cfg.tilt_threshold_deg
-    result["fell"] = tilt > cfg.fell_threshold_deg
+    # a ball has no upright: its tilt while closing is rolling, not being knocked over
+    result["tilt_applies"] = not spawned.rolls
+    result["tilted"] = result["tilt_applies"] and tilt > cfg.tilt_threshold_deg
+    result["fell"] = result["tilt_applies"] and tilt > cfg.fell_threshold_deg
     result["object_displacement_m"] = float(np.linalg.norm(pose_after[:3, 3] - pose_before[:3, 3]))
     aim = 0.5 * (pose_after[:3, 3] + T_world_palm[:3, 3])
     if "closed" in cfg.snapshots:

@@ -40,6 +40,13 @@ CATEGORIES = ("tall", "low_profile")
 """Paper's object categories (ARCHITECTURE §6): tall, and low profile (< 10 cm tall)."""
 
 
+BALL_TOLERANCE = 0.05
+"""Share by which a ball's hull radii may spread about their mean."""
+BALL_FILL = 0.85
+"""Share of the ball of its mean radius a ball's hull must fill (a faceted mesh fills less:
+an icosphere of 1 / 2 subdivisions 87 / 97 %; a cube 37 %, a cylinder as tall as wide 52 %)."""
+
+
 @dataclass(frozen=True, eq=False)
 class SpawnedObject:
     """An object living in one PyBullet client.
@@ -58,6 +65,28 @@ class SpawnedObject:
     constraint_ids: tuple[int, ...]
     T_obj_com: tuple[np.ndarray, ...] = field(repr=False)
     hull_com: tuple[np.ndarray, ...] = field(repr=False)
+
+    @property
+    def rolls(self) -> bool:
+        """Whether the object is a ball: one body whose collision hull's points lie within
+        :data:`BALL_TOLERANCE` of one radius r around its centre of mass and whose hull fills
+        :data:`BALL_FILL` of the ball of radius r (a cube's eight corners are equidistant
+        too, but its hull fills 37 % of the ball). A ball has no upright to be knocked from
+        (its tilt is no evidence of a push)."""
+        if len(self.hull_com) != 1 or len(self.hull_com[0]) < 4:
+            return False
+        from scipy.spatial import ConvexHull, QhullError
+
+        points = np.asarray(self.hull_com[0], float)
+        radii = np.linalg.norm(points, axis=1)
+        r = float(radii.mean())
+        if radii.max() - radii.min() > BALL_TOLERANCE * r:
+            return False
+        try:
+            volume = ConvexHull(points).volume
+        except (QhullError, ValueError):
+            return False
+        return bool(volume >= BALL_FILL * (4.0 / 3.0) * np.pi * r**3)
 
     def T_world_com(self, index: int = 0) -> np.ndarray:
         """(4, 4) current PyBullet base (centre-of-mass) pose of ``body_ids[index]``."""
