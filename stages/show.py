@@ -382,6 +382,18 @@ def _draw_cloud(ax, cloud: np.ndarray | None) -> None:
     _style_3d(ax, f"segmented cloud ({len(cloud)} points, world)")
 
 
+def _actual_skin_points(outcome: dict | None) -> list[np.ndarray | None]:
+    """(4,) per finger: where its skin touched the object at the end of closing, (3,) m world
+    (outcome.json ``grip.after_closing.skin_contact_points``), or None."""
+    closing = ((outcome or {}).get("grip") or {}).get("after_closing") or {}
+    points = closing.get("skin_contact_points") or [None] * 4
+    out: list[np.ndarray | None] = []
+    for point in list(points)[:4] + [None] * (4 - len(points)):
+        value = None if point is None else np.asarray(point, dtype=float)
+        out.append(value if value is not None and value.shape == (3,) else None)
+    return out
+
+
 def _draw_plan(ax, files: RunFiles) -> None:
     from stages.robot.joints import FINGER_NAMES
 
@@ -398,6 +410,7 @@ def _draw_plan(ax, files: RunFiles) -> None:
         cm = _subsample(files.cloud) * 100
         ax.scatter(cm[:, 0], cm[:, 1], cm[:, 2], c="0.65", s=1, alpha=0.5, depthshade=False)
         shown.append(files.cloud)
+    actual = _actual_skin_points(files.outcome)
     for f, name in enumerate(FINGER_NAMES):
         colour = FINGER_COLOURS[f]
         if contacts is not None:
@@ -408,9 +421,18 @@ def _draw_plan(ax, files: RunFiles) -> None:
             ax.scatter(*p, color="k", s=130, marker="x", linewidths=1.5)
             if contacts is not None:
                 ax.plot(*np.stack([contacts[f], tips[f]]).T * 100, color=colour, lw=1.0)
+        if actual[f] is not None:
+            ax.scatter(*(actual[f] * 100), color=colour, s=90, marker="^", edgecolors="k")
+            shown.append(actual[f][None])
+            if contacts is not None:
+                segment = np.stack([contacts[f], actual[f]]).T * 100
+                ax.plot(*segment, color=colour, lw=1.0, ls=":")
     _equal_3d(ax, np.concatenate(shown) * 100)
     status = files.contact.get("status", "?") if files.contact else "?"
-    _style_3d(ax, f"plan ({status}): o contact p_i, x fingertip at q_target")
+    legend = "o planned contact p_i, x fingertip at q_target"
+    if any(a is not None for a in actual):
+        legend += ",\n^ where the skin touched after closing"
+    _style_3d(ax, f"plan ({status}): {legend}")
     ax.legend(fontsize=8, loc="upper left", markerscale=0.7)
 
 

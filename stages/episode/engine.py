@@ -231,6 +231,10 @@ def run_episode(
             "normal_force_n": closed.normal_force.tolist(),
             "links_touching": links_touching(world, bodies),
             "plan_error_mm": plan_error_mm(plan.contact_points, closed),
+            "skin_contact_points": [
+                point.tolist() if hit else None
+                for point, hit in zip(closed.points, closed.touching, strict=True)
+            ],
         },
     }
     tilt = _angle_deg(pose_before[:3, 2], pose_after[:3, 2])
