@@ -183,3 +183,13 @@ def test_cli_writes_and_refuses(cli_main, scene_run, tmp_path, capsys):
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and "no scene.json" in err[0] and "Traceback" not in captured.err
     assert not (tmp_path / "episode.png").exists()
+
+
+def test_actual_skin_points_are_read_where_the_skin_touched():
+    from stages.show import _actual_skin_points
+
+    outcome = {"grip": {"after_closing": {"skin_contact_points": [[0.6, 0.0, 0.1], None]}}}
+    points = _actual_skin_points(outcome)
+    assert len(points) == 4 and points[1] is None and points[3] is None
+    assert points[0].tolist() == [0.6, 0.0, 0.1]
+    assert _actual_skin_points(None) == [None] * 4
