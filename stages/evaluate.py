@@ -46,7 +46,7 @@ import shutil
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -339,11 +339,12 @@ def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
     from stages import plan_contact
 
     if not (run / "contact.json").is_file():
-        plan_contact.run(
-            plan_contact.PlanContactConfig(
-                run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed
-            )
+        config = plan_contact.PlanContactConfig(
+            run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed
         )
+        if task.paper_faithful:  # the paper's Eq. 5 on SDF^ alone, as plan-contact's flag
+            config = replace(config, table_clearance=None, link_clearance=False)
+        plan_contact.run(config)
 
 
 def _execute(run: Path, task: SceneTask, method: str) -> None:

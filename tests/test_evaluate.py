@@ -472,3 +472,22 @@ def test_process_pool_runs_scenes_in_fresh_workers(tmp_path, tiny_models):
     assert all(r["outcome_status"] != "error" for r in result.rows), result.rows
     for row in result.rows:
         assert (out / row["run"] / "outcome.json").is_file()
+
+
+@pytest.mark.parametrize("paper_faithful", [False, True])
+def test_paper_faithful_reaches_plan_contact(tmp_path, monkeypatch, paper_faithful):
+    """--paper-faithful plans contacts with the paper's Eq. 5 on SDF^ alone (no table cut)."""
+    from stages import plan_contact
+    from stages.evaluation.experiments import SceneTask
+
+    seen = []
+    monkeypatch.setattr(plan_contact, "run", lambda config: seen.append(config))
+    task = SceneTask(
+        "grasping", "ycb-like", "domino", "domino", "tall", 0.0, 0, 1, ("ours",),
+        str(tmp_path), str(tmp_path), str(tmp_path), paper_faithful, "pointsdf", 0.0,
+        "normal", False,
+    )  # fmt: skip
+    evaluate._plan_contact(tmp_path, task, "pointsdf")
+    (config,) = seen
+    assert (config.table_clearance is None) == paper_faithful
+    assert not config.link_clearance

@@ -49,7 +49,10 @@ def evaluate_command(
     ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
     paper_faithful: bool = typer.Option(
-        False, "--paper-faithful", help="plan-preshape with the paper's objective."
+        False,
+        "--paper-faithful",
+        help="The paper's planners: plan-preshape's objective, Eq. 5 on SDF^ alone "
+        "(no table cut).",
     ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
