@@ -51,8 +51,7 @@ def evaluate_command(
     paper_faithful: bool = typer.Option(
         False,
         "--paper-faithful",
-        help="The paper's planners: plan-preshape's objective, Eq. 5 on SDF^ alone "
-        "(no table cut).",
+        help="The paper's planners: plan-preshape's objective, Eq. 5 on SDF^ alone (no table cut).",
     ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
