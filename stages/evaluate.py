@@ -108,6 +108,9 @@ class EvaluateConfig:
     ray_address: str | None = None
     paper_faithful: bool = False
     """plan-preshape with the paper's objective (no table-aware term)."""
+    prefer_opposed: int = 1
+    """ours' plan-preshape takes, of its first N feasible candidates, the one whose checked
+    contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
@@ -161,7 +164,7 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
 
 
 def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
-    return {
+    settings = {
         "seed": config.seed,
         "models": str(models),
         "objects": str(config.objects),
@@ -171,6 +174,9 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "squeeze": config.squeeze,
         "physics": _physics_record(config.physics),
     }
+    if config.prefer_opposed != 1:  # recorded when set (folders from before have no key)
+        settings["prefer_opposed"] = config.prefer_opposed
+    return settings
 
 
 def _physics_record(path: Path | None) -> dict[str, Any]:
@@ -205,6 +211,8 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
         raise InputError(
             f"--executor must be one of {', '.join(EXECUTORS)}, got {config.executor!r}"
         )
+    if config.prefer_opposed < 1:
+        raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
     if config.contact_sdf not in SDF_SOURCES:
         raise InputError(
             f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, got {config.contact_sdf!r}"
@@ -251,6 +259,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     out=str(out),
                     models=str(models_dir),
                     paper_faithful=config.paper_faithful,
+                    prefer_opposed=config.prefer_opposed,
                     contact_sdf=config.contact_sdf,
                     hc_threshold=float(config.hc_threshold),
                     squeeze=config.squeeze,
@@ -331,6 +340,7 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
                 method=method,
                 seed=task.scene_seed,
                 paper_faithful=task.paper_faithful,
+                prefer_opposed=task.prefer_opposed if method == "ours" else 1,
             )
         )
 

@@ -97,6 +97,11 @@ class PlanPreshapeConfig:
     scenes spend the budget), and the lower-ranked candidates it then takes touch the object
     on the approach more often (9 approach failures against 1). Off until the preshape
     optimiser itself aims for opposition."""
+    prefer_opposed: int = 1
+    """Beyond the paper (opt-in, ``--prefer-opposed N``): draw up to N candidates that pass
+    every filter and take the one whose checked contacts oppose best (smallest
+    ``contact_check_opposition_deg``, :mod:`stages.planning.opposition`; an unchecked one
+    scores 180); 1: the first that passes (the paper's order)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -248,6 +253,8 @@ def run(config: PlanPreshapeConfig) -> dict:
         raise InputError("--samples and --candidates must be at least 1")
     if config.contact_checks < 0:
         raise InputError("--contact-checks must be 0 or more")
+    if config.prefer_opposed < 1:
+        raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
     run_dir = Path(config.run)
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
@@ -319,7 +326,12 @@ def run(config: PlanPreshapeConfig) -> dict:
             contact_filter,
             pc.ArmPathFilter(ARM_HOME, config.seed),
         ]
-        selection = pc.select_candidate(candidates(), filters)
+        selection = pc.select_candidate(
+            candidates(),
+            filters,
+            pool=config.prefer_opposed,
+            score=lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0)),
+        )
     timing["arm"] = time.perf_counter() - t2
     record["candidates"] = [c.entry for c in selection.tried]
     chosen = selection.chosen

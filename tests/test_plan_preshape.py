@@ -214,5 +214,5 @@ def test_cli_defaults_are_the_configs():
     from vtgrasp_cli.plan_cmd import plan_preshape_command
 
     params = inspect.signature(plan_preshape_command).parameters
-    for name in ("contact_checks", "opposition", "samples", "seed", "method"):
+    for name in ("contact_checks", "opposition", "prefer_opposed", "samples", "seed", "method"):
         assert params[name].default.default == getattr(plan_preshape.PlanPreshapeConfig, name)

@@ -53,6 +53,13 @@ def evaluate_command(
         "--paper-faithful",
         help="The paper's planners: plan-preshape's objective, Eq. 5 on SDF^ alone (no table cut).",
     ),
+    prefer_opposed: int = typer.Option(
+        default(EvaluateConfig, "prefer_opposed"),
+        "--prefer-opposed",
+        min=1,
+        help="Beyond the paper (opt-in): ours' plan-preshape takes, of its first N feasible "
+        "candidates, the one whose checked contacts oppose best.",
+    ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
         "--contact-sdf",
@@ -92,6 +99,7 @@ def evaluate_command(
         executor=executor,
         ray_address=address,
         paper_faithful=paper_faithful,
+        prefer_opposed=prefer_opposed,
         contact_sdf=contact_sdf,
         hc_threshold=hc_threshold,
         squeeze=squeeze,
@@ -110,6 +118,7 @@ def evaluate_command(
         ("--workers", workers),
         ("--executor", executor),
         ("--address", address),
+        ("--prefer-opposed", prefer_opposed if prefer_opposed != 1 else None),
         ("--contact-sdf", contact_sdf),
         ("--hc-threshold", hc_threshold),
         ("--squeeze", squeeze),

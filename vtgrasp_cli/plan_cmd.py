@@ -31,6 +31,13 @@ def plan_preshape_command(
         help="Beyond the paper (opt-in): the check also passes over preshapes that touch SDF^ "
         "and contacts whose thumb does not oppose the fingers (within atan 0.8).",
     ),
+    prefer_opposed: int = typer.Option(
+        1,  # PlanPreshapeConfig.prefer_opposed
+        "--prefer-opposed",
+        min=1,
+        help="Beyond the paper (opt-in): of the first N feasible candidates take the one whose "
+        "checked contacts oppose best; 1: the first.",
+    ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
     from stages import plan_preshape as stage
@@ -44,6 +51,7 @@ def plan_preshape_command(
         paper_faithful=paper_faithful,
         contact_checks=contact_checks,
         opposition=opposition,
+        prefer_opposed=prefer_opposed,
     )
     record = stage.run(config)
     line = f"preshape: {record['status']}"

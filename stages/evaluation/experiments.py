@@ -48,6 +48,7 @@ class SceneTask:
     squeeze: str
     pictures: bool
     physics: str | None = None
+    prefer_opposed: int = 1
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method

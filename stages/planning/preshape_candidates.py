@@ -390,27 +390,51 @@ def _reject(candidate: Candidate, rejection: Rejection) -> None:
 
 
 def select_candidate(
-    candidates: Iterable[Candidate], filters: Sequence[CandidateFilter]
+    candidates: Iterable[Candidate],
+    filters: Sequence[CandidateFilter],
+    pool: int = 1,
+    score: Callable[[Candidate], float] | None = None,
 ) -> Selection:
     """The first of ``candidates`` (in order, drawn lazily) that passes every filter, or the
     fallback (see the module docstring). Every candidate drawn is tried and gets exactly one
-    verdict; none after the chosen one is drawn."""
+    verdict; none after the chosen one is drawn.
+
+    With ``pool`` > 1 and a ``score``, up to ``pool`` candidates that pass every filter are
+    drawn and the one of lowest ``score`` (the first on a tie) is chosen; the others get the
+    rejection ``outscored``."""
     tried: list[Candidate] = []
     verdicts: dict[int, Verdict] = {}
     chosen: Candidate | None = None
+    passed: list[Candidate] = []
     deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
+    wanted = max(1, pool) if score is not None else 1
+    score = score if wanted > 1 else None
     for candidate in candidates:
         tried.append(candidate)
         at, rejection = _apply(candidate, filters)
         if rejection is None:
-            chosen = candidate
+            passed.append(candidate)
             verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
-            break
+            if len(passed) >= wanted:
+                break
+            continue
         _reject(candidate, rejection)
         name = filters[at].name
         verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, rejection.reason, name)
         if rejection.deferred and deferred is None:
             deferred = (candidate, at + 1)
+    if passed:
+        scores = [score(c) for c in passed] if score is not None else [0.0]
+        if score is not None:
+            for candidate, value in zip(passed, scores, strict=True):
+                candidate.entry["score"] = float(value)
+        chosen = passed[int(np.argmin(scores))]
+        for candidate in passed:
+            if candidate is not chosen:
+                _reject(candidate, Rejection("outscored"))
+                verdicts[id(candidate)] = Verdict(
+                    candidate.rank, candidate.sample, "outscored", "score"
+                )
     if chosen is None and deferred is not None:
         candidate, resume = deferred
         rest = filters[resume:]

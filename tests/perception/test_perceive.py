@@ -106,6 +106,37 @@ def test_object_points_are_on_the_object_and_the_visible_object_is_kept(observed
     assert kept_of_visible >= 0.80  # the rest is the sensor's grazing-angle dropout
 
 
+def _visible_height_span(scene, clean, per) -> tuple[float, float]:
+    """(m, m): the height range of the object's visible pixels (noiseless render) and of the
+    segmented cloud."""
+    visible = (clean.segmentation == scene.body) & (clean.depth > 0)
+    points = transform_points(
+        clean.T_world_camera, clean.intrinsics.backproject(clean.depth)[visible]
+    )
+    z_seen, z_kept = points[:, 2], per.object_cloud_world[:, 2]
+    return float(z_seen.max() - z_seen.min()), float(z_kept.max() - z_kept.min())
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_the_cloud_spans_the_visible_height(observed, name):
+    """Issue 'files you can trust': the segmented cloud covers >= 90 % of the height the camera
+    sees of the object (a real drill scan once came out as its top 5.7 cm)."""
+    scene, clean, _, per = observed(name)
+    seen, kept = _visible_height_span(scene, clean, per)
+    log.info("%s: visible height %.1f mm, cloud %.1f mm", name, seen * 1e3, kept * 1e3)
+    assert kept >= 0.9 * seen
+
+
+def test_a_tall_thin_rod_is_seen_over_its_height(module_kit):
+    scene = module_kit.primitive("cylinder", (0.01, 0.25), 0.0)
+    clean, noisy = scene.observe(seed=1)
+    per = perceive(
+        noisy.depth, noisy.intrinsics, noisy.T_world_camera, expected_object_xyz=scene.table_point
+    )
+    seen, kept = _visible_height_span(scene, clean, per)
+    assert kept >= 0.9 * seen
+
+
 @pytest.mark.parametrize("name", SCENES)
 def test_voxel_grid_spans_the_object_size_in_the_central_block(observed, name):
     _, _, _, per = observed(name)

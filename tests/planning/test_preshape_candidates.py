@@ -79,6 +79,7 @@ def _scenario(
     path=None,
     budget=4,
     reject_table=True,
+    pool=1,
 ):
     """Candidates 0..N-1 (q_hand[0] = rank) and the chain of plan-preshape with fakes."""
     FakePlanner.made, FakePlanner.closed = [], []
@@ -122,7 +123,8 @@ def _scenario(
         contact_filter,
         pc.ArmPathFilter(np.zeros(7), seed=0),
     ]
-    selection = pc.select_candidate(candidates(), filters)
+    score = lambda c: c.entry.get("contact_check_opposition_deg", 180.0)  # noqa: E731
+    selection = pc.select_candidate(candidates(), filters, pool=pool, score=score)
     return selection, drawn, contact, contact_filter
 
 
@@ -239,3 +241,17 @@ def test_a_preshape_that_touches_the_estimate_is_passed_over_first():
     reasons = [v.rejected for v in selection.verdicts]
     assert reasons == ["preshape_touches", "preshape_touches", None]
     assert selection.tried[0].entry["contact_check_preshape_clearance_m"] == -0.002
+
+
+def test_the_best_opposed_of_a_pool_of_feasible_candidates_is_chosen():
+    selection, drawn, _, _ = _scenario(
+        colliding={0}, opposed_badly={1: 50.0, 2: 20.0, 3: 30.0, 4: 5.0}, pool=3
+    )
+    assert drawn == [0, 1, 2, 3]  # three feasible drawn, none after
+    assert selection.chosen.rank == 2
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["self_collision", "outscored", None, "outscored"]
+    assert selection.tried[1].entry["score"] == 50.0
+    # pool 1: the first feasible, as before
+    first, _, _, _ = _scenario(colliding={0}, opposed_badly={1: 50.0, 2: 20.0}, pool=1)
+    assert first.chosen.rank == 1
