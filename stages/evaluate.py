@@ -108,9 +108,10 @@ class EvaluateConfig:
     ray_address: str | None = None
     paper_faithful: bool = False
     """plan-preshape with the paper's objective (no table-aware term)."""
-    prefer_opposed: int = 1
+    prefer_opposed: int = 4
     """ours' plan-preshape takes, of its first N feasible candidates, the one whose checked
-    contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`)."""
+    contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`;
+    1: the first, the paper's order)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
@@ -174,8 +175,7 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "squeeze": config.squeeze,
         "physics": _physics_record(config.physics),
     }
-    if config.prefer_opposed != 1:  # recorded when set (folders from before have no key)
-        settings["prefer_opposed"] = config.prefer_opposed
+    settings["prefer_opposed"] = config.prefer_opposed
     return settings
 
 

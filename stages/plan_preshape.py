@@ -97,11 +97,15 @@ class PlanPreshapeConfig:
     scenes spend the budget), and the lower-ranked candidates it then takes touch the object
     on the approach more often (9 approach failures against 1). Off until the preshape
     optimiser itself aims for opposition."""
-    prefer_opposed: int = 1
-    """Beyond the paper (opt-in, ``--prefer-opposed N``): draw up to N candidates that pass
-    every filter and take the one whose checked contacts oppose best (smallest
-    ``contact_check_opposition_deg``, :mod:`stages.planning.opposition`; an unchecked one
-    scores 180); 1: the first that passes (the paper's order)."""
+    prefer_opposed: int = 4
+    """Beyond the paper (``--prefer-opposed N``; off with ``paper_faithful``): draw up to N
+    candidates that pass every filter and take the one whose checked contacts oppose best
+    (smallest ``contact_check_opposition_deg``, :mod:`stages.planning.opposition`; an
+    unchecked one scores 180); 1: the first that passes (the paper's order). N = 4 was set
+    before any run, equal to the contact-check budget, not swept. Chosen as the default on the
+    grasping evaluation (18 objects x 3 yaws): ours lifted 23/54 against 11/54 with N = 1
+    (PointSDF contact plans) and 24/54 against 13/54 (true-mesh plans); plan-preshape takes
+    about 2 s longer (more arm paths)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -329,7 +333,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         selection = pc.select_candidate(
             candidates(),
             filters,
-            pool=config.prefer_opposed,
+            pool=1 if config.paper_faithful else config.prefer_opposed,
             score=lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0)),
         )
     timing["arm"] = time.perf_counter() - t2

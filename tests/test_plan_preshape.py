@@ -149,7 +149,9 @@ def test_contact_check_skips_candidates_whose_tips_cannot_reach(scene_run, tmp_p
     models = _shipped_models_with_fake_check(monkeypatch, bad={0})
     run = tmp_path / "checked"
     shutil.copytree(scene_run, run)
-    record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models))
+    record = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, prefer_opposed=1)
+    )
     checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
     assert record["status"] == "ok" and len(checked) == 2
     assert checked[0]["rejected"] == "contact_out_of_reach"
@@ -166,7 +168,9 @@ def test_opposition_check_is_opt_in(scene_run, tmp_path, monkeypatch):
             _FakeCheck.calls = []
             run = tmp_path / f"opposition_{opposition}"
             shutil.copytree(scene_run, run)
-            config = plan_preshape.PlanPreshapeConfig(run=run, models=models, opposition=opposition)
+            config = plan_preshape.PlanPreshapeConfig(
+                run=run, models=models, opposition=opposition, prefer_opposed=1
+            )
             record = plan_preshape.run(config)
             checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
             assert record["status"] == "ok" and record["opposition_check"] == opposition
@@ -182,7 +186,7 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
     shutil.copytree(scene_run, run)
     # two checks fail: the next feasible candidate is taken unchecked
     record = plan_preshape.run(
-        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=2)
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=2, prefer_opposed=1)
     )
     checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
     assert len(checked) == 2 and len(_FakeCheck.calls) == 2
@@ -192,12 +196,14 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
     # every candidate checked and none reaches: the best-ranked feasible one
     _FakeCheck.calls = []
     every = plan_preshape.run(
-        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=100)
+        plan_preshape.PlanPreshapeConfig(
+            run=run, models=models, contact_checks=100, prefer_opposed=1
+        )
     )
     first = next(c for c in every["candidates"] if "contact_check_worst_sdf_m" in c)
     assert every["status"] == "ok" and first.get("fallback") is True
     off = plan_preshape.run(
-        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=0)
+        plan_preshape.PlanPreshapeConfig(run=run, models=models, contact_checks=0, prefer_opposed=1)
     )
     assert off["contact_checks"] == 0
     assert np.allclose(off["T_world_palm"], every["T_world_palm"])  # the same first feasible
@@ -216,3 +222,22 @@ def test_cli_defaults_are_the_configs():
     params = inspect.signature(plan_preshape_command).parameters
     for name in ("contact_checks", "opposition", "prefer_opposed", "samples", "seed", "method"):
         assert params[name].default.default == getattr(plan_preshape.PlanPreshapeConfig, name)
+
+
+def test_prefer_opposed_takes_the_best_of_the_feasible_pool(scene_run, tmp_path, monkeypatch):
+    """The default: of the first 4 feasible candidates, the one whose checked contacts oppose
+    best (the fake: the first two 80 deg, the rest 10 deg)."""
+    models = _shipped_models_with_fake_check(monkeypatch, bad=set())
+    _FakeCheck.crossed = {0, 1}
+    try:
+        run = tmp_path / "preferred"
+        shutil.copytree(scene_run, run)
+        record = plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=run, models=models))
+        feasible = [c for c in record["candidates"] if "score" in c]
+        assert len(feasible) == 4 and record["status"] == "ok"
+        assert [c["score"] for c in feasible[:3]] == [80.0, 80.0, 10.0]
+        reasons = [c.get("rejected") for c in feasible]
+        assert reasons == ["outscored", "outscored", None, "outscored"]
+        assert record["objective"]["total"] == pytest.approx(feasible[2]["total"])
+    finally:
+        _FakeCheck.crossed = set()

@@ -57,8 +57,8 @@ def evaluate_command(
         default(EvaluateConfig, "prefer_opposed"),
         "--prefer-opposed",
         min=1,
-        help="Beyond the paper (opt-in): ours' plan-preshape takes, of its first N feasible "
-        "candidates, the one whose checked contacts oppose best.",
+        help="Beyond the paper: ours' plan-preshape takes, of its first N feasible candidates, "
+        "the one whose checked contacts oppose best; 1: the first (the paper's order).",
     ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
@@ -118,7 +118,7 @@ def evaluate_command(
         ("--workers", workers),
         ("--executor", executor),
         ("--address", address),
-        ("--prefer-opposed", prefer_opposed if prefer_opposed != 1 else None),
+        ("--prefer-opposed", prefer_opposed),
         ("--contact-sdf", contact_sdf),
         ("--hc-threshold", hc_threshold),
         ("--squeeze", squeeze),

@@ -32,11 +32,11 @@ def plan_preshape_command(
         "and contacts whose thumb does not oppose the fingers (within atan 0.8).",
     ),
     prefer_opposed: int = typer.Option(
-        1,  # PlanPreshapeConfig.prefer_opposed
+        4,  # PlanPreshapeConfig.prefer_opposed
         "--prefer-opposed",
         min=1,
-        help="Beyond the paper (opt-in): of the first N feasible candidates take the one whose "
-        "checked contacts oppose best; 1: the first.",
+        help="Beyond the paper: of the first N feasible candidates take the one whose checked "
+        "contacts oppose best; 1: the first (the paper's order).",
     ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
