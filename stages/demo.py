@@ -3,7 +3,7 @@
 scene (settle, render, perceive) -> plan-preshape (MDN + h_p, L-BFGS-B, RRT-Connect) ->
 plan-contact (Eq. 5 on PointSDF) -> execute (controller pi, squeeze, h_c gate, lift), all in
 one run folder, each stage through its own files exactly as the separate commands do. Returns
-the outcome and the pictures written (rgb.png of the scene, grasp.png, tactile.png).
+the outcome and the pictures written (rgb.png of the scene, grasp.png, tactile.png, episode.png).
 """
 
 from __future__ import annotations
@@ -107,9 +107,8 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     )
     times["execute"] = time.perf_counter() - t
     report("execute", {"status": outcome["status"]})
-    pictures = [
-        p for p in (run_dir / n for n in ("rgb.png", "grasp.png", "tactile.png")) if p.is_file()
-    ]
+    names = ("rgb.png", "grasp.png", "tactile.png", "episode.png")
+    pictures = [run_dir / n for n in names if (run_dir / n).is_file()]
     return {
         "run": run_dir,
         "preshape": pre,
