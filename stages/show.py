@@ -36,8 +36,6 @@ log = logging.getLogger(__name__)
 
 SHOW_FILE = "episode.png"
 """Default figure name inside the run folder."""
-SNAPSHOT_HEIGHT_PX = 240
-"""Height of one view of ``grasp.png`` (:func:`stages.episode.pictures.snapshot`)."""
 FIGSIZE_IN = (16.0, 9.0)
 DPI = 100
 """16 x 9 in at 100 dpi: 1600 x 900 px."""
@@ -439,7 +437,9 @@ def _draw_plan(ax, files: RunFiles) -> None:
 def _draw_picture(ax, files: RunFiles) -> None:
     if files.grasp_rgb is not None:
         ax.imshow(files.grasp_rgb)
-        two = files.grasp_rgb.shape[0] >= 2 * SNAPSHOT_HEIGHT_PX
+        from stages.episode.pictures import snapshot_rows
+
+        two = len(snapshot_rows(files.grasp_rgb)) >= 2
         caption = "closed (top), lifted and held (bottom)" if two else "at the end of closing"
         ax.set_title(f"grasp.png: {caption}", fontsize=10)
     elif files.camera_rgb is not None:

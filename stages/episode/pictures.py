@@ -8,21 +8,34 @@ import numpy as np
 
 SNAPSHOT_EYES = ((0.22, 0.22, 0.12), (0.22, -0.22, 0.12))
 """m, camera positions relative to the aim point: front-left and front-right, above."""
+SNAPSHOT_SIZE = (320, 240)
+"""px, width and height of each view of a snapshot."""
 
 
 def snapshot(world, aim: np.ndarray) -> np.ndarray:
     """(240, 640, 3) uint8: two views (TinyRenderer, no noise) of the region around ``aim``
-    (3,) m, world."""
+    (3,) m, world, side by side (each :data:`SNAPSHOT_SIZE`)."""
     from stages.sim.camera import CameraConfig, look_at, render
 
     views = []
     for eye in SNAPSHOT_EYES:
         T = look_at(aim + np.array(eye), aim)
         config = CameraConfig(
-            width=320, height=240, T_world_camera=tuple(map(tuple, T)), noise=False
+            width=SNAPSHOT_SIZE[0],
+            height=SNAPSHOT_SIZE[1],
+            T_world_camera=tuple(map(tuple, T)),
+            noise=False,
         )
         views.append(render(world.client, config).rgb)
     return np.concatenate(views, axis=1)
+
+
+def snapshot_rows(picture: np.ndarray) -> list[np.ndarray]:
+    """The snapshots stacked in ``picture`` (``grasp.png``: the end of closing, then after the
+    lift and hold when taken), each (240, W, 3); the whole picture when it is shorter."""
+    height = SNAPSHOT_SIZE[1]
+    rows = [picture[k : k + height] for k in range(0, picture.shape[0] - height + 1, height)]
+    return rows or [picture]
 
 
 def png_bytes(array: np.ndarray) -> bytes:

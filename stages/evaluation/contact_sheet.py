@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from stages.episode.pictures import SNAPSHOT_SIZE, snapshot_rows
+
 SHEET_FILE = "contact_sheet_{method}.png"
 """File name of a method's sheet in the evaluation folder."""
 COLUMNS = 6
-VIEW_HEIGHT_PX = 240
-"""Height of one view of ``grasp.png`` (:func:`stages.episode.pictures.snapshot`)."""
 
 
 def _tile(run_dir: Path) -> np.ndarray | None:
@@ -34,9 +34,8 @@ def _tile(run_dir: Path) -> np.ndarray | None:
             rgb = np.asarray(image.convert("RGB"))
     except (OSError, ValueError):
         return None
-    if rgb.shape[0] >= 2 * VIEW_HEIGHT_PX:
-        return rgb[VIEW_HEIGHT_PX : 2 * VIEW_HEIGHT_PX]
-    return rgb
+    rows = snapshot_rows(rgb)
+    return rows[min(1, len(rows) - 1)]
 
 
 def _label(row: dict[str, Any]) -> str:
@@ -70,8 +69,11 @@ def contact_sheet(rows: list[dict[str, Any]], out: Path, method: str) -> bytes |
         if tile is not None:
             ax.imshow(tile)
         else:
-            ax.imshow(np.full((VIEW_HEIGHT_PX, 2 * VIEW_HEIGHT_PX + 160, 3), 235, np.uint8))
-            ax.text(320, 120, "no picture", ha="center", va="center", color="0.4", fontsize=8)
+            width, height = SNAPSHOT_SIZE
+            ax.imshow(np.full((height, 2 * width, 3), 235, np.uint8))
+            ax.text(
+                width, height / 2, "no picture", ha="center", va="center", color="0.4", fontsize=8
+            )
         ax.set_axis_on()
         ax.set_xticks([])
         ax.set_yticks([])

@@ -7,9 +7,11 @@ import io
 import numpy as np
 from PIL import Image
 
-from stages.episode.pictures import png_bytes
-from stages.evaluation.contact_sheet import VIEW_HEIGHT_PX, _tile, contact_sheet
+from stages.episode.pictures import SNAPSHOT_SIZE, png_bytes
+from stages.evaluation.contact_sheet import _tile, contact_sheet
 from stages.evaluation.report import write_report
+
+VIEW_HEIGHT_PX = SNAPSHOT_SIZE[1]
 
 
 def _rows(tmp_path, pictures=True):
