@@ -46,7 +46,7 @@ import shutil
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -165,7 +165,7 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
 
 
 def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
-    settings = {
+    return {
         "seed": config.seed,
         "models": str(models),
         "objects": str(config.objects),
@@ -174,9 +174,8 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "hc_threshold": config.hc_threshold,
         "squeeze": config.squeeze,
         "physics": _physics_record(config.physics),
+        "prefer_opposed": config.prefer_opposed,
     }
-    settings["prefer_opposed"] = config.prefer_opposed
-    return settings
 
 
 def _physics_record(path: Path | None) -> dict[str, Any]:
@@ -340,7 +339,7 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
                 method=method,
                 seed=task.scene_seed,
                 paper_faithful=task.paper_faithful,
-                prefer_opposed=task.prefer_opposed if method == "ours" else 1,
+                prefer_opposed=task.prefer_opposed,
             )
         )
 
@@ -352,8 +351,8 @@ def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
         config = plan_contact.PlanContactConfig(
             run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed
         )
-        if task.paper_faithful:  # the paper's Eq. 5 on SDF^ alone, as plan-contact's flag
-            config = replace(config, table_clearance=None, link_clearance=False)
+        if task.paper_faithful:
+            config = config.paper_faithful()
         plan_contact.run(config)
 
 

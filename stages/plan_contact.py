@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +86,10 @@ class PlanContactConfig:
         return ContactOptions(
             alpha=self.alpha if alpha is None else alpha, link_clearance=self.uses_link_clearance
         )
+
+    def paper_faithful(self) -> PlanContactConfig:
+        """This plan with the paper's Eq. 5 on SDF^ alone: no table cut, no link clearance."""
+        return replace(self, table_clearance=None, link_clearance=False)
 
     @property
     def uses_link_clearance(self) -> bool:

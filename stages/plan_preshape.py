@@ -98,7 +98,8 @@ class PlanPreshapeConfig:
     on the approach more often (9 approach failures against 1). Off until the preshape
     optimiser itself aims for opposition."""
     prefer_opposed: int = 4
-    """Beyond the paper (``--prefer-opposed N``; off with ``paper_faithful``): draw up to N
+    """Beyond the paper (``--prefer-opposed N``; off with ``paper_faithful`` or without the
+    contact check, which measures the opposition: ``ours`` only): draw up to N
     candidates that pass every filter and take the one whose checked contacts oppose best
     (smallest ``contact_check_opposition_deg``, :mod:`stages.planning.opposition`; an
     unchecked one scores 180); 1: the first that passes (the paper's order). N = 4 was set
@@ -333,7 +334,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         selection = pc.select_candidate(
             candidates(),
             filters,
-            pool=1 if config.paper_faithful else config.prefer_opposed,
+            pool=config.prefer_opposed if budget else 1,  # scores come from the check
             score=lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0)),
         )
     timing["arm"] = time.perf_counter() - t2

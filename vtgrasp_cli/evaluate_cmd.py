@@ -49,7 +49,7 @@ def evaluate_command(
     ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
     paper_faithful: bool = typer.Option(
-        False,
+        default(EvaluateConfig, "paper_faithful"),
         "--paper-faithful",
         help="The paper's planners: plan-preshape's objective, Eq. 5 on SDF^ alone (no table cut).",
     ),

@@ -89,18 +89,17 @@ def plan_contact_command(
     """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
     from stages import plan_contact as stage
 
-    record = stage.run(
-        stage.PlanContactConfig(
-            run=run,
-            sdf=sdf,
-            models=models,
-            alpha=alpha,
-            seed=seed,
-            polish=not no_polish,
-            table_clearance=None if paper_faithful else table_clearance,
-            link_clearance=link_clearance and not paper_faithful,
-        )
+    config = stage.PlanContactConfig(
+        run=run,
+        sdf=sdf,
+        models=models,
+        alpha=alpha,
+        seed=seed,
+        polish=not no_polish,
+        table_clearance=table_clearance,
+        link_clearance=link_clearance,
     )
+    record = stage.run(config.paper_faithful() if paper_faithful else config)
     line = f"contact: {record['status']}"
     if "sdf_at_fingertips" in record:
         worst = max(abs(v) for v in record["sdf_at_fingertips"]) * 1000

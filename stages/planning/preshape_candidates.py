@@ -407,8 +407,8 @@ def select_candidate(
     chosen: Candidate | None = None
     passed: list[Candidate] = []
     deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
-    wanted = max(1, pool) if score is not None else 1
-    score = score if wanted > 1 else None
+    ranked = score is not None and pool > 1
+    wanted = pool if ranked else 1
     for candidate in candidates:
         tried.append(candidate)
         at, rejection = _apply(candidate, filters)
@@ -424,11 +424,11 @@ def select_candidate(
         if rejection.deferred and deferred is None:
             deferred = (candidate, at + 1)
     if passed:
-        scores = [score(c) for c in passed] if score is not None else [0.0]
-        if score is not None:
-            for candidate, value in zip(passed, scores, strict=True):
-                candidate.entry["score"] = float(value)
-        chosen = passed[int(np.argmin(scores))]
+        chosen = passed[0]
+        if ranked:
+            for candidate in passed:
+                candidate.entry["score"] = float(score(candidate))
+            chosen = min(passed, key=lambda c: c.entry["score"])  # the first on a tie
         for candidate in passed:
             if candidate is not chosen:
                 _reject(candidate, Rejection("outscored"))

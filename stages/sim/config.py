@@ -83,7 +83,10 @@ class RobotContactConfig:
     """Aluminium links and the palm (PyBullet's default, facts [S18])."""
     skin_contact_stiffness: float | None = _bounded(None, gt=0.0)
     """N/m; a compliant skin (PyBullet's penetration spring on every contact of the skin
-    links); ``None`` keeps the rigid contact."""
+    links); ``None`` keeps the rigid contact (the default). A Hertz contact of the BioTac's FE
+    material (E 1.5 MPa, nu 0.317; facts [S5]) on the 9 mm skin gives a secant 6.1e3 N/m at
+    5 N (with ~31 N*s/m, critical for a 40 g fingertip): re-executing stored plans with it
+    lifted no more grasps (11/54 and 14/54 against 13 and 14 rigid), so it stays off."""
     skin_contact_damping: float | None = _bounded(None, ge=0.0)
     """N*s/m; set together with ``skin_contact_stiffness``."""
 
