@@ -129,7 +129,7 @@ class _FakeCheck:
     def __init__(self, *args, **kwargs):
         pass
 
-    def check(self, q_hand, T_world_palm):
+    def check(self, q_hand, T_world_palm, clearance=False):
         rank = len(_FakeCheck.calls)
         _FakeCheck.calls.append(rank)
         return preshape_candidates.ContactCheckResult(

@@ -221,7 +221,9 @@ class ContactCheckResult:
 
 
 class ContactCheck(Protocol):
-    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult: ...
+    def check(
+        self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
+    ) -> ContactCheckResult: ...
 
 
 class ContactReachFilter:
@@ -261,7 +263,11 @@ class ContactReachFilter:
             return None
         if self.check is None:
             self.check = self.make_check()
-        measured = self.check.check(candidate.q_hand, candidate.T_world_palm)
+        measured = self.check.check(
+            candidate.q_hand,
+            candidate.T_world_palm,
+            clearance=self.min_preshape_clearance is not None,
+        )
         candidate.entry["contact_check_worst_sdf_m"] = measured.worst_sdf
         if measured.opposition_deg is not None:
             candidate.entry["contact_check_opposition_deg"] = measured.opposition_deg
@@ -327,30 +333,18 @@ class ContactReachCheck:
         self.self_collision = self_collision
         self._hand_points = None
 
-    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult:
+    def check(
+        self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
+    ) -> ContactCheckResult:
         """The largest |SDF^| (m) over the four fingertips after the solve from ``q_hand`` (16,)
         rad with the palm at ``T_world_palm`` (4, 4) world, the opposition angle (deg) of the
-        solved fingertip points with SDF^'s gradients there as the outward normals, and the
-        smallest SDF^ (m) over the distal link points (:func:`~stages.planning.
-        contact_objective.distal_link_points`) and fingertip points of the preshape itself."""
-        import torch
-
-        from stages.planning.contact import ContactOptions, shared_kinematics, solve_contact
-        from stages.planning.contact_objective import distal_link_points
+        solved fingertip points with SDF^'s gradients there as the outward normals, and, with
+        ``clearance``, the smallest SDF^ (m) over the distal link points (:func:`~stages.
+        planning.contact_objective.distal_link_points`) and fingertip points of the preshape
+        itself (about 2,900 PointSDF queries, so only when asked)."""
+        from stages.planning.contact import ContactOptions, solve_contact
         from stages.planning.opposition import opposition_angle
 
-        kinematics = shared_kinematics()
-        if self._hand_points is None:
-            self._hand_points = distal_link_points(kinematics)[0]
-        q = torch.as_tensor(np.asarray(q_hand, float), dtype=kinematics.dtype)[None]
-        palm = np.concatenate(
-            [
-                kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
-                kinematics.fingertips(q).points[0].numpy(),
-            ]
-        )
-        R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
-        clearance = float(self.sdf.query(palm @ R.T + t).values.min())
         result = solve_contact(
             q_hand,
             T_world_palm,
@@ -363,8 +357,30 @@ class ContactReachCheck:
         return ContactCheckResult(
             worst_sdf=float(np.abs(result.sdf_at_fingertips).max()),
             opposition_deg=opposition_angle(tips, normals),
-            preshape_clearance=clearance,
+            preshape_clearance=self._preshape_clearance(q_hand, T_world_palm)
+            if clearance
+            else None,
         )
+
+    def _preshape_clearance(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
+        """m; the smallest SDF^ over the hand's distal link and fingertip points at ``q_hand``."""
+        import torch
+
+        from stages.planning.contact import shared_kinematics
+        from stages.planning.contact_objective import distal_link_points
+
+        kinematics = shared_kinematics()
+        if self._hand_points is None:
+            self._hand_points = distal_link_points(kinematics)[0]
+        q = torch.as_tensor(np.asarray(q_hand, float), dtype=kinematics.dtype)[None]
+        palm = np.concatenate(
+            [
+                kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
+                kinematics.fingertips(q).points[0].numpy(),
+            ]
+        )
+        R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
+        return float(self.sdf.query(palm @ R.T + t).values.min())
 
 
 # ------------------------------------------------------------------------------------------

@@ -53,7 +53,7 @@ class FakeContact:
         self.worst, self.opposition, self.clear = worst, opposition or {}, clear or {}
         self.calls = []
 
-    def check(self, q_hand, T_world_palm):
+    def check(self, q_hand, T_world_palm, clearance=False):
         rank = int(q_hand[0])
         self.calls.append(rank)
         return pc.ContactCheckResult(
@@ -255,3 +255,18 @@ def test_the_best_opposed_of_a_pool_of_feasible_candidates_is_chosen():
     # pool 1: the first feasible, as before
     first, _, _, _ = _scenario(colliding={0}, opposed_badly={1: 50.0, 2: 20.0}, pool=1)
     assert first.chosen.rank == 1
+
+
+def test_preshape_clearance_is_measured_only_when_checked():
+    asked = []
+
+    class Recording(FakeContact):
+        def check(self, q_hand, T_world_palm, clearance=False):
+            asked.append(clearance)
+            return super().check(q_hand, T_world_palm)
+
+    for limit in (None, 0.004):
+        contact = Recording({})
+        candidate = pc.Candidate(0, 0, np.zeros(16), np.eye(4), np.zeros(7), {}, lambda: None)
+        pc.ContactReachFilter(lambda c=contact: c, 4, 0.005, None, limit)(candidate)
+    assert asked == [False, True]
