@@ -295,7 +295,7 @@ def _execute(
     from stages.episode.scene import SETTLE_TIME, rebuild_scene
     from stages.io.atomic import write_bytes
     from stages.io.episode import EPISODE_FILE, write_episode
-    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.kinematics import shared_robot_kinematics
     from stages.sim.world import World
 
     t_start = time.perf_counter()
@@ -320,7 +320,7 @@ def _execute(
 
         gate = hc_gate_for_run(run_dir, cfg.models)
     episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if cfg.pictures else ())
-    kinematics = RobotKinematics()
+    kinematics = shared_robot_kinematics()
     with World(sim, robot="full", seed=cfg.seed) as world:
         _, spawned, check = rebuild_scene(world, scene, where=str(run_dir / "scene.json"))
         if not check.matches:

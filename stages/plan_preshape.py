@@ -247,7 +247,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     from stages.planning.opposition import friction_cone_deg
     from stages.robot.arm_ik import ArmIK
     from stages.robot.joints import ARM_HOME
-    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.kinematics import shared_robot_kinematics
     from stages.robot.lift import plan_lift
     from stages.robot.self_collision import HandSelfCollision
     from stages.sim.world import World
@@ -272,7 +272,7 @@ def run(config: PlanPreshapeConfig) -> dict:
 
     # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
     t1 = time.perf_counter()
-    kin = RobotKinematics()
+    kin = shared_robot_kinematics()
     ranked = _rank_preshapes(config, models, voxels, size, T_world_object, kin)
     x = ranked.x
     timing["optimise"] = time.perf_counter() - t1

@@ -11,7 +11,6 @@ the solver fails, the object slips) are part of the record, never exceptions.
 
 from __future__ import annotations
 
-import functools
 import logging
 import time
 from dataclasses import dataclass, field
@@ -49,15 +48,6 @@ class TrialConfig:
     """Also return pictures after closing and after the hold (``record["snapshots"]``)."""
 
 
-@functools.cache
-def _kinematics():
-    """The robot's kinematics, built once per process (read-only; building it was a fifth of a
-    trial's CPU)."""
-    from stages.robot.kinematics import RobotKinematics
-
-    return RobotKinematics()
-
-
 def run_trial(
     object_set: str,
     object_name: str,
@@ -79,6 +69,7 @@ def run_trial(
     from stages.planning.contact import ContactOptions, solve_contact
     from stages.planning.sdf_sources import TABLE_CLEARANCE
     from stages.robot.arm_ik import ArmIK
+    from stages.robot.kinematics import shared_robot_kinematics
     from stages.robot.lift import plan_lift
     from stages.robot.self_collision import HandSelfCollision
     from stages.sim.camera import CameraConfig, render
@@ -122,7 +113,7 @@ def run_trial(
         timings["perceive"] = time.perf_counter() - t0
 
         # 1. a reachable, collision-free heuristic preshape on the perceived bounding box
-        kin = _kinematics()
+        kin = shared_robot_kinematics()
         hand_kin = kin.hand
         ik = ArmIK(kin, restarts=12)
         obstacles = [world.table, *spawned.body_ids]

@@ -91,9 +91,9 @@ class VisualTactileController(HandController):
         self.sdf = sdf
         self.config = config or ClosingConfig()
         if kinematics is None and sdf is not None:
-            from stages.robot.kinematics import HandKinematics
+            from stages.robot.kinematics import shared_hand_kinematics
 
-            kinematics = HandKinematics()
+            kinematics = shared_hand_kinematics()
         self.kinematics = kinematics
         self.gradient_steps: list[dict] = []
         """One record per gradient step: k, fingers moved, their SDF^ values and steps."""

@@ -98,9 +98,9 @@ def _normal_push(q: np.ndarray, depth: float) -> np.ndarray:
     per finger through its 3 x 4 fingertip Jacobian, palm frame)."""
     import torch
 
-    from stages.robot.kinematics import HandKinematics
+    from stages.robot.kinematics import shared_hand_kinematics
 
-    kin = HandKinematics()
+    kin = shared_hand_kinematics()
     q_t = torch.as_tensor(q, dtype=kin.dtype)
     normals = kin.fingertips(q_t).normals[0].numpy()  # (4, 3) palm
     J = kin.fingertip_jacobians(q_t)[0][0].numpy()  # (4, 3, 16) palm
@@ -166,10 +166,10 @@ class Squeeze:
     def _setup_force(self, q_command, q_measured, in_contact, kinematics) -> None:
         import torch
 
-        from stages.robot.kinematics import HandKinematics
+        from stages.robot.kinematics import shared_hand_kinematics
 
         cfg = self.config
-        kin = kinematics or HandKinematics()
+        kin = kinematics or shared_hand_kinematics()
         q_t = torch.as_tensor(q_measured, dtype=kin.dtype)
         normals = kin.fingertips(q_t).normals[0].numpy()  # (4, 3) palm, outward
         J = kin.fingertip_jacobians(q_t)[0][0].numpy()  # (4, 3, 16) palm

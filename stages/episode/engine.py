@@ -126,13 +126,13 @@ def run_episode(
     from stages.control.setup import ClosingSetup
     from stages.control.squeeze import Squeeze
     from stages.robot.description import PALM_LINK
-    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.kinematics import shared_robot_kinematics
     from stages.robot.lift import plan_lift
     from stages.sim.tactile import ContactClassifier
 
     cfg = config
     spec = get_controller(cfg.controller)
-    kin = kinematics if kinematics is not None else RobotKinematics()
+    kin = kinematics if kinematics is not None else shared_robot_kinematics()
     rate = world.config.control_rate_hz
     dt = 1.0 / rate
     timing: dict[str, float] = {}

@@ -92,7 +92,7 @@ from stages.planning.least_squares import (
     project_trials,
 )
 from stages.robot.description import FINGERS
-from stages.robot.kinematics import HandKinematics, LinkPointSet
+from stages.robot.kinematics import HandKinematics, LinkPointSet, shared_hand_kinematics
 from stages.robot.self_collision import HandSelfCollision, SelfCollision
 
 log = logging.getLogger(__name__)
@@ -798,10 +798,9 @@ def _distal_link_points(kinematics: HandKinematics, *key: float):
     return distal_link_points(kinematics, *key)
 
 
-@functools.cache
 def shared_kinematics() -> HandKinematics:
     """One hand model per process, shared by solvers built without one (it is read-only)."""
-    return HandKinematics()
+    return shared_hand_kinematics()
 
 
 def solve_contact(

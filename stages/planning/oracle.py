@@ -49,7 +49,7 @@ def plan_oracle(
     from stages.geometry.sdf import MeshSDF
     from stages.planning.contact import ContactOptions, solve_contact
     from stages.robot.arm_ik import ArmIK
-    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.kinematics import shared_robot_kinematics
     from stages.robot.lift import LIFT_HEIGHT, plan_lift
     from stages.robot.self_collision import HandSelfCollision
 
@@ -59,7 +59,7 @@ def plan_oracle(
     lo, hi = model.bounds
     T_world_box = T_world_obj.copy()
     T_world_box[:3, 3] = T_world_obj[:3, :3] @ ((lo + hi) / 2) + T_world_obj[:3, 3]
-    kin = RobotKinematics()
+    kin = shared_robot_kinematics()
     ik = ArmIK(kin, restarts=12)
     # the robot base frame stands at (0, 0, table top) (World loads it there); the base's
     # link_pose is its inertial frame, not the URDF frame (probe pitfall 5)

@@ -14,7 +14,7 @@ import numpy as np
 import pytorch_kinematics as pk
 import torch
 
-from stages.robot.kinematics import RobotKinematics
+from stages.robot.kinematics import RobotKinematics, shared_robot_kinematics
 
 POSITION_TOLERANCE = 1e-3  # m
 ROTATION_TOLERANCE = math.radians(1.0)  # rad
@@ -50,7 +50,7 @@ class ArmIK:
         position_tolerance: float = POSITION_TOLERANCE,
         rotation_tolerance: float = ROTATION_TOLERANCE,
     ):
-        self.kin = kinematics or RobotKinematics()
+        self.kin = kinematics or shared_robot_kinematics()
         self.restarts = restarts
         self.max_iterations = max_iterations
         self.position_tolerance = position_tolerance

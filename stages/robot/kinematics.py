@@ -8,6 +8,7 @@ thumb), hand joints in Allegro order (16), arm joints lbr4_j0..j6 (7). Units m, 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -352,3 +353,16 @@ class RobotKinematics:
     def fingertips(self, q_arm: torch.Tensor, q_hand: torch.Tensor) -> Fingertips:
         """Fingertip points and normals in the world frame, (B, 4, 3) each."""
         return self.hand.fingertips(q_hand, self.palm_pose(q_arm))
+
+
+@functools.cache
+def shared_robot_kinematics() -> RobotKinematics:
+    """One robot model per process (float64, CPU, robot base = world), shared by every stage
+    that is not given one. It is read-only; building one costs about 0.13 s (a sixth of a
+    collection trial's planning when it was rebuilt per trial)."""
+    return RobotKinematics()
+
+
+def shared_hand_kinematics() -> HandKinematics:
+    """The hand of :func:`shared_robot_kinematics` (one per process)."""
+    return shared_robot_kinematics().hand

@@ -78,11 +78,11 @@ def plan_lift(
     the arm IK's tolerances).
     """
     from stages.robot.arm_ik import POSITION_TOLERANCE, ROTATION_TOLERANCE
-    from stages.robot.kinematics import RobotKinematics
+    from stages.robot.kinematics import shared_robot_kinematics
 
     position_tolerance = POSITION_TOLERANCE if position_tolerance is None else position_tolerance
     rotation_tolerance = ROTATION_TOLERANCE if rotation_tolerance is None else rotation_tolerance
-    kin = kinematics or RobotKinematics()
+    kin = kinematics or shared_robot_kinematics()
     q = torch.as_tensor(np.atleast_2d(np.asarray(q_start, dtype=float)), dtype=kin.dtype)
     B = q.shape[0]
     lower, upper = kin.arm_lower, kin.arm_upper
