@@ -336,6 +336,7 @@ def run(config: PlanPreshapeConfig) -> dict:
             filters,
             pool=config.prefer_opposed if budget else 1,  # scores come from the check
             score=lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0)),
+            after_ranking=1,  # the arm path: planned for the pool's best first, not for all
         )
     timing["arm"] = time.perf_counter() - t2
     record["candidates"] = [c.entry for c in selection.tried]

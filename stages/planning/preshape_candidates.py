@@ -21,7 +21,11 @@ filter                            rejection reason (``preshape.json`` ``rejected
 
 A filter may *defer* its rejection: when no candidate passes, the first deferred candidate is
 tried again through the filters after the one that deferred it, and taken (``fallback``) if it
-passes them. Each candidate's record (``entry``) gets ``rejected`` (absent when chosen, None
+passes them. When a pool of feasible candidates is ranked (``--prefer-opposed``), the arm path
+comes after the ranking: it is planned for the pool's best first and only for as many as it
+takes (planned for all four of a pool, it was 40 % of plan-preshape's time on a mustard scene;
+of all the candidates of the 54 survey scenes, one had no path). Each candidate's record
+(``entry``) gets ``rejected`` (absent when chosen, None
 when chosen as the fallback) and what the filters measured (``lift_height_reached``,
 ``contact_check_worst_sdf_m``, ``path_status``).
 """
@@ -410,47 +414,74 @@ def select_candidate(
     filters: Sequence[CandidateFilter],
     pool: int = 1,
     score: Callable[[Candidate], float] | None = None,
+    after_ranking: int = 0,
 ) -> Selection:
     """The first of ``candidates`` (in order, drawn lazily) that passes every filter, or the
     fallback (see the module docstring). Every candidate drawn is tried and gets exactly one
     verdict; none after the chosen one is drawn.
 
-    With ``pool`` > 1 and a ``score``, up to ``pool`` candidates that pass every filter are
+    With ``pool`` > 1 and a ``score``, up to ``pool`` candidates that pass the filters are
     drawn and the one of lowest ``score`` (the first on a tie) is chosen; the others get the
-    rejection ``outscored``."""
+    rejection ``outscored``. The last ``after_ranking`` filters (the costly arm path) then run
+    only on the pool, best score first, until one passes: the others of the pool are
+    ``outscored`` unscreened, a pool member they reject gets their rejection, and when they
+    reject the whole pool, the candidates after it are drawn one at a time through every
+    filter."""
+    ranked = score is not None and pool > 1
+    split = len(filters) - (after_ranking if ranked else 0)
+    head, tail = filters[:split], filters[split:]
     tried: list[Candidate] = []
     verdicts: dict[int, Verdict] = {}
     chosen: Candidate | None = None
     passed: list[Candidate] = []
     deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
-    ranked = score is not None and pool > 1
     wanted = pool if ranked else 1
-    for candidate in candidates:
+    drawn = iter(candidates)
+
+    def reject(candidate: Candidate, at: int, rejection: Rejection) -> None:
+        nonlocal deferred
+        _reject(candidate, rejection)
+        name = filters[at].name
+        verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, rejection.reason, name)
+        if rejection.deferred and deferred is None:
+            deferred = (candidate, at + 1)
+
+    for candidate in drawn:
         tried.append(candidate)
-        at, rejection = _apply(candidate, filters)
+        at, rejection = _apply(candidate, head)
         if rejection is None:
             passed.append(candidate)
             verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
             if len(passed) >= wanted:
                 break
             continue
-        _reject(candidate, rejection)
-        name = filters[at].name
-        verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, rejection.reason, name)
-        if rejection.deferred and deferred is None:
-            deferred = (candidate, at + 1)
-    if passed:
-        chosen = passed[0]
-        if ranked:
-            for candidate in passed:
-                candidate.entry["score"] = float(score(candidate))
-            chosen = min(passed, key=lambda c: c.entry["score"])  # the first on a tie
+        reject(candidate, at, rejection)
+    if passed and ranked:
         for candidate in passed:
-            if candidate is not chosen:
+            candidate.entry["score"] = float(score(candidate))
+        for candidate in sorted(passed, key=lambda c: c.entry["score"]):  # stable: first on a tie
+            if chosen is not None:
                 _reject(candidate, Rejection("outscored"))
                 verdicts[id(candidate)] = Verdict(
                     candidate.rank, candidate.sample, "outscored", "score"
                 )
+                continue
+            at, rejection = _apply(candidate, tail)
+            if rejection is None:
+                chosen = candidate
+            else:
+                reject(candidate, split + at, rejection)
+        if chosen is None:  # the costly filters rejected the whole pool: one at a time on
+            for candidate in drawn:
+                tried.append(candidate)
+                at, rejection = _apply(candidate, filters)
+                if rejection is None:
+                    chosen = candidate
+                    verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
+                    break
+                reject(candidate, at, rejection)
+    elif passed:
+        chosen = passed[0]
     if chosen is None and deferred is not None:
         candidate, resume = deferred
         rest = filters[resume:]

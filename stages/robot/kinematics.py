@@ -143,6 +143,20 @@ class HandKinematics:
         shape = (N_FINGERS, JOINTS_PER_FINGER)
         self._joint_offsets = torch.stack(offsets).reshape(*shape, 4, 4)
         self._joint_axes = torch.stack(axes).reshape(*shape, 3)
+        # each surface frame rides on its finger's link_3 through fixed joints: (4, 4, 4)
+        self._surface_in_link3 = torch.stack(
+            [self._fixed_offset(link, _finger_link(f, 3)) for f, link in enumerate(SURFACE_LINKS)]
+        )
+
+    def _fixed_offset(self, link: str, moving: str) -> torch.Tensor:
+        """(4, 4) pose of ``link`` in the frame of ``moving``, the link it is fixed to."""
+        frame, T = self.chain.find_frame(link), torch.eye(4, dtype=self.dtype)
+        while frame.name != moving:
+            if frame.joint.joint_type != "fixed":
+                raise RuntimeError(f"{link} is not fixed to {moving}")
+            T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
+            frame = self._parents[frame.name]
+        return T.to(self.device)
 
     def link_poses(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
         """Pose of every link in the palm frame: name -> (B, 4, 4)."""
@@ -158,7 +172,13 @@ class HandKinematics:
         return float((origins @ T[:3, :3].T + T[:3, 3])[:, 2].min())
 
     def fingertip_frames(self, q: torch.Tensor) -> torch.Tensor:
-        """Poses of the four surface frames in the palm frame, (B, 4, 4, 4)."""
+        """Poses of the four surface frames in the palm frame, (B, 4, 4, 4), from one
+        vectorised FK pass (:meth:`link_frames`) and each frame's fixed offset on its link_3."""
+        return self.link_frames(q)[:, :, 3] @ self._surface_in_link3
+
+    def fingertip_frames_reference(self, q: torch.Tensor) -> torch.Tensor:
+        """:meth:`fingertip_frames` by pytorch-kinematics' serial chains, one finger at a time
+        (the slower reference the one-pass FK is tested and benchmarked against)."""
         q = _as_batch(q, 16, self.dtype, self.device)
         frames = []
         for f, chain in enumerate(self._finger_chains):
@@ -184,20 +204,37 @@ class HandKinematics:
 
         Returns ``(J_points, J_normals)``, each (B, 4, 3, 16): entry [b, i, :, j] is
         d(point_i)/dq_j (m/rad) and d(normal_i)/dq_j (1/rad). A fingertip depends only on its own
-        finger's four joints; the other columns are zero.
+        finger's four joints; the other columns are zero. Joint j of a finger turns about its
+        axis ``a_j`` (palm frame) through the origin ``o_j`` of link j, moving the point by
+        ``a_j x (p - o_j)`` and the normal by ``a_j x n`` per radian (one FK pass for all).
         """
+        links = self.link_frames(q)  # (B, 4, 4, 4, 4)
+        tips = links[:, :, 3] @ self._surface_in_link3  # (B, 4, 4, 4)
+        B = links.shape[0]
+        axes = (links[..., :3, :3] @ self._joint_axes[None, ..., None])[..., 0]  # (B, 4, 4, 3)
+        arms = tips[:, :, None, :3, 3] - links[..., :3, 3]  # (B, 4, 4, 3): p - o_j
+        normals = tips[:, :, None, :3, 2].expand_as(axes)
+        cols_p = torch.cross(axes, arms, dim=-1).transpose(2, 3)  # (B, 4, 3, 4)
+        cols_n = torch.cross(axes, normals, dim=-1).transpose(2, 3)
+        J_points = links.new_zeros(B, N_FINGERS, 3, N_FINGERS, JOINTS_PER_FINGER)
+        J_normals = torch.zeros_like(J_points)
+        fingers = torch.arange(N_FINGERS, device=self.device)
+        J_points[:, fingers, :, fingers] = cols_p.permute(1, 0, 2, 3)
+        J_normals[:, fingers, :, fingers] = cols_n.permute(1, 0, 2, 3)
+        return J_points.reshape(B, N_FINGERS, 3, 16), J_normals.reshape(B, N_FINGERS, 3, 16)
+
+    def fingertip_jacobians_reference(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`fingertip_jacobians` by pytorch-kinematics' per-finger chain Jacobians (the
+        slower reference the one-pass version is tested and benchmarked against)."""
         q = _as_batch(q, 16, self.dtype, self.device)
         B = q.shape[0]
         J_points = q.new_zeros(B, N_FINGERS, 3, 16)
         J_normals = q.new_zeros(B, N_FINGERS, 3, 16)
         for f, chain in enumerate(self._finger_chains):
             cols = slice(JOINTS_PER_FINGER * f, JOINTS_PER_FINGER * (f + 1))
-            q_f = q[:, cols]
-            # (B, 6, 4): linear velocity of the frame origin; angular. The pose comes with it.
-            J, pose = chain.jacobian(q_f, ret_eef_pose=True)
+            J, pose = chain.jacobian(q[:, cols], ret_eef_pose=True)
             normal = pose[:, :3, 2]
             J_points[:, f, :, cols] = J[:, :3]
-            # a unit vector fixed in the moving frame changes as omega x n
             J_normals[:, f, :, cols] = torch.cross(
                 J[:, 3:], normal[:, :, None].expand(-1, -1, 4), dim=1
             )

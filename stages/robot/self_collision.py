@@ -8,6 +8,12 @@ self-collision with GJK. Pairs that are never checked:
 - parent-child links (they touch at their joint by construction);
 - the pairs of :data:`stages.robot.description.ALLOWED_COLLISIONS` (``palm_link`` /
   ``thumb_link_1``: boxes that overlap by construction).
+
+A cheap exact cull comes first: every link carries a bounding sphere (fixed in its frame, holding
+its collision AABB at construction), and a pair whose spheres are more than the query radius
+plus :data:`CULL_GUARD` apart cannot come within the query radius, so Bullet would return no
+points for it and it is not asked (``cull=False`` asks every pair; same answers, for tests and
+benchmarks).
 """
 
 from __future__ import annotations
@@ -25,6 +31,8 @@ PENETRATION_TOLERANCE = 1e-5
 """m; a pair counts as colliding when its signed distance is below minus this."""
 QUERY_DISTANCE = 0.02
 """m; radius of the clearance query (distances beyond it are reported as this value)."""
+CULL_GUARD = 0.005
+"""m; extra room before a pair is culled (Bullet's contact margins stay well inside it)."""
 
 
 @dataclass(frozen=True)
@@ -44,9 +52,14 @@ class SelfCollision:
 
 class HandSelfCollision:
     """Self-collision checker with its own PyBullet client. Use as a context manager or call
-    :meth:`close`. Joint vectors are (16,) in Allegro order, rad."""
+    :meth:`close`. Joint vectors are (16,) in Allegro order, rad.
 
-    def __init__(self):
+    Args:
+        cull: skip pairs whose bounding spheres are out of the query's reach (exact: see the
+            module docstring); False queries all pairs.
+    """
+
+    def __init__(self, cull: bool = True):
         self._client = p.connect(p.DIRECT)
         self._body = p.loadURDF(
             str(data_path("robots", HAND_URDF)),
@@ -72,6 +85,64 @@ class HandSelfCollision:
             and parent.get(a) != b
             and frozenset({self.link_names[a], self.link_names[b]}) not in ALLOWED_COLLISIONS
         ]
+        self.cull = cull
+        self._moving = sorted(i for i in with_geometry if i >= 0)
+        self._slot = {i: k for k, i in enumerate(self._moving)}
+        centre, radius = self._bounding_spheres(with_geometry)
+        self._local_centres = np.array([centre[i] for i in self._moving]).reshape(-1, 3)
+        self._base_centre = centre.get(-1, np.zeros(3))
+        row = {i: (self._slot[i] if i >= 0 else len(self._moving)) for i in with_geometry}
+        self._row_a = np.array([row[a] for a, _ in self.pairs], dtype=int)
+        self._row_b = np.array([row[b] for _, b in self.pairs], dtype=int)
+        self._radii = np.array([radius[a] + radius[b] for a, b in self.pairs])
+
+    def _link_frames(self, links: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (L, 3) and rotations (L, 3, 3) of the URDF frames of ``links``
+        (-1 is the base, at the origin) at the current joints."""
+        states = p.getLinkStates(
+            self._body, links, computeForwardKinematics=1, physicsClientId=self._client
+        )
+        pos = np.array([s[4] for s in states])
+        quat = np.array([s[5] for s in states])  # x, y, z, w
+        x, y, z, w = quat.T
+        R = np.stack(
+            [
+                1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+            ],
+            axis=-1,
+        ).reshape(-1, 3, 3)  # fmt: skip
+        return pos, R
+
+    def _bounding_spheres(self, links: list[int]) -> tuple[dict, dict]:
+        """Per link with geometry: a sphere (centre in the link's frame, m; radius m) holding
+        its collision AABB at the initial joints (the AABB holds the shapes and their margins;
+        the base's frame is the world's)."""
+        p.performCollisionDetection(physicsClientId=self._client)
+        pos, R = self._link_frames(self._moving)
+        centres, radii = {}, {}
+        for i in links:
+            low, high = (
+                np.asarray(v) for v in p.getAABB(self._body, i, physicsClientId=self._client)
+            )
+            centre, radius = 0.5 * (low + high), 0.5 * float(np.linalg.norm(high - low))
+            if i >= 0:
+                k = self._slot[i]
+                centre = R[k].T @ (centre - pos[k])
+            centres[i], radii[i] = centre, radius
+        return centres, radii
+
+    def _near_pairs(self, max_distance: float) -> list[tuple[int, int]]:
+        """The pairs whose bounding spheres are within ``max_distance + CULL_GUARD`` (m) at the
+        current joints (all pairs when culling is off)."""
+        if not self.cull:
+            return self.pairs
+        pos, R = self._link_frames(self._moving)
+        centres = np.einsum("lij,lj->li", R, self._local_centres) + pos  # (L, 3) moving links
+        centres = np.vstack([centres, self._base_centre])  # row -1: the base
+        gap = np.linalg.norm(centres[self._row_a] - centres[self._row_b], axis=1) - self._radii
+        return [self.pairs[k] for k in np.flatnonzero(gap <= max_distance + CULL_GUARD)]
 
     def close(self) -> None:
         if self._client is not None and p.isConnected(self._client):
@@ -102,7 +173,7 @@ class HandSelfCollision:
         self._set(q)
         min_distance = max_distance
         colliding: list[tuple[str, str]] = []
-        for a, b in self.pairs:
+        for a, b in self._near_pairs(max_distance):
             points = p.getClosestPoints(
                 self._body,
                 self._body,

@@ -80,6 +80,7 @@ def _scenario(
     budget=4,
     reject_table=True,
     pool=1,
+    after_ranking=0,
 ):
     """Candidates 0..N-1 (q_hand[0] = rank) and the chain of plan-preshape with fakes."""
     FakePlanner.made, FakePlanner.closed = [], []
@@ -124,7 +125,9 @@ def _scenario(
         pc.ArmPathFilter(np.zeros(7), seed=0),
     ]
     score = lambda c: c.entry.get("contact_check_opposition_deg", 180.0)  # noqa: E731
-    selection = pc.select_candidate(candidates(), filters, pool=pool, score=score)
+    selection = pc.select_candidate(
+        candidates(), filters, pool=pool, score=score, after_ranking=after_ranking
+    )
     return selection, drawn, contact, contact_filter
 
 
@@ -255,6 +258,51 @@ def test_the_best_opposed_of_a_pool_of_feasible_candidates_is_chosen():
     # pool 1: the first feasible, as before
     first, _, _, _ = _scenario(colliding={0}, opposed_badly={1: 50.0, 2: 20.0}, pool=1)
     assert first.chosen.rank == 1
+
+
+def _paths_planned(selection) -> list[int]:
+    return [c.rank for c in selection.tried if "path_status" in c.entry]
+
+
+def test_the_arm_path_is_planned_for_the_best_of_the_pool_only():
+    scores = {1: 50.0, 2: 20.0, 3: 30.0, 4: 5.0}
+    selection, drawn, _, _ = _scenario(colliding={0}, opposed_badly=scores, pool=3, after_ranking=1)
+    assert drawn == [0, 1, 2, 3]
+    assert selection.chosen.rank == 2  # the same choice as planning every path
+    assert _paths_planned(selection) == [2]
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["self_collision", "outscored", None, "outscored"]
+    # every path planned without it
+    everything, _, _, _ = _scenario(colliding={0}, opposed_badly=scores, pool=3)
+    assert _paths_planned(everything) == [1, 2, 3]
+
+
+def test_a_pool_member_without_a_path_gives_way_to_the_next_best():
+    scores = {0: 60.0, 1: 50.0, 2: 20.0}
+    selection, _, _, _ = _scenario(
+        opposed_badly=scores, pool=3, path={1: "no_path"}, after_ranking=1
+    )
+    assert selection.chosen.rank == 2  # the best has a path; the others are not planned
+    assert _paths_planned(selection) == [2]
+    selection, _, _, _ = _scenario(
+        opposed_badly=scores, pool=3, path={2: "no_path"}, after_ranking=1
+    )
+    assert selection.chosen.rank == 1  # the next best of the pool
+    reasons = [v.rejected for v in selection.verdicts]
+    assert reasons == ["outscored", None, "no_path"]
+    assert _paths_planned(selection) == [1, 2]
+
+
+def test_when_no_pool_member_has_a_path_the_next_candidates_are_drawn():
+    selection, drawn, _, _ = _scenario(
+        opposed_badly={0: 10.0, 1: 20.0},
+        pool=2,
+        path={0: "no_path", 1: "no_path"},
+        after_ranking=1,
+    )
+    assert drawn == [0, 1, 2]
+    assert selection.chosen.rank == 2
+    assert [v.rejected for v in selection.verdicts] == ["no_path", "no_path", None]
 
 
 def test_preshape_clearance_is_measured_only_when_checked():

@@ -181,3 +181,20 @@ def test_point_set_subset_and_bad_links(hand):
         hand.point_set(["index_link_9"], np.zeros((1, 3)))
     with pytest.raises(ValueError, match=r"\(K, 3\)"):
         hand.point_set(["index_link_2"], np.zeros((2, 3)))
+
+
+def test_one_pass_fingertips_match_the_serial_chains():
+    """The vectorised FK (one pass over the four fingers) and its closed-form Jacobians equal
+    pytorch-kinematics' per-finger serial chains to rounding, at any batch size."""
+    hand = HandKinematics()
+    generator = torch.Generator().manual_seed(3)
+    for batch in (1, 7):
+        u = torch.rand(batch, 16, dtype=hand.dtype, generator=generator)
+        q = hand.lower + (hand.upper - hand.lower) * u
+        torch.testing.assert_close(
+            hand.fingertip_frames(q), hand.fingertip_frames_reference(q), atol=1e-13, rtol=0
+        )
+        for new, old in zip(
+            hand.fingertip_jacobians(q), hand.fingertip_jacobians_reference(q), strict=True
+        ):
+            torch.testing.assert_close(new, old, atol=1e-13, rtol=0)

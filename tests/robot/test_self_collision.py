@@ -75,3 +75,19 @@ def test_batch_count_matches_single_checks(checker):
     assert counts.shape == (40,)
     assert list(counts) == [checker.count(row) for row in q]
     assert 0 < (counts > 0).sum() < 40  # random configurations: some collide, some do not
+
+
+def test_culling_gives_the_same_answers_as_asking_every_pair(checker):
+    """The bounding-sphere cull only skips pairs Bullet would report nothing for: on random
+    joints (about half of them colliding) the culled check equals the full one exactly."""
+    limits = hand_joint_limits()
+    lower, upper = limits[:, 0], limits[:, 1]
+    rng = np.random.default_rng(7)
+    colliding = 0
+    with HandSelfCollision(cull=False) as everything:
+        for q in lower + (upper - lower) * rng.random((300, 16)):
+            culled = checker.check(q)
+            assert culled == everything.check(q)
+            colliding += not culled.free
+    assert 50 < colliding < 250
+    assert checker.cull and len(checker._near_pairs(0.02)) < len(checker.pairs)
