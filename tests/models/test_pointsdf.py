@@ -179,3 +179,23 @@ def test_query_throughput(trained):
     assert answer.values.shape == (20000,) and answer.gradients.shape == (20000, 3)
     assert np.all(np.isfinite(answer.values)) and np.all(np.isfinite(answer.gradients))
     assert len(points) / elapsed > 2000.0
+
+
+@pytest.mark.parametrize("layers", [2, 3, 4, 5])
+def test_fast_query_equals_autograd(trained, layers):
+    """The folded-feature decoder with its hand-written backward pass gives autograd's values
+    and gradients (float rounding), for any decoder depth (the skip input is split right),
+    also far outside the training box where the tanh saturates and the clamp cuts the
+    gradient."""
+    model, cloud, ex, _ = trained
+    if layers != OVERFIT_CONFIG.decoder_layers:
+        torch.manual_seed(layers)
+        config = PointSDFConfig(**{**OVERFIT_CONFIG.to_dict(), "decoder_layers": layers})
+        model = PointSDF(PointSDFConfig.from_dict(config.to_dict())).eval()
+    field = PointSDFField(model, cloud, chunk=700)
+    rng = np.random.default_rng(4)
+    points = ex.frame.to_world(rng.uniform(-0.8, 0.8, size=(3000, 3)))
+    points = np.vstack([points, ex.frame.to_world(rng.uniform(-30.0, 30.0, size=(50, 3)))])
+    fast, slow = field.query(points), field.query_autograd(points)
+    np.testing.assert_allclose(fast.values, slow.values, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(fast.gradients, slow.gradients, rtol=1e-3, atol=1e-4)
