@@ -159,9 +159,42 @@ class HandKinematics:
         return T.to(self.device)
 
     def link_poses(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Pose of every link in the palm frame: name -> (B, 4, 4)."""
+        """Pose of every link in the palm frame: name -> (B, 4, 4), in the URDF's link order,
+        from one vectorised FK pass (:meth:`link_frames`; links fixed to a finger's link_3
+        through their fixed offsets)."""
+        frames = self.link_frames(q)
+        B = frames.shape[0]
+        poses = {}
+        for name, (f, k, offset) in self._link_placement.items():
+            if f < 0:
+                poses[name] = offset.expand(B, 4, 4)
+            else:
+                poses[name] = frames[:, f, k] if offset is None else frames[:, f, k] @ offset
+        return poses
+
+    def link_poses_reference(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        """:meth:`link_poses` by pytorch-kinematics' tree FK (the slower reference)."""
         q = _as_batch(q, 16, self.dtype, self.device)
         return {name: tf.get_matrix() for name, tf in self.chain.forward_kinematics(q).items()}
+
+    @cached_property
+    def _link_placement(self) -> dict[str, tuple[int, int, torch.Tensor | None]]:
+        """Link name -> (finger, k, offset): the moving link ``<finger>_link_<k>`` it rides on
+        and its fixed (4, 4) offset there (None: the moving link itself); finger -1 for links
+        fixed to the palm (offset = their pose in the palm frame)."""
+        placement = {}
+        for name in self.chain.get_link_names():
+            frame, T = self.chain.find_frame(name), torch.eye(4, dtype=self.dtype)
+            while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
+                T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
+                frame = self._parents[frame.name]
+            T = T.to(self.device)
+            if frame.name == PALM_LINK:
+                placement[name] = (-1, -1, T)
+            else:
+                f, k = _finger_and_index(frame.name)
+                placement[name] = (f, k, None if frame.name == name else T)
+        return placement
 
     def lowest_link_origin(self, q_hand, T_world_palm) -> float:
         """Lowest world z (m) of the link origins (the BioTac surface-point frames among them)

@@ -198,3 +198,13 @@ def test_one_pass_fingertips_match_the_serial_chains():
             hand.fingertip_jacobians(q), hand.fingertip_jacobians_reference(q), strict=True
         ):
             torch.testing.assert_close(new, old, atol=1e-13, rtol=0)
+
+
+def test_one_pass_link_poses_match_the_tree_fk():
+    hand = HandKinematics()
+    u = torch.rand(5, 16, dtype=hand.dtype, generator=torch.Generator().manual_seed(4))
+    q = hand.lower + (hand.upper - hand.lower) * u
+    fast, reference = hand.link_poses(q), hand.link_poses_reference(q)
+    assert list(fast) == list(reference)
+    for name in fast:
+        torch.testing.assert_close(fast[name], reference[name], atol=1e-13, rtol=0)
