@@ -680,7 +680,9 @@ class _ContactProblem:
         """Linearised clearance at a colliding trial ``q_c`` as a cut ``a . dx >= b`` on the step
         ``dx`` (28,) from ``q``: ``c(q_c) + a . (q + dq - q_c) >= margin``, with ``a`` the
         forward-difference gradient of the smallest pair distance over the joints of the
-        fingers in collision. None when no finger is involved or the gradient vanishes."""
+        fingers in collision (each difference moves one finger, so the checker answers the
+        other fingers' pairs from memory). None when no finger is involved or the gradient
+        vanishes."""
         fingers = sorted(_colliding_fingers(collision))
         if not fingers:
             return None

@@ -25,7 +25,13 @@ import numpy as np
 import pybullet as p
 
 from stages.resources import data_path
-from stages.robot.description import ALLOWED_COLLISIONS, HAND_JOINTS, HAND_URDF, PALM_LINK
+from stages.robot.description import (
+    ALLOWED_COLLISIONS,
+    FINGERS,
+    HAND_JOINTS,
+    HAND_URDF,
+    PALM_LINK,
+)
 
 PENETRATION_TOLERANCE = 1e-5
 """m; a pair counts as colliding when its signed distance is below minus this."""
@@ -33,6 +39,8 @@ QUERY_DISTANCE = 0.02
 """m; radius of the clearance query (distances beyond it are reported as this value)."""
 CULL_GUARD = 0.005
 """m; extra room before a pair is culled (Bullet's contact margins stay well inside it)."""
+CACHE_SIZE = 100_000
+"""Finger-group answers remembered at most (then forgotten all at once)."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +56,14 @@ class SelfCollision:
     @property
     def free(self) -> bool:
         return self.n_links == 0
+
+
+def _finger_of(link: str) -> int:
+    """Index 0-3 of the finger a hand link moves with (-1: the palm)."""
+    for f, finger in enumerate(FINGERS):
+        if link.startswith(f"{finger}_"):
+            return f
+    return -1
 
 
 class HandSelfCollision:
@@ -86,6 +102,14 @@ class HandSelfCollision:
             and frozenset({self.link_names[a], self.link_names[b]}) not in ALLOWED_COLLISIONS
         ]
         self.cull = cull
+        # pairs grouped by the fingers (-1: the palm) whose joints move their two links
+        finger_of = {i: _finger_of(name) for i, name in self.link_names.items()}
+        groups: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for a, b in self.pairs:
+            groups.setdefault(tuple(sorted((finger_of[a], finger_of[b]))), []).append((a, b))
+        self._group_fingers = list(groups)
+        self._group_pairs = list(groups.values())
+        self._answers: dict = {}
         self._moving = sorted(i for i in with_geometry if i >= 0)
         self._slot = {i: k for k, i in enumerate(self._moving)}
         centre, radius = self._bounding_spheres(with_geometry)
@@ -169,27 +193,57 @@ class HandSelfCollision:
 
         Keep ``max_distance`` at its default when comparing results: Bullet's penetration
         depths for shallow (< 3 mm) overlaps depend slightly on the query radius.
+
+        A pair's distance depends only on the joints of the (at most two) fingers its links
+        ride on, so the pairs are answered per group of fingers and each group's answer is
+        remembered for those fingers' joint values (exactly: keyed by their bytes): a line
+        search or a finite difference that moves one finger asks Bullet only about the pairs
+        that finger is in.
         """
-        self._set(q)
+        q = np.asarray(q, dtype=float).reshape(16)
+        fingers = [q[4 * f : 4 * f + 4].tobytes() for f in range(4)]
+        answers, missing = [], []
+        for g, (fa, fb) in enumerate(self._group_fingers):
+            key = (max_distance, g, fingers[fa] if fa >= 0 else b"", fingers[fb])
+            answer = self._answers.get(key)
+            if answer is None:
+                missing.append((g, key))
+            else:
+                answers.append(answer)
+        if missing:
+            self._set(q)
+            near = set(self._near_pairs(max_distance))
+            if len(self._answers) > CACHE_SIZE:
+                self._answers.clear()
+            for g, key in missing:
+                answer = tuple(
+                    (a, b, d)
+                    for a, b in self._group_pairs[g]
+                    if (a, b) in near and (d := self._distance(a, b, max_distance)) is not None
+                )
+                self._answers[key] = answer
+                answers.append(answer)
         min_distance = max_distance
         colliding: list[tuple[str, str]] = []
-        for a, b in self._near_pairs(max_distance):
-            points = p.getClosestPoints(
-                self._body,
-                self._body,
-                max_distance,
-                linkIndexA=a,
-                linkIndexB=b,
-                physicsClientId=self._client,
-            )
-            if not points:
-                continue
-            d = min(pt[8] for pt in points)
+        for a, b, d in sorted(x for answer in answers for x in answer):
             min_distance = min(min_distance, d)
             if d < -PENETRATION_TOLERANCE:
                 colliding.append((self.link_names[a], self.link_names[b]))
         n_links = len({name for pair in colliding for name in pair})
         return SelfCollision(n_links, float(min_distance), tuple(colliding))
+
+    def _distance(self, a: int, b: int, max_distance: float) -> float | None:
+        """Bullet's smallest signed distance (m) between links ``a`` and ``b`` at the current
+        joints, None when they are farther apart than ``max_distance``."""
+        points = p.getClosestPoints(
+            self._body,
+            self._body,
+            max_distance,
+            linkIndexA=a,
+            linkIndexB=b,
+            physicsClientId=self._client,
+        )
+        return min(pt[8] for pt in points) if points else None
 
     def count(self, q) -> int:
         """``self_coll(q)``: the number of hand links in collision for ``q`` (16,)."""

@@ -91,3 +91,19 @@ def test_culling_gives_the_same_answers_as_asking_every_pair(checker):
             colliding += not culled.free
     assert 50 < colliding < 250
     assert checker.cull and len(checker._near_pairs(0.02)) < len(checker.pairs)
+
+
+def test_remembered_finger_groups_give_the_same_answers(checker):
+    """Moving one finger at a time (as a finite difference or a per-finger line search does)
+    reuses the other fingers' answers; every answer equals a fresh full query."""
+    limits = hand_joint_limits()
+    lower, upper = limits[:, 0], limits[:, 1]
+    rng = np.random.default_rng(11)
+    with HandSelfCollision(cull=False) as fresh:
+        for base in lower + (upper - lower) * rng.random((20, 16)):
+            for k in range(16):
+                q = base.copy()
+                q[k] = np.clip(q[k] + 0.05, lower[k], upper[k])
+                fresh._answers.clear()
+                assert checker.check(q) == fresh.check(q)
+                assert checker.check(base) == fresh.check(base)
