@@ -47,11 +47,16 @@ test: $(STAMP) ## run the test suite (without `slow` tests)
 test-all: $(STAMP) ## run every test, slow ones included (not the benchmarks)
 	$(PY) -m pytest -q -m "not bench"
 
+BENCH_BASELINE ?= 97b4e84
+BENCH_GRASPS   ?= 200
+
 .PHONY: bench
-bench: $(STAMP) ## speed benchmarks of the pipeline pieces -> $(OUT)/bench.json
+bench: $(STAMP) ## speed: issue 15's figures, previous (BENCH_BASELINE) and current, -> $(OUT)/bench.json
 	@mkdir -p $(OUT)
-	$(PY) -m pytest -q -m bench tests/benchmarks --benchmark-json=$(OUT)/bench.json
-	@echo "wrote $(OUT)/bench.json"
+	$(PY) -m pytest -q -m bench tests/benchmarks --benchmark-json=$(OUT)/bench_pieces.json
+	$(PY) tests/benchmarks/figures.py $(OUT)/bench.json --baseline $(BENCH_BASELINE) \
+	  --scenes $(OUT)/bench/scenes --collect $(BENCH_GRASPS)
+	@echo "wrote $(OUT)/bench.json (figures, previous vs current) and $(OUT)/bench_pieces.json"
 
 .PHONY: lint
 lint: $(STAMP) ## ruff check + format check

@@ -1,8 +1,9 @@
 """The speed figures of issue 15, measured on the pipeline's own entry points.
 
-``python tests/benchmarks/figures.py OUT.json [--code DIR] [--scenes DIR] [--collect N]``
-measures, with the stages found in ``--code`` (default: this checkout; pass a ``git worktree``
-of an older commit to measure the previous implementation with the same script):
+``python tests/benchmarks/figures.py OUT.json [--baseline COMMIT] [--scenes DIR] [--collect N]``
+measures, with the stages of this checkout (or of ``--code DIR``) and, with ``--baseline``, first
+with those of an older commit (a temporary ``git worktree``, in the same run: ``make bench``
+writes both as ``previous`` and ``current``):
 
 - ``plan_preshape_s``: ``plan_preshape.run`` on every survey scene (the grasping experiment's
   18 objects x 3 yaws, built once with ``stages.scene`` and evaluate's scene seeds), wall time
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -147,28 +149,84 @@ def collection(code: Path, grasps: int, work: Path) -> dict:
     return {"collect_grasps": grasps, "collect_s": seconds, "collect_grasps_per_s": rate}
 
 
+TARGETS = {
+    "collect_grasps_per_s": ">= 1.5",
+    "plan_contact_solve_s.median": "<= 0.2 (with >= 52/53 plans within 5 mm)",
+    "plan_preshape_s.median": "<= 1.0 (with >= 53/54 feasible)",
+    "gradient_step_ms": "<= 5",
+    "pointsdf_points_per_s": ">= 200000",
+}
+"""Issue 15's targets, written next to the figures."""
+
+
+def _commit(code: Path) -> str:
+    out = subprocess.run(
+        ["git", "-C", str(code), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return out.stdout.strip() or "unknown"
+
+
+def _measure(code: Path, scenes: Path, collect: int, limit: int) -> dict:
+    """The figures of the checkout ``code``, measured in a fresh process (its own imports)."""
+    with tempfile.NamedTemporaryFile(suffix=".json") as out:
+        cmd = [sys.executable, __file__, out.name, "--code", str(code), "--scenes", str(scenes)]
+        cmd += ["--collect", str(collect), "--limit", str(limit)]
+        subprocess.run(cmd, check=True)
+        return json.loads(Path(out.name).read_text())
+
+
+def compare(baseline: str, scenes: Path, collect: int, limit: int) -> dict:
+    """The figures of commit ``baseline`` (a temporary ``git worktree``) and of this checkout,
+    one after the other in this run, on the same scenes."""
+    repo = Path(__file__).resolve().parents[2]
+    _scenes(scenes)  # built once, by this checkout
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "baseline"
+        subprocess.run(
+            ["git", "-C", str(repo), "worktree", "add", "--detach", str(old), baseline],
+            check=True,
+            capture_output=True,
+        )
+        try:
+            previous = _measure(old, scenes, collect, limit)
+        finally:
+            subprocess.run(["git", "-C", str(repo), "worktree", "remove", "--force", str(old)])
+    current = _measure(repo, scenes, collect, limit)
+    previous["commit"], current["commit"] = baseline, _commit(repo)
+    return {
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "targets": TARGETS,
+        "previous": previous,
+        "current": current,
+    }
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out", type=Path)
     parser.add_argument("--code", type=Path, default=Path(__file__).resolve().parents[2])
+    parser.add_argument("--baseline", default=None, help="also measure this commit, first")
     parser.add_argument("--scenes", type=Path, default=Path("runs/bench/scenes"))
     parser.add_argument("--models", type=Path, default=None)
     parser.add_argument("--collect", type=int, default=0)
     parser.add_argument("--limit", type=int, default=0, help="first N scenes only")
     args = parser.parse_args(argv)
-    code = args.code.resolve()
-    sys.path.insert(0, str(code))
-    models = (args.models or code / "data" / "checkpoints").resolve()
-    scenes = _scenes(args.scenes.resolve())
-    if args.limit:
-        scenes = scenes[: args.limit]
-    figures: dict = {"code": str(code), "date": time.strftime("%Y-%m-%d %H:%M")}
-    with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
-        figures |= controller_and_pointsdf(scenes[0], models)
-        figures |= planning(scenes, models, work)
-        if args.collect:
-            figures |= collection(code, args.collect, work)
+    if args.baseline:
+        figures = compare(args.baseline, args.scenes.resolve(), args.collect, args.limit)
+    else:
+        code = args.code.resolve()
+        sys.path.insert(0, str(code))
+        models = (args.models or code / "data" / "checkpoints").resolve()
+        scenes = _scenes(args.scenes.resolve())
+        if args.limit:
+            scenes = scenes[: args.limit]
+        figures = {"code": str(code), "date": time.strftime("%Y-%m-%d %H:%M")}
+        with tempfile.TemporaryDirectory() as tmp:
+            work = Path(tmp)
+            figures |= controller_and_pointsdf(scenes[0], models)
+            figures |= planning(scenes, models, work)
+            if args.collect:
+                figures |= collection(code, args.collect, work)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(figures, indent=1))
     print(json.dumps(figures, indent=1))
