@@ -6,13 +6,13 @@ Errors: any :class:`stages.errors.InputError` becomes one line on stderr and exi
 from __future__ import annotations
 
 import logging
-import os
 import sys
 
 import typer
 
 from stages.errors import InputError
 from stages.quiet import import_pybullet_quietly
+from stages.runtime.threads import use_one_thread
 from vtgrasp_cli import (
     collect_cmd,
     demo_cmd,
@@ -51,12 +51,10 @@ app.command("show")(show_cmd.show_command)
 
 @app.callback()
 def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
-    # one thread for torch (and the BLAS under numpy), whatever the environment says: the small
-    # batched problems here are 10-70x slower with competing threads (see stages.collect), and
-    # results must not depend on a thread count. Set before torch is first imported, which
-    # --help never does.
-    os.environ["OMP_NUM_THREADS"] = "1"
-    os.environ["MKL_NUM_THREADS"] = "1"
+    # one thread for torch and for the BLAS under numpy and scipy, whatever the environment
+    # says: the small batched problems here are 10-100x slower with competing threads (see
+    # stages.runtime.threads), and results must not depend on a thread count
+    use_one_thread()
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

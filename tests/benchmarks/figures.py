@@ -216,6 +216,8 @@ def main(argv=None) -> None:
     else:
         code = args.code.resolve()
         sys.path.insert(0, str(code))
+        for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+            os.environ[name] = "1"  # as the command line sets them (before numpy loads)
         models = (args.models or code / "data" / "checkpoints").resolve()
         scenes = _scenes(args.scenes.resolve())
         if args.limit:
