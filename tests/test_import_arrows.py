@@ -11,7 +11,7 @@ too. The rules:
 (c) ``stages.geometry`` imports no other ``stages`` module (the exception tree
     ``stages.errors``, which imports nothing, sits below it: geometry raises its ``InputError``);
 (d) ``vtgrasp_cli`` imports stage modules, ``stages.errors``, ``stages.resources``,
-    ``stages.config`` and ``stages.quiet`` only, never a part package;
+    ``stages.config``, ``stages.quiet`` and ``stages.threads`` only, never a part package;
 (e) nothing in ``stages`` imports ``vtgrasp_cli``.
 """
 
@@ -27,10 +27,18 @@ REPO = Path(__file__).resolve().parents[1]
 ROOTS = ("stages", "vtgrasp_cli")
 
 SHARED_LEAVES = frozenset(
-    {"stages", "stages.errors", "stages.resources", "stages.config", "stages.quiet"}
+    {
+        "stages",
+        "stages.errors",
+        "stages.resources",
+        "stages.config",
+        "stages.quiet",
+        "stages.threads",
+    }
 )
 """Top-level ``stages`` modules that are not stages: the package itself, the exception tree, the
-data resolver, a small config module (where one exists) and the banner-free PyBullet import."""
+data resolver, a small config module (where one exists), the banner-free PyBullet import and the
+one-compute-thread setting."""
 BELOW_GEOMETRY = frozenset({"stages.errors"})
 """What ``stages.geometry`` may import from ``stages``: the exception tree only."""
 NO_PLANNING_OR_PERCEPTION = frozenset({"stages.models", "stages.control", "stages.sim"})

@@ -12,7 +12,7 @@ import typer
 
 from stages.errors import InputError
 from stages.quiet import import_pybullet_quietly
-from stages.runtime.threads import use_one_thread
+from stages.threads import use_one_thread
 from vtgrasp_cli import (
     collect_cmd,
     demo_cmd,
@@ -53,7 +53,7 @@ app.command("show")(show_cmd.show_command)
 def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
     # one thread for torch and for the BLAS under numpy and scipy, whatever the environment
     # says: the small batched problems here are 10-100x slower with competing threads (see
-    # stages.runtime.threads), and results must not depend on a thread count
+    # stages.threads), and results must not depend on a thread count
     use_one_thread()
     logging.basicConfig(
         level=logging.INFO if verbose else logging.WARNING,
