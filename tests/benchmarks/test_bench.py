@@ -15,7 +15,6 @@ from stages.geometry.sdf import MeshSDF
 from stages.planning.contact import ContactOptions, ContactSolver
 from stages.planning.heuristic_preshape import sample_preshape
 from stages.robot.arm_ik import ArmIK
-from stages.robot.joints import HAND_OPEN
 from stages.robot.kinematics import HandKinematics, RobotKinematics
 from stages.robot.self_collision import HandSelfCollision
 
@@ -34,8 +33,29 @@ def test_fingertips_and_jacobians_batch_256(benchmark):
 
 
 def test_self_collision_check(benchmark):
+    """One check of a fresh configuration each round (the checker remembers answers per finger
+    group, so repeating one configuration would time its memory)."""
+    hand = HandKinematics()
+    lower, upper = hand.lower.numpy(), hand.upper.numpy()
+    rng = np.random.default_rng(0)
     with HandSelfCollision() as checker:
-        benchmark(checker.check, HAND_OPEN)
+        benchmark(lambda: checker.check(lower + (upper - lower) * rng.random(16)))
+
+
+def test_self_collision_check_every_pair(benchmark):
+    """The check without the bounding-sphere cull (every pair asked): the previous path."""
+    hand = HandKinematics()
+    lower, upper = hand.lower.numpy(), hand.upper.numpy()
+    rng = np.random.default_rng(0)
+    with HandSelfCollision(cull=False) as checker:
+        benchmark(lambda: checker.check(lower + (upper - lower) * rng.random(16)))
+
+
+def test_fingertips_and_jacobians_batch_256_serial_chains(benchmark):
+    """The previous path: pytorch-kinematics' per-finger serial chains."""
+    hand = HandKinematics()
+    q = hand.lower + (hand.upper - hand.lower) * torch.rand(256, 16, dtype=hand.dtype)
+    benchmark(lambda: (hand.fingertip_frames_reference(q), hand.fingertip_jacobians_reference(q)))
 
 
 def test_arm_ik_one_pose(benchmark):
