@@ -46,12 +46,14 @@ CACHE_SIZE = 100_000
 @dataclass(frozen=True)
 class SelfCollision:
     """Result of one check: ``n_links`` in collision (0 = free), the smallest signed distance
-    over checked pairs (m; negative = penetration depth, capped at the query radius), and the
-    colliding pairs by link name."""
+    over checked pairs (m; negative = penetration depth, capped at the query radius), the
+    colliding pairs by link name, and the pair that gives ``min_distance`` (None when no pair
+    is within the query radius)."""
 
     n_links: int
     min_distance: float
     pairs: tuple[tuple[str, str], ...]
+    closest: tuple[str, str] | None = None
 
     @property
     def free(self) -> bool:
@@ -223,14 +225,15 @@ class HandSelfCollision:
                 )
                 self._answers[key] = answer
                 answers.append(answer)
-        min_distance = max_distance
+        min_distance, closest = max_distance, None
         colliding: list[tuple[str, str]] = []
         for a, b, d in sorted(x for answer in answers for x in answer):
-            min_distance = min(min_distance, d)
+            if d < min_distance:
+                min_distance, closest = d, (self.link_names[a], self.link_names[b])
             if d < -PENETRATION_TOLERANCE:
                 colliding.append((self.link_names[a], self.link_names[b]))
         n_links = len({name for pair in colliding for name in pair})
-        return SelfCollision(n_links, float(min_distance), tuple(colliding))
+        return SelfCollision(n_links, float(min_distance), tuple(colliding), closest)
 
     def _distance(self, a: int, b: int, max_distance: float) -> float | None:
         """Bullet's smallest signed distance (m) between links ``a`` and ``b`` at the current
