@@ -114,37 +114,38 @@ def run_trial(
 
         # 1. a reachable, collision-free heuristic preshape on the perceived bounding box
         kin = shared_robot_kinematics()
-        hand_kin = kin.hand
         ik = ArmIK(kin, restarts=12)
         obstacles = [world.table, *spawned.body_ids]
-        # candidates that keep the hand above the table and free of itself, then one batched
-        # IK for all of them; the first reachable one clear of the table and object is used
+        # candidates that keep the hand above the table and free of itself, then batched IK for
+        # them; the first reachable one clear of the table and object is used
         table_floor = sim.table.top_z + cfg.clearance
-        candidates = [
-            c
-            for c in (
-                sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
-                for _ in range(cfg.preshape_attempts)
-            )
-            if hand_kin.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_floor
-            and self_collision.check(c.q_hand).free
-        ][: cfg.ik_batch]
+        drawn = [
+            sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
+            for _ in range(cfg.preshape_attempts)
+        ]
+        lowest = lowest_link_origins(
+            kin.hand,
+            np.stack([c.q_hand for c in drawn]),
+            np.stack([c.T_world_palm for c in drawn]),
+        )
+        candidates = []
+        for candidate, z in zip(drawn, lowest, strict=True):
+            if len(candidates) == cfg.ik_batch:
+                break
+            if z >= table_floor and self_collision.check(candidate.q_hand).free:
+                candidates.append(candidate)
+
+        def lift_reachable(q: np.ndarray) -> np.ndarray:
+            return plan_lift(q, cfg.episode.lift_height, kin).reachable
+
+        def clear(candidate, q: np.ndarray) -> bool:
+            world.reset_joints(candidate.q_hand, q)
+            return world.robot_clear(obstacles, cfg.clearance)
+
         preshape = q_arm = None
         if candidates:
-            solutions = ik.solve(
-                np.stack([c.T_world_palm for c in candidates]),
-                seed=int(rng.integers(1 << 31)),
-                q_preferred=np.zeros(7),
-            )
-            # the lift must be executable too (as plan-preshape checks)
-            lifts = plan_lift(solutions.q_arm, cfg.episode.lift_height, kin)
-            for k, candidate in enumerate(candidates):
-                if not (solutions.reachable[k] and lifts.reachable[k]):
-                    continue
-                world.reset_joints(candidate.q_hand, solutions.q_arm[k])
-                if world.robot_clear(obstacles, cfg.clearance):
-                    preshape, q_arm = candidate, solutions.q_arm[k]
-                    break
+            seed_ik = int(rng.integers(1 << 31))
+            preshape, q_arm = _first_feasible(candidates, ik, seed_ik, lift_reachable, clear)
         timings["preshape"] = time.perf_counter() - t0 - timings["perceive"]
         if preshape is None:
             record.update(status="no_preshape", timing=timings)
@@ -203,6 +204,60 @@ def run_trial(
     timings["execute"] = time.perf_counter() - t2
     record["timing"] = timings
     return _finish(record, t0)
+
+
+IK_FIRST_CHUNK = 4
+"""Candidates solved in the first IK batch; the rest only when none of these is feasible (IK
+and lift rows are independent: the same answers either way). The first feasible candidate is
+usually among the first few; a pose that is not reached keeps its starts iterating to the
+last iteration, so an IK batch costs about the same for 2 poses as for 16 unless all converge.
+Measured over the 40-trial check schedule of issue 15, in the trials: IK 6.9 s in all with a
+first batch of 4, 7.5 s with 2, 8.0 s with all candidates at once (9.2 s before)."""
+
+
+def _first_feasible(candidates, ik, seed: int, lift_reachable, clear):
+    """``(candidate, q_arm (7,))`` of the first of ``candidates`` (in order) that IK reaches,
+    whose lift is reachable (``lift_reachable``: (K, 7) -> (K,) bool) and that is clear of the
+    scene (``clear(candidate, q_arm) -> bool``); ``(None, None)`` when none is.
+
+    Solved in chunks (:data:`IK_FIRST_CHUNK`, then the rest), lifts planned for the chunk's
+    reached candidates: every IK start is drawn from ``seed`` for each chunk alike, each pose is
+    solved on its own rows and each lift on its own row, so the answer (and the sequence of
+    ``clear`` calls, which pose the robot) is the one of one IK batch and one lift batch of all
+    of them.
+    """
+    for begin, end in ((0, IK_FIRST_CHUNK), (IK_FIRST_CHUNK, len(candidates))):
+        chunk = candidates[begin:end]
+        if not chunk:
+            break
+        solutions = ik.solve(
+            np.stack([c.T_world_palm for c in chunk]), seed=seed, q_preferred=np.zeros(7)
+        )
+        reached = np.flatnonzero(solutions.reachable)
+        if not len(reached):
+            continue
+        # the lift must be executable too (as plan-preshape checks)
+        lifts = lift_reachable(solutions.q_arm[reached])
+        for k, lift_ok in zip(reached, lifts, strict=True):
+            if lift_ok and clear(chunk[k], solutions.q_arm[k]):
+                return chunk[k], solutions.q_arm[k]
+    return None, None
+
+
+def lowest_link_origins(hand_kin, q_hand: np.ndarray, T_world_palm: np.ndarray) -> np.ndarray:
+    """(B,) the lowest world z (m) of the hand's link origins for each of B hands at joints
+    ``q_hand`` (B, 16) rad with palms at ``T_world_palm`` (B, 4, 4): ``HandKinematics.
+    lowest_link_origin`` of each, from one batched FK (the same numbers)."""
+    import torch
+
+    poses = hand_kin.link_poses(torch.as_tensor(np.asarray(q_hand, dtype=float)))
+    origins = np.stack([pose[:, :3, 3].detach().cpu().numpy() for pose in poses.values()], axis=1)
+    return np.array(
+        [
+            float((o @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+            for o, T in zip(origins, np.asarray(T_world_palm, dtype=float), strict=True)
+        ]
+    )
 
 
 def _finish(record: dict, t0: float) -> dict:

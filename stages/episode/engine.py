@@ -72,11 +72,48 @@ class EpisodeResult:
         return bool(self.record.get("success"))
 
 
-def _pose7(spawned) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
+class _ObjectPoseTrace:
+    """The object frame's world pose at every control step, for the log's ``object_pose``.
 
-    T = spawned.pose_world_obj()
-    return np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()])
+    Each step only reads the main body's base (centre-of-mass) pose from PyBullet; the rows,
+    xyz m + quaternion xyzw of ``T_world_com @ inv(T_obj_com)`` (the object frame, as
+    ``SpawnedObject.pose_world_obj``), are made in one batch by :meth:`rows`. A per-step
+    conversion through scipy cost about 0.1 ms a step; the batch gives the same numbers (the
+    same scipy conversions, element by element).
+    """
+
+    def __init__(self, spawned):
+        from stages.geometry.rigid import invert
+
+        self._client, self._body = spawned.client_id, spawned.body_ids[0]
+        self._T_com_obj = invert(spawned.T_obj_com[0])
+        self._samples: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
+
+    def sample(self) -> None:
+        import pybullet as p
+
+        self._samples.append(
+            p.getBasePositionAndOrientation(self._body, physicsClientId=self._client)
+        )
+
+    def rows(self) -> list[np.ndarray]:
+        """(7,) float64 pose rows, one per :meth:`sample`."""
+        from scipy.spatial.transform import Rotation
+
+        if not self._samples:
+            return []
+        position = np.array([pos for pos, _ in self._samples], float)
+        quaternion = np.array([quat for _, quat in self._samples], float)
+        T_world_com = np.tile(np.eye(4), (len(position), 1, 1))
+        T_world_com[:, :3, :3] = Rotation.from_quat(quaternion).as_matrix()
+        T_world_com[:, :3, 3] = position
+        T = T_world_com @ self._T_com_obj
+        poses = np.concatenate([T[:, :3, 3], Rotation.from_matrix(T[:, :3, :3]).as_quat()], axis=1)
+        return list(poses)
+
+    def fill(self, log: EpisodeLog) -> None:
+        """Put the sampled poses into ``log``'s ``object_pose`` rows (placeholders until now)."""
+        log.rows["object_pose"] = self.rows()
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -142,6 +179,8 @@ def run_episode(
     bodies = list(spawned.body_ids)
     q_pre = np.asarray(plan.q_preshape, float)
     arm_path = np.asarray(plan.arm_path, float)
+    object_poses = _ObjectPoseTrace(spawned)
+    pose_placeholder = np.zeros(7)
 
     def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None, efforts=None):
         if raw is None:
@@ -158,8 +197,9 @@ def run_episode(
             world.arm_joint_positions(),
             raw,
             np.zeros(4, bool) if contact_flags is None else contact_flags,
-            _pose7(spawned),
+            pose_placeholder,  # filled by object_poses.fill before the log is returned
         )
+        object_poses.sample()
         return raw
 
     # 1. the arm along its path, the hand at the preshape, checked for contact at every step;
@@ -186,6 +226,7 @@ def run_episode(
             object_final_position=spawned.pose_world_obj()[:3, 3].tolist(),
             timing=timing,
         )
+        object_poses.fill(episode)
         return EpisodeResult(result, episode, world.tactile.tare_counts.copy(), pictures, q_pre)
     samples = [tick("tare", q_pre, arm_path[-1]) for _ in range(cfg.tare_samples)]
     world.tactile.set_tare(np.asarray(samples))
@@ -346,6 +387,7 @@ def run_episode(
     result["lost_in"] = lost_in(result, grip)
     result["object_final_position"] = spawned.pose_world_obj()[:3, 3].tolist()
     result["timing"] = timing
+    object_poses.fill(episode)
     return EpisodeResult(
         record=result,
         log=episode,

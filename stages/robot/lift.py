@@ -77,7 +77,7 @@ def plan_lift(
     last step that ended within ``position_tolerance`` m and ``rotation_tolerance`` rad (default:
     the arm IK's tolerances).
     """
-    from stages.robot.arm_ik import POSITION_TOLERANCE, ROTATION_TOLERANCE
+    from stages.robot.arm_ik import POSITION_TOLERANCE, ROTATION_TOLERANCE, serial_jacobian
     from stages.robot.kinematics import shared_robot_kinematics
 
     position_tolerance = POSITION_TOLERANCE if position_tolerance is None else position_tolerance
@@ -86,8 +86,13 @@ def plan_lift(
     q = torch.as_tensor(np.atleast_2d(np.asarray(q_start, dtype=float)), dtype=kin.dtype)
     B = q.shape[0]
     lower, upper = kin.arm_lower, kin.arm_upper
-    T0 = kin.palm_pose(q, world=False)
-    p0, R0 = T0[:, :3, 3].clone(), T0[:, :3, :3].clone()
+    # one FK pass per Newton iteration: the Jacobian comes with the palm pose, and the pass that
+    # checks a step's end also starts the next step from there (rows that failed keep their
+    # last good configuration in the path and are never read again, so whatever they compute
+    # afterwards does not matter; the rows are independent)
+    J, T = serial_jacobian(kin.arm_chain, q)  # (B, 6, 7), (B, 4, 4)
+    p0, R0 = T[:, :3, 3].clone(), T[:, :3, :3].clone()
+    rotation_error = _rotation_error(R0, T[:, :3, :3])
     steps = max(1, math.ceil(height / step - 1e-9))
     path = [q.clone()]
     alive = torch.ones(B, dtype=torch.bool)
@@ -97,18 +102,21 @@ def plan_lift(
         target = p0.clone()
         target[:, 2] += height * k / steps
         q_step = q.clone()
-        for _ in range(NEWTON_ITERATIONS):
-            J, T = kin.arm_chain.jacobian(q_step, ret_eef_pose=True)  # (B, 6, 7), (B, 4, 4)
-            error = torch.cat([target - T[:, :3, 3], _rotation_error(R0, T[:, :3, :3])], dim=1)
+        for iteration in range(NEWTON_ITERATIONS):
+            if iteration > 0:
+                J, T = serial_jacobian(kin.arm_chain, q_step)
+                rotation_error = _rotation_error(R0, T[:, :3, :3])
+            error = torch.cat([target - T[:, :3, 3], rotation_error], dim=1)
             dq = _damped_step(J, error, eye)
             # joints at a limit pushed further out are frozen and the step re-solved without them
             blocked = ((q_step <= lower + 1e-9) & (dq < 0)) | ((q_step >= upper - 1e-9) & (dq > 0))
             if blocked.any():
                 dq = _damped_step(J * (~blocked)[:, None, :], error, eye)
             q_step = torch.minimum(torch.maximum(q_step + dq, lower), upper)
-        T = kin.palm_pose(q_step, world=False)
+        J, T = serial_jacobian(kin.arm_chain, q_step)
+        rotation_error = _rotation_error(R0, T[:, :3, :3])
         ok = ((T[:, :3, 3] - target).norm(dim=1) <= position_tolerance) & (
-            _rotation_error(R0, T[:, :3, :3]).norm(dim=1) <= rotation_tolerance
+            rotation_error.norm(dim=1) <= rotation_tolerance
         )
         alive &= ok
         q = torch.where(alive[:, None], q_step, q)

@@ -150,8 +150,11 @@ class DepthNoiseModel:
         u_edge = rng.random(depth.shape)
         gauss = rng.standard_normal(depth.shape)
 
-        keep = valid.copy()
-        theta = incidence_angles(depth, intrinsics)
+        # everything below is computed at the valid pixels only (a missing pixel stays 0 whatever
+        # its draws are), with the same per-pixel arithmetic as on the whole image
+        pixels = np.flatnonzero(valid)
+        z = depth.reshape(-1)[pixels]
+        theta = _incidence_at(depth, intrinsics, pixels)
         with np.errstate(invalid="ignore", over="ignore"):
             if self.grazing_width_deg > 0:
                 arg = -(np.degrees(theta) - self.grazing_angle_deg) / self.grazing_width_deg
@@ -159,17 +162,18 @@ class DepthNoiseModel:
             else:
                 p_drop = (np.degrees(theta) > self.grazing_angle_deg).astype(float)
         p_drop = np.where(np.isfinite(p_drop), p_drop, 0.0)
-        keep &= u_grazing >= p_drop
+        keep = u_grazing.reshape(-1)[pixels] >= p_drop
 
         if self.edge_dropout > 0:
             edge = _discontinuities(depth, self.edge_jump, self.edge_jump_per_metre)
-            keep &= ~(edge & (u_edge < self.edge_dropout))
+            keep &= ~(edge.reshape(-1)[pixels] & (u_edge.reshape(-1)[pixels] < self.edge_dropout))
 
-        noisy = depth + gauss * self.sigma(depth)
+        noisy = z + gauss.reshape(-1)[pixels] * self.sigma(z)
         if self.quantization > 0:
             noisy = np.round(noisy / self.quantization) * self.quantization
-        noisy = np.where(keep & (noisy > 0), noisy, 0.0)
-        return noisy.astype(np.float32)
+        out = np.zeros(depth.size, dtype=np.float32)
+        out[pixels] = np.where(keep & (noisy > 0), noisy, 0.0)
+        return out.reshape(depth.shape)
 
 
 @dataclass(frozen=True)
@@ -367,37 +371,88 @@ def surface_normals(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarr
     their own surface rather than of the jump to the background. Normals face the camera.
     NaN where a pixel or both neighbours on an axis are missing.
     """
-    pts = intrinsics.backproject(depth)
-    pts[np.asarray(depth) <= 0] = np.nan
-    pad = np.pad(pts, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan)
-    centre = pad[1:-1, 1:-1]
-
-    def tangent(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
-        d_fwd = forward - centre
-        d_bwd = centre - backward
-        jump_fwd = np.abs(d_fwd[..., 2])
-        jump_bwd = np.abs(d_bwd[..., 2])
-        use_bwd = np.isnan(jump_fwd) | (jump_bwd < jump_fwd)
-        return np.where(use_bwd[..., None], d_bwd, d_fwd)
-
-    t_u = tangent(pad[1:-1, 2:], pad[1:-1, :-2])
-    t_v = tangent(pad[2:, 1:-1], pad[:-2, 1:-1])
-    n = np.cross(t_u, t_v)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        flip = np.sum(n * centre, axis=-1) > 0  # make normals point back towards the camera
-    n[flip] *= -1.0
-    return n
+    height, width = intrinsics.height, intrinsics.width
+    points = _PaddedPoints(depth, intrinsics)
+    n = _normals_at(points, np.arange(height * width))
+    return np.stack(n, axis=-1).reshape(height, width, 3)
 
 
 def incidence_angles(depth: np.ndarray, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Angle (H, W) rad between each pixel's surface normal and its viewing ray; NaN if unknown."""
-    n = surface_normals(depth, intrinsics)
-    rays = intrinsics.rays()
-    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    theta = np.full(np.shape(depth), np.nan)
+    valid = np.flatnonzero(np.asarray(depth) > 0)  # a missing pixel has no normal
+    theta.reshape(-1)[valid] = _incidence_at(depth, intrinsics, valid)
+    return theta
+
+
+class _PaddedPoints:
+    """The back-projected points of a depth image (m, camera frame) as three flat coordinate
+    arrays over the image padded by one NaN pixel on every side (missing pixels NaN too), so
+    that a pixel's four neighbours are plain offsets: ``+-1`` (columns) and ``+-stride``
+    (rows). The same numbers as ``intrinsics.backproject(depth)``."""
+
+    def __init__(self, depth: np.ndarray, intrinsics: CameraIntrinsics):
+        z = np.asarray(depth, dtype=float)
+        if z.shape != (intrinsics.height, intrinsics.width):
+            intrinsics.backproject(z)  # raises the shape error
+        u, v = _ray_slopes(intrinsics)
+        missing = z <= 0
+        self.stride = intrinsics.width + 2
+        self.coords = []
+        for c in (u[None, :] * z, v[:, None] * z, z):  # rays (u, v, 1) times z
+            padded = np.full((z.shape[0] + 2, z.shape[1] + 2), np.nan)
+            inner = padded[1:-1, 1:-1]
+            inner[...] = c
+            inner[missing] = np.nan
+            self.coords.append(padded.reshape(-1))
+
+    def padded_index(self, flat: np.ndarray) -> np.ndarray:
+        """Padded flat indices of unpadded flat pixel indices (row * W + column)."""
+        width = self.stride - 2
+        return (flat // width + 1) * self.stride + flat % width + 1
+
+
+def _normals_at(points: _PaddedPoints, flat: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Normals (x, y, z components, each (N,)) at the pixels ``flat`` (N,) of
+    :func:`surface_normals`, by the same per-pixel arithmetic, only at those pixels."""
+    k = points.padded_index(flat)
+    centre = [c[k] for c in points.coords]
+
+    def tangent(step: int) -> list[np.ndarray]:
+        fwd = [c[k + step] - o for c, o in zip(points.coords, centre, strict=True)]
+        bwd = [o - c[k - step] for c, o in zip(points.coords, centre, strict=True)]
+        jump_fwd, jump_bwd = np.abs(fwd[2]), np.abs(bwd[2])
+        use_bwd = np.isnan(jump_fwd) | (jump_bwd < jump_fwd)
+        return [np.where(use_bwd, b, f) for f, b in zip(fwd, bwd, strict=True)]
+
+    (ux, uy, uz), (vx, vy, vz) = tangent(1), tangent(points.stride)
+    n = [uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx]  # t_u x t_v
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        n = [c / norm for c in n]
+        # make normals point back towards the camera
+        flip = n[0] * centre[0] + n[1] * centre[1] + n[2] * centre[2] > 0
+    return tuple(np.where(flip, -c, c) for c in n)
+
+
+def _incidence_at(depth: np.ndarray, intrinsics: CameraIntrinsics, flat: np.ndarray) -> np.ndarray:
+    """Incidence angles (N,) rad of :func:`incidence_angles` at the pixels ``flat`` (N,)."""
+    nx, ny, nz = _normals_at(_PaddedPoints(depth, intrinsics), flat)
+    u, v = _ray_slopes(intrinsics)
+    row, col = np.divmod(flat, intrinsics.width)
+    ru, rv = u[col], v[row]
+    length = np.sqrt(ru * ru + rv * rv + 1.0)  # |(u, v, 1)|, the unit viewing ray's scale
     with np.errstate(invalid="ignore"):
-        cos = np.clip(-np.sum(n * rays, axis=-1), -1.0, 1.0)
+        cos = np.clip(-(nx * (ru / length) + ny * (rv / length) + nz * (1.0 / length)), -1.0, 1.0)
     return np.arccos(cos)
+
+
+def _ray_slopes(intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """``(u (W,), v (H,))``: the x and y of each column's and row's viewing ray scaled to z = 1
+    (the components of ``intrinsics.rays()``, computed the same way)."""
+    u = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy
+    return u, v
 
 
 def render(

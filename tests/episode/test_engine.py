@@ -102,3 +102,38 @@ def test_unknown_controllers_and_options_are_input_errors(hold_registered):
         EpisodeConfig(controller="test-hold", controller_options={"gamma": 1}).validate()
     assert get_controller("ours").needs_sdf and get_controller("ours").hc_default
     assert not any(get_controller(n).hc_default for n in ("b1", "b2", "b5"))
+
+
+def test_logged_object_poses_equal_the_per_step_conversion():
+    """The log's object_pose rows, converted in one batch, are exactly what converting
+    ``pose_world_obj`` at every step gives (here for a box tumbling onto the table)."""
+    from scipy.spatial.transform import Rotation
+
+    from stages.episode.engine import _ObjectPoseTrace
+    from stages.io.episode import EpisodeLog
+    from stages.objects.registry import get_object
+    from stages.sim.world import World
+
+    with World(robot=None) as world:
+        spawned = world.spawn_object(get_object("ycb-like", "cheezeit"), yaw=0.4)
+        spawned.reset_pose(spawned.pose_world_obj() @ _tilted(0.1, 0.2, 0.05))
+        trace, log, expected = _ObjectPoseTrace(spawned), EpisodeLog(), []
+        for _ in range(60):
+            world.physics_step()
+            trace.sample()
+            log.append(0.0, "hold", HAND_OPEN, HAND_OPEN, ARM_HOME, np.zeros(4), [0] * 4, [0] * 7)
+            T = spawned.pose_world_obj()
+            expected.append(np.concatenate([T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()]))
+        trace.fill(log)
+    poses = log.arrays(np.zeros(4))["object_pose"]
+    assert np.ptp(poses[:, 2]) > 0.01  # it moved
+    np.testing.assert_array_equal(poses, np.array(expected))
+
+
+def _tilted(x: float, y: float, dz: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([x, y, 0.0]).as_matrix()
+    T[2, 3] = dz
+    return T

@@ -11,7 +11,13 @@ from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
 from stages.geometry.rigid import transform_points
-from stages.perception.voxels import VoxelGrid, occupancy_from_mesh, occupancy_from_points
+from stages.perception.voxels import (
+    VoxelGrid,
+    column_winding_numbers,
+    is_closed,
+    occupancy_from_mesh,
+    occupancy_from_points,
+)
 
 
 def frame(yaw: float = 0.4, centre=(0.6, -0.1, 0.81)) -> np.ndarray:
@@ -133,3 +139,90 @@ def test_bad_meshes_and_grids_are_rejected():
         VoxelGrid.for_object(np.eye(4), (0.0, 0.0, 0.0))
     with pytest.raises(InputError, match="rotation"):
         VoxelGrid.for_object(np.diag([1.0, 1.0, -1.0, 1.0]), (0.1, 0.1, 0.1))
+
+
+# ------------------------------------------------------------------- the exact column count
+
+
+def reference_occupancy(mesh, grid: VoxelGrid, mesh_frame="world", surface=True, seed=0):
+    """The straightforward computation the column count replaces: libigl's fast winding number
+    at every voxel centre, > 0.5, plus the surface samples."""
+    import igl
+
+    v = np.asarray(mesh.vertices, float)
+    if mesh_frame == "world":
+        v = transform_points(np.linalg.inv(grid.T_world_object), v)
+    f = np.asarray(mesh.faces, np.int64)
+    w = igl.fast_winding_number(np.ascontiguousarray(v), f, grid.centres_object().reshape(-1, 3))
+    occ = (w > 0.5).reshape((grid.dim,) * 3)
+    if surface:
+        m = trimesh.Trimesh(v, f, process=False)
+        count = int(np.clip(4.0 * m.area / grid.voxel_size**2, 1000, 500_000))
+        samples, _ = trimesh.sample.sample_surface(m, count, seed=seed)
+        idx, inside = grid.indices(samples)
+        occ[tuple(idx[inside].T)] = True
+    return occ
+
+
+def closed_meshes():
+    two_boxes = trimesh.util.concatenate(  # two overlapping shells: winding 2 where they meet
+        [
+            trimesh.creation.box(extents=(0.06, 0.03, 0.1)),
+            trimesh.creation.box(extents=(0.03, 0.07, 0.05)),
+        ]
+    )
+    return {
+        "box": trimesh.creation.box(extents=(0.062, 0.057, 0.12)),
+        "cylinder": trimesh.creation.cylinder(radius=0.03, height=0.1, sections=48),
+        "sphere": trimesh.creation.icosphere(subdivisions=3, radius=0.04),
+        "capsule": trimesh.creation.capsule(height=0.06, radius=0.02),
+        "two_boxes": two_boxes,
+    }
+
+
+@pytest.mark.parametrize("name", sorted(closed_meshes()))
+def test_closed_mesh_grid_equals_the_fast_winding_number_grid(name):
+    mesh = closed_meshes()[name]
+    assert is_closed(np.asarray(mesh.faces))  # so the column count is what is tested
+    rng = np.random.default_rng(len(name))
+    for trial in range(4):
+        T = frame(yaw=rng.uniform(-np.pi, np.pi))
+        if trial == 3:  # tilted: no face is vertical in the grid
+            T[:3, :3] = Rotation.from_rotvec(rng.normal(0, 0.5, 3)).as_matrix()
+        world = mesh.copy().apply_transform(T)
+        T_grid = T.copy()
+        T_grid[:3, 3] += rng.normal(0, 0.002, 3)
+        grid = VoxelGrid.for_object(T_grid, mesh.extents * rng.uniform(0.95, 1.1))
+        for surface in (False, True):
+            got = occupancy_from_mesh(world, grid, surface=surface, seed=trial)
+            want = reference_occupancy(world, grid, surface=surface, seed=trial)
+            assert np.array_equal(got, want), (name, trial, surface, int((got != want).sum()))
+
+
+def test_columns_on_an_edge_are_left_to_the_fast_winding_number():
+    # a cube centred on the grid: the columns i = j lie on its top and bottom diagonals
+    cube = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    grid = VoxelGrid.for_object(np.eye(4), (0.05, 0.05, 0.05))
+    v = np.ascontiguousarray(cube.vertices, float)
+    f = np.asarray(cube.faces, np.int64)
+    winding, ambiguous = column_winding_numbers(v, f, grid)
+    diagonal = np.eye(grid.dim, dtype=bool) | np.fliplr(np.eye(grid.dim, dtype=bool))
+    inner = np.zeros_like(diagonal)
+    inner[3:29, 3:29] = True
+    assert ambiguous[diagonal & inner].any()
+    assert not ambiguous[~diagonal].any()
+    inside, outside = box_grid_truth((0.05, 0.05, 0.05), grid)
+    trusted = ~np.repeat(ambiguous[:, :, None], grid.dim, axis=2)
+    assert np.all(winding[inside & trusted] == 1.0) and np.all(winding[outside & trusted] == 0.0)
+    got = occupancy_from_mesh(cube, grid, mesh_frame="object", surface=False)
+    assert np.array_equal(got, reference_occupancy(cube, grid, "object", surface=False))
+
+
+def test_closedness_of_meshes():
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    assert is_closed(np.asarray(box.faces))
+    assert is_closed(np.asarray(closed_meshes()["two_boxes"].faces))
+    assert not is_closed(np.asarray(box.faces[1:]))  # a hole
+    flipped = np.asarray(box.faces).copy()
+    flipped[0] = flipped[0, ::-1]  # one face wound the other way
+    assert not is_closed(flipped)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from stages.robot.arm_ik import ArmIK
+from stages.robot.arm_ik import ArmIK, serial_jacobian
 from stages.robot.kinematics import RobotKinematics
 
 
@@ -61,3 +61,39 @@ def test_prefers_the_solution_closest_to_the_current_configuration(ik):
     result = ik.solve(T, seed=0, q_preferred=q_now)
     assert result.reachable[0]
     np.testing.assert_allclose(result.q_arm[0], q_now, atol=1e-2)
+
+
+def test_solver_equals_pytorch_kinematics_pseudo_inverse_ik_bit_for_bit(ik):
+    """The iteration that drops converged starts gives exactly the library's answers, on poses
+    that converge, that never do, and at the joint limits."""
+    kin = ik.kin
+    poses = _reachable_poses(kin, 9, seed=21)
+    poses[6:, :3, 3] += np.array([0.6, -0.4, 0.3])  # out of reach or at the limits
+    limits = np.stack([kin.arm_lower.numpy(), kin.arm_upper.numpy()])
+    at_limit = kin.palm_pose(torch.as_tensor(limits[[0, 1]] * 0.999), world=False).numpy()
+    poses = np.concatenate([poses, at_limit])
+    small = ArmIK(kin, restarts=6)
+    for seed, preferred in ((0, None), (3, np.zeros(7))):
+        fast = small.solve(poses, seed=seed, q_preferred=preferred)
+        slow = small.solve(poses, seed=seed, q_preferred=preferred, reference=True)
+        assert 0 < fast.reachable.sum() < len(poses)
+        for field in ("q_arm", "reachable", "position_error", "rotation_error"):
+            np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field))
+
+
+def test_each_pose_is_solved_on_its_own(ik):
+    poses = _reachable_poses(ik.kin, 6, seed=22)
+    whole = ik.solve(poses, seed=4)
+    for part in (slice(0, 1), slice(1, 4), slice(4, 6)):
+        alone = ik.solve(poses[part], seed=4)
+        np.testing.assert_array_equal(alone.q_arm, whole.q_arm[part])
+        np.testing.assert_array_equal(alone.reachable, whole.reachable[part])
+
+
+def test_serial_jacobian_equals_the_library_jacobian_bit_for_bit(ik):
+    chain = ik.kin.arm_chain
+    q = torch.rand(17, 7, generator=torch.Generator().manual_seed(1), dtype=ik.kin.dtype) * 6 - 3
+    J, T = serial_jacobian(chain, q)
+    J_lib, T_lib = chain.jacobian(q, ret_eef_pose=True)
+    assert torch.equal(J, J_lib) and torch.equal(T, T_lib)
+    assert torch.equal(T, ik.kin.palm_pose(q, world=False))

@@ -21,6 +21,7 @@ from stages.sim.camera import (
     look_at,
     projection_matrix,
     render,
+    surface_normals,
     view_matrix,
 )
 
@@ -264,3 +265,84 @@ def test_config_without_pose_or_with_bad_values_is_rejected():
         CameraConfig(T_world_camera=((1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0), (0, 0, 0, 2))).pose()
     with pytest.raises(InputError):
         CameraIntrinsics.from_fov(640, 576, 190.0, 65.0)
+
+
+# ------------------------------------------- the noise model equals its whole-image formula
+
+
+def reference_normals(depth, intr):
+    """Surface normals by the straightforward whole-image formula (each pixel and its four
+    neighbours as (H, W, 3) arrays), which the per-valid-pixel version must equal bit for bit."""
+    pts = intr.backproject(depth)
+    pts[np.asarray(depth) <= 0] = np.nan
+    pad = np.pad(pts, ((1, 1), (1, 1), (0, 0)), constant_values=np.nan)
+    centre = pad[1:-1, 1:-1]
+
+    def tangent(forward, backward):
+        d_fwd, d_bwd = forward - centre, centre - backward
+        use_bwd = np.isnan(np.abs(d_fwd[..., 2])) | (np.abs(d_bwd[..., 2]) < np.abs(d_fwd[..., 2]))
+        return np.where(use_bwd[..., None], d_bwd, d_fwd)
+
+    n = np.cross(tangent(pad[1:-1, 2:], pad[1:-1, :-2]), tangent(pad[2:, 1:-1], pad[:-2, 1:-1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        flip = np.sum(n * centre, axis=-1) > 0
+    n[flip] *= -1.0
+    return n
+
+
+def reference_noise(model: DepthNoiseModel, depth, intr, rng):
+    """``DepthNoiseModel.apply`` as the whole-image formula of its docstring."""
+    from stages.sim.camera import _discontinuities
+
+    depth = np.asarray(depth, float)
+    u_grazing, u_edge = rng.random(depth.shape), rng.random(depth.shape)
+    gauss = rng.standard_normal(depth.shape)
+    rays = intr.rays()
+    rays /= np.linalg.norm(rays, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", over="ignore"):
+        cos = np.clip(-np.sum(reference_normals(depth, intr) * rays, axis=-1), -1.0, 1.0)
+        theta = np.degrees(np.arccos(cos))
+        if model.grazing_width_deg > 0:
+            p_drop = 1.0 / (
+                1.0 + np.exp(-(theta - model.grazing_angle_deg) / model.grazing_width_deg)
+            )
+        else:
+            p_drop = (theta > model.grazing_angle_deg).astype(float)
+    keep = (depth > 0) & (u_grazing >= np.where(np.isfinite(p_drop), p_drop, 0.0))
+    if model.edge_dropout > 0:
+        edge = _discontinuities(depth, model.edge_jump, model.edge_jump_per_metre)
+        keep &= ~(edge & (u_edge < model.edge_dropout))
+    noisy = depth + gauss * model.sigma(depth)
+    if model.quantization > 0:
+        noisy = np.round(noisy / model.quantization) * model.quantization
+    return np.where(keep & (noisy > 0), noisy, 0.0).astype(np.float32)
+
+
+def test_noise_and_normals_equal_the_whole_image_formula(client):
+    add_ground(client, top_z=0.75)
+    add_box(client, (0.03, 0.03, 0.06), (0.6, 0.0, 0.81), yaw=0.3)
+    p.createMultiBody(
+        0,
+        p.createCollisionShape(p.GEOM_SPHERE, radius=0.04, physicsClientId=client),
+        -1,
+        [0.6, 0.12, 0.79],
+        physicsClientId=client,
+    )
+    clean = render(client, CameraConfig.looking_at((0.6, 0.0, 0.75), noise=False))
+    depth = clean.depth.astype(float)
+    depth[:120] = 0.0  # a missing band (as the background beyond the range)
+    depth[::7, ::5] = 0.0  # and scattered missing pixels, next to valid ones
+    intr = clean.intrinsics
+    assert 0.3 < (depth > 0).mean() < 0.9
+    assert np.array_equal(
+        surface_normals(depth, intr), reference_normals(depth, intr), equal_nan=True
+    )
+    for model in (
+        DepthNoiseModel(),
+        DepthNoiseModel(edge_dropout=0.5, grazing_width_deg=0.0, quantization=0.0),
+    ):
+        got = model.apply(depth, intr, np.random.default_rng(5))
+        want = reference_noise(model, depth, intr, np.random.default_rng(5))
+        assert np.array_equal(got, want)
+        assert ((got == 0) & (depth > 0)).sum() > 100  # some pixels were dropped
