@@ -13,7 +13,7 @@ time, while the planner only needs one feature per view (it is cached). We use a
 instead: a shared per-point MLP (3 -> 64 -> 128 -> 256, ReLU) and a max-pool, then a linear
 layer to the feature. It is permutation invariant, needs no neighbour search, costs three small
 matrix products per point and encodes a 1000-point cloud in about 3 ms on one CPU thread
-(measured with the default sizes; the field's queries run at about 25-40k points/s, gradients
+(measured with the default sizes; the field's queries run at about 88k points/s, gradients
 included). What it gives up is PointConv's local-geometry features, which matter for fine detail on
 thin parts; the decoder, which dominates query time, is unchanged in kind.
 

@@ -162,23 +162,16 @@ def test_field_rejects_bad_input(trained):
         field.query(np.zeros((4, 2)))
 
 
-def test_query_throughput(trained):
+def test_default_sizes_answer_a_large_query(trained):
+    """The deployed network sizes decode 20k points in blocks, finite values and gradients
+    (speed is measured by ``make bench``, not here)."""
     model, cloud, ex, _ = trained
     full = PointSDF()  # default (deployed) sizes
     field = PointSDFField(full, cloud)
     points = ex.frame.to_world(np.random.default_rng(0).uniform(-0.6, 0.6, size=(20000, 3)))
-    field.query(points[:100])  # warm up
-    t0 = time.perf_counter()
     answer = field.query(points)
-    elapsed = time.perf_counter() - t0
-    log.info(
-        "PointSDFField throughput (default sizes, 1 thread): %.0f points/s (20k in %.3f s)",
-        len(points) / elapsed,
-        elapsed,
-    )
     assert answer.values.shape == (20000,) and answer.gradients.shape == (20000, 3)
     assert np.all(np.isfinite(answer.values)) and np.all(np.isfinite(answer.gradients))
-    assert len(points) / elapsed > 2000.0
 
 
 @pytest.mark.parametrize("layers", [2, 3, 4, 5])
