@@ -76,7 +76,6 @@ from stages.planning.contact_objective import (
     expand_per_finger,
     finger_columns,
     finger_objectives,
-    finger_sums,
     pack,
 )
 from stages.planning.least_squares import (
@@ -735,10 +734,12 @@ class _ContactProblem:
         t = backtracking_lengths(opts.backtrack, opts.max_backtracks)
         X = project_trials(it.x, dx, t, self._lower, self._upper, slice(0, N_JOINTS))
         trials = objective.iterates(X)
-        per_finger = np.array(
-            [finger_objectives(objective.residual_of(tr, alpha)) for tr in trials]
-        )
-        slopes = np.array([2.0 * finger_sums(grad * (x - it.x)) for x in X])  # (K, 4)
+        per_finger = objective.finger_objectives_of(trials, alpha)  # (K, 4)
+        moves = grad * (X - it.x)  # (K, 28): finger_sums of every row at once
+        slopes = 2.0 * (
+            moves[:, :N_JOINTS].reshape(-1, N_FINGERS, 4).sum(axis=2)
+            + moves[:, N_JOINTS:].reshape(-1, N_FINGERS, 3).sum(axis=2)
+        )  # (K, 4)
         f0 = finger_objectives(objective.residual_of(it, alpha))
         # acceptable[k, g]: step length t[k] satisfies Armijo for group g
         index, acceptable = blockwise_armijo(per_finger, slopes, f0, group, opts.armijo)

@@ -212,6 +212,24 @@ class ContactObjective:
         r[ANGLE_ROWS] = np.where(live, math.sqrt(alpha) * g * (1.0 - cos), 0.0)
         return r
 
+    def finger_objectives_of(self, trials: list[Iterate], alpha: float) -> np.ndarray:
+        """Per-finger shares (K, 4) of |r|^2 at K evaluated iterates, alignment weight
+        ``alpha``: :func:`finger_objectives` of :meth:`residual_of` for every trial at once
+        (the same arithmetic, element by element)."""
+        tips = np.stack([t.tips for t in trials])  # (K, 4, 3)
+        p = np.stack([t.p for t in trials])
+        normals = np.stack([t.normals for t in trials])
+        sdf = np.stack([t.sdf for t in trials])  # (K, 4)
+        v = p - tips
+        gap = np.linalg.norm(v, axis=2)
+        live = gap > _ZERO_GAP
+        u = np.where(live[..., None], v / np.where(live, gap, 1.0)[..., None], 0.0)
+        cos = np.sum(normals * u, axis=2)
+        g, _ = _fade(gap, self.angle_fade)
+        angle = np.where(live, math.sqrt(alpha) * g * (1.0 - cos), 0.0)
+        d = tips - p
+        return sdf**2 + np.sum(d * d, axis=2) + angle**2
+
     def jacobian_of(self, it: Iterate, alpha: float) -> np.ndarray:
         """Jacobian (20, 28) of the residual at an evaluated iterate, w.r.t. x = [q, p]."""
         J_points, J_normals = self.fingertip_jacobians(it.q)

@@ -396,3 +396,19 @@ def test_sphere_model_cut_gradient_points_where_bullets_distance_grows():
     assert cosine > 0.9
     with pytest.raises(InputError):
         ContactOptions(clearance_gradient="secant").validate()
+
+
+def test_batched_finger_objectives_equal_the_residuals_row_by_row():
+    """The line search's batched per-finger objectives equal finger_objectives(residual_of)
+    of every trial exactly (same arithmetic element by element)."""
+    from stages.planning.contact_objective import finger_objectives
+
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.12))
+    objective = ContactObjective(contact.shared_kinematics(), MeshSDF(box), np.eye(4))
+    rng = np.random.default_rng(2)
+    X = np.hstack([HAND_OPEN + 0.3 * rng.random((9, 16)), 0.05 * rng.normal(size=(9, 12))])
+    X[3, N_JOINTS:] = objective.iterates(X)[3].tips.ravel()  # tips on their points: no angle
+    trials = objective.iterates(X)
+    for alpha in (0.0, 0.25):
+        rows = np.array([finger_objectives(objective.residual_of(t, alpha)) for t in trials])
+        np.testing.assert_array_equal(objective.finger_objectives_of(trials, alpha), rows)
