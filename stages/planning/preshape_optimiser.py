@@ -140,13 +140,14 @@ class PreshapeObjective:
             corners = PALM_CORNERS.to(origins.dtype).expand(x.shape[0], -1, -1)
         return origins, torch.cat([corners, proximal], dim=1)
 
-    def box_penetration(self, x: torch.Tensor) -> torch.Tensor:
+    def box_penetration(self, x: torch.Tensor, hand_points=None) -> torch.Tensor:
         """(B, M) m by which palm corners and proximal links of preshapes x (B, 14) come closer
         than ``box_margin`` to the perceived object box (0 where they keep out), object frame.
 
-        Differentiated through the palm pose only (as :meth:`hand_heights`).
+        Differentiated through the palm pose only (as :meth:`hand_heights`); ``hand_points``:
+        :meth:`_hand_points` of ``x`` when already computed.
         """
-        _, points = self._hand_points(x)
+        _, points = hand_points if hand_points is not None else self._hand_points(x)
         T_op = pose_matrix(x[:, :6].to(torch.float64))
         p_obj = points @ T_op[:, :3, :3].transpose(1, 2) + T_op[:, None, :3, 3]
         half = 0.5 * self.ctx.size[0].to(torch.float64)
@@ -154,15 +155,16 @@ class PreshapeObjective:
         sdf = torch.relu(q).norm(dim=-1) + torch.clamp(q.max(dim=-1).values, max=0.0)
         return torch.relu(self.w.box_margin - sdf)
 
-    def hand_heights(self, x: torch.Tensor) -> torch.Tensor:
+    def hand_heights(self, x: torch.Tensor, hand_points=None) -> torch.Tensor:
         """(B, L) world z (m) of hand link origins and fingertip points at preshapes (B, 14).
 
         The points are differentiated through the palm pose only: their positions in the palm
         frame come from forward kinematics without gradient (the backward pass through FK cost
         4x the rest of the objective), so the table term moves the palm, not the fingers. The
         exact robot-table check after the optimisation catches what this misses.
+        ``hand_points``: :meth:`_hand_points` of ``x`` when already computed.
         """
-        points, _ = self._hand_points(x)
+        points, _ = hand_points if hand_points is not None else self._hand_points(x)
         T_wp = self._T_wo @ pose_matrix(x[:, :6].to(torch.float64))
         return (points @ T_wp[:, :3, :3].transpose(1, 2) + T_wp[:, None, :3, 3])[..., 2]
 
@@ -178,9 +180,10 @@ class PreshapeObjective:
         table = torch.zeros_like(total)
         box = torch.zeros_like(total)
         if self.w.table_aware:
-            low = torch.relu(self.ctx.table_z + self.w.table_margin - self.hand_heights(x))
+            points = self._hand_points(x)  # one FK pass for both penalties
+            low = torch.relu(self.ctx.table_z + self.w.table_margin - self.hand_heights(x, points))
             table = self.w.table * (low**2).sum(dim=1).to(x.dtype)
-            box = self.w.table * (self.box_penetration(x) ** 2).sum(dim=1).to(x.dtype)
+            box = self.w.table * (self.box_penetration(x, points) ** 2).sum(dim=1).to(x.dtype)
             total = total - table - box
         return {"log_hp": log_hp, "log_g": log_g, "table": table, "box": box, "total": total}
 
