@@ -176,8 +176,10 @@ class ContactOptions:
     smallest distance over the colliding fingers' joints (four checks per finger, mostly
     answered from the checker's memory), or the closed-form Jacobian of the closest pair's
     clearance in the hand's sphere model (:mod:`stages.robot.hand_spheres`). On the 54 survey
-    scenes both put 53 plans within 5 mm, with the same median solve (0.42 s); the sphere
-    model costs 2 s to build in each process, so differences stay the default."""
+    scenes both put 53 plans within 5 mm, with the same median solve (0.42 s against 0.43 s):
+    the differences mostly hit the checker's memory, and a sphere-model call with Jacobians at
+    a colliding configuration costs about 5 ms. Differences stay the default because they
+    linearise the geometry the check itself uses (Bullet's), not a 1.5 mm approximation."""
     clearance_step: float = 1e-3
     """rad; finite-difference step of the clearance gradient (``finite_difference``)."""
     check_self_collision: bool = True
