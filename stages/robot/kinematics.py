@@ -144,19 +144,25 @@ class HandKinematics:
         self._joint_offsets = torch.stack(offsets).reshape(*shape, 4, 4)
         self._joint_axes = torch.stack(axes).reshape(*shape, 3)
         # each surface frame rides on its finger's link_3 through fixed joints: (4, 4, 4)
-        self._surface_in_link3 = torch.stack(
-            [self._fixed_offset(link, _finger_link(f, 3)) for f, link in enumerate(SURFACE_LINKS)]
-        )
+        offsets = []
+        for f, link in enumerate(SURFACE_LINKS):
+            moving, T = self._rides_on(link)
+            if moving != _finger_link(f, 3):
+                raise RuntimeError(f"{link} is not fixed to {_finger_link(f, 3)}")
+            offsets.append(T.to(self.device))
+        self._surface_in_link3 = torch.stack(offsets)
 
-    def _fixed_offset(self, link: str, moving: str) -> torch.Tensor:
-        """(4, 4) pose of ``link`` in the frame of ``moving``, the link it is fixed to."""
+    def _rides_on(self, link: str) -> tuple[str, torch.Tensor]:
+        """The link that ``link`` moves with (itself unless it hangs on fixed joints: the
+        first moving link or the palm above it) and ``link``'s (4, 4) pose in that link's
+        frame (CPU). Raises ValueError for a name the hand does not have."""
         frame, T = self.chain.find_frame(link), torch.eye(4, dtype=self.dtype)
-        while frame.name != moving:
-            if frame.joint.joint_type != "fixed":
-                raise RuntimeError(f"{link} is not fixed to {moving}")
+        if frame is None:
+            raise ValueError(f"no link {link!r} in the hand")
+        while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
             T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
             frame = self._parents[frame.name]
-        return T.to(self.device)
+        return frame.name, T
 
     def link_poses(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
         """Pose of every link in the palm frame: name -> (B, 4, 4), in the URDF's link order,
@@ -184,16 +190,13 @@ class HandKinematics:
         fixed to the palm (offset = their pose in the palm frame)."""
         placement = {}
         for name in self.chain.get_link_names():
-            frame, T = self.chain.find_frame(name), torch.eye(4, dtype=self.dtype)
-            while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
-                T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
-                frame = self._parents[frame.name]
+            moving, T = self._rides_on(name)
             T = T.to(self.device)
-            if frame.name == PALM_LINK:
+            if moving == PALM_LINK:
                 placement[name] = (-1, -1, T)
             else:
-                f, k = _finger_and_index(frame.name)
-                placement[name] = (f, k, None if frame.name == name else T)
+                f, k = _finger_and_index(moving)
+                placement[name] = (f, k, None if moving == name else T)
         return placement
 
     def lowest_link_origin(self, q_hand, T_world_palm) -> float:
@@ -302,13 +305,8 @@ class HandKinematics:
             raise ValueError(f"expected (K, 3) points for {len(links)} links, got {local.shape}")
         finger, link, moved = [], [], []
         for name, p in zip(links, local, strict=True):
-            frame, T = self.chain.find_frame(name), torch.eye(4, dtype=self.dtype)
-            if frame is None:
-                raise ValueError(f"no link {name!r} in the hand")
-            while frame.joint.joint_type == "fixed" and frame.name != PALM_LINK:
-                T = frame.joint.offset.get_matrix()[0].to(self.dtype).cpu() @ T
-                frame = self._parents[frame.name]
-            f, k = _finger_and_index(frame.name)
+            moving, T = self._rides_on(name)
+            f, k = _finger_and_index(moving)
             finger.append(f)
             link.append(k)
             moved.append(T[:3, :3] @ p + T[:3, 3])
