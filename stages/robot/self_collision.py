@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
+from scipy.spatial.transform import Rotation
 
 from stages.resources import data_path
 from stages.robot.description import (
@@ -129,16 +130,7 @@ class HandSelfCollision:
             self._body, links, computeForwardKinematics=1, physicsClientId=self._client
         )
         pos = np.array([s[4] for s in states])
-        quat = np.array([s[5] for s in states])  # x, y, z, w
-        x, y, z, w = quat.T
-        R = np.stack(
-            [
-                1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-                2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-                2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-            ],
-            axis=-1,
-        ).reshape(-1, 3, 3)  # fmt: skip
+        R = Rotation.from_quat([s[5] for s in states]).as_matrix()  # quaternions x, y, z, w
         return pos, R
 
     def _bounding_spheres(self, links: list[int]) -> tuple[dict, dict]:
@@ -234,6 +226,14 @@ class HandSelfCollision:
                 colliding.append((self.link_names[a], self.link_names[b]))
         n_links = len({name for pair in colliding for name in pair})
         return SelfCollision(n_links, float(min_distance), tuple(colliding), closest)
+
+    def pair_distances(self, q, max_distance: float = QUERY_DISTANCE) -> np.ndarray:
+        """Bullet's signed distance (m) of every checked pair (:attr:`pairs` order) at joints
+        ``q`` (16,), capped at ``max_distance``: each pair asked, no cull, no memory (the
+        reference the sphere model is validated against)."""
+        self._set(q)
+        distances = [self._distance(a, b, max_distance) for a, b in self.pairs]
+        return np.array([max_distance if d is None else d for d in distances])
 
     def _distance(self, a: int, b: int, max_distance: float) -> float | None:
         """Bullet's smallest signed distance (m) between links ``a`` and ``b`` at the current

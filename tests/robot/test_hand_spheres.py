@@ -32,7 +32,7 @@ from stages.robot.hand_spheres import (
     load_sphere_model,
     sample_joints,
 )
-from stages.robot.self_collision import QUERY_DISTANCE, HandSelfCollision
+from stages.robot.self_collision import HandSelfCollision
 
 BAND = 1e-3  # m; Bullet distances within +-BAND are not decisive
 VALIDATION_SEED = 2024  # independent of the pruning samples (SEED)
@@ -44,45 +44,20 @@ def spheres() -> HandSpheres:
 
 
 class BulletPairs:
-    """The hand in its own DIRECT client: per-pair GJK/EPA distances, as HandSelfCollision."""
+    """Bullet's per-pair GJK/EPA distances (:meth:`HandSelfCollision.pair_distances`) in the
+    sphere model's pair order."""
 
     def __init__(self, pairs):
-        self.client = p.connect(p.DIRECT)
-        self.body = p.loadURDF(
-            str(data_path("robots", HAND_URDF)), useFixedBase=True, physicsClientId=self.client
-        )
-        n = p.getNumJoints(self.body, physicsClientId=self.client)
-        infos = [p.getJointInfo(self.body, i, physicsClientId=self.client) for i in range(n)]
-        link = {PALM_LINK: -1} | {info[12].decode(): i for i, info in enumerate(infos)}
-        joint = {info[1].decode(): i for i, info in enumerate(infos)}
-        from stages.robot.description import HAND_JOINTS
-
-        self.joints = [joint[name] for name in HAND_JOINTS]
-        self.link = link
-        self.pairs = [(link[a], link[b]) for a, b in pairs]
+        self.checker = HandSelfCollision(cull=False)
+        names = self.checker.link_names
+        assert [(names[a], names[b]) for a, b in self.checker.pairs] == [tuple(x) for x in pairs]
 
     def distances(self, Q: np.ndarray) -> np.ndarray:
         """(N, P) m signed distances of every pair, capped at QUERY_DISTANCE."""
-        out = np.full((len(Q), len(self.pairs)), QUERY_DISTANCE)
-        for i, q in enumerate(Q):
-            p.resetJointStatesMultiDof(
-                self.body, self.joints, [[v] for v in q], physicsClientId=self.client
-            )
-            for k, (a, b) in enumerate(self.pairs):
-                points = p.getClosestPoints(
-                    self.body,
-                    self.body,
-                    QUERY_DISTANCE,
-                    linkIndexA=a,
-                    linkIndexB=b,
-                    physicsClientId=self.client,
-                )
-                if points:
-                    out[i, k] = min(pt[8] for pt in points)
-        return out
+        return np.stack([self.checker.pair_distances(q) for q in Q])
 
     def close(self):
-        p.disconnect(self.client)
+        self.checker.close()
 
 
 @pytest.fixture(scope="module")
