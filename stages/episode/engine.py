@@ -112,7 +112,7 @@ class _ObjectPoseTrace:
         return list(poses)
 
     def fill(self, log: EpisodeLog) -> None:
-        """Put the sampled poses into ``log``'s ``object_pose`` rows (placeholders until now)."""
+        """Put the sampled poses into ``log``'s ``object_pose`` rows (zeros until now)."""
         log.rows["object_pose"] = self.rows()
 
 
@@ -180,7 +180,7 @@ def run_episode(
     q_pre = np.asarray(plan.q_preshape, float)
     arm_path = np.asarray(plan.arm_path, float)
     object_poses = _ObjectPoseTrace(spawned)
-    pose_placeholder = np.zeros(7)
+    unfilled_pose = np.zeros(7)
 
     def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None, efforts=None):
         if raw is None:
@@ -197,7 +197,7 @@ def run_episode(
             world.arm_joint_positions(),
             raw,
             np.zeros(4, bool) if contact_flags is None else contact_flags,
-            pose_placeholder,  # filled by object_poses.fill before the log is returned
+            unfilled_pose,  # object_poses.fill writes the rows before the log is returned
         )
         object_poses.sample()
         return raw

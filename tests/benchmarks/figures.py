@@ -27,6 +27,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,9 +36,8 @@ from pathlib import Path
 
 
 def _median(xs):
-    xs = sorted(xs)
-    n = len(xs)
-    return None if n == 0 else (xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2]))
+    """The median of ``xs``, None when empty."""
+    return statistics.median(xs) if xs else None
 
 
 def _scenes(folder: Path) -> list[Path]:

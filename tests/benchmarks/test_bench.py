@@ -21,11 +21,6 @@ from stages.robot.self_collision import HandSelfCollision
 pytestmark = pytest.mark.bench
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    torch.set_num_threads(1)
-
-
 def test_fingertips_and_jacobians_batch_256(benchmark):
     hand = HandKinematics()
     q = hand.lower + (hand.upper - hand.lower) * torch.rand(256, 16, dtype=hand.dtype)

@@ -23,11 +23,6 @@ SCHEDULE_TRAIN = 8
 SCHEDULE_YCB = 4
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    torch.set_num_threads(1)
-
-
 def _schedule():
     from stages.collect import trial_specs
     from stages.objects.registry import load_object_set

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from stages.control.base import Observation
 from stages.control.baselines import VelocityClosingController
@@ -20,11 +19,6 @@ pytestmark = pytest.mark.bench
 class _Plane:
     def query(self, points):
         return DistanceQuery(points[:, 2] - 0.1, np.tile([0.0, 0.0, 1.0], (len(points), 1)))
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    torch.set_num_threads(1)
 
 
 def _goal():

@@ -25,14 +25,6 @@ BATCH = 64
 ROUNDS = 400  # single-configuration rounds, each on a new configuration
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def spheres() -> HandSpheres:
     return HandSpheres()

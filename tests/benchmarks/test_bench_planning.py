@@ -6,7 +6,6 @@ from __future__ import annotations
 import shutil
 
 import pytest
-import torch
 
 from stages.models.bundle import AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE
 
@@ -20,7 +19,6 @@ def models():
     folder = data_root() / "checkpoints"
     if not all((folder / f).is_file() for f in (AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE)):
         pytest.skip("no shipped checkpoints in data/checkpoints (make checkpoints)")
-    torch.set_num_threads(1)
     return folder
 
 

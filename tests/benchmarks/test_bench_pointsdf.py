@@ -23,14 +23,6 @@ VIEWS = 64
 QUERY_POINTS = 1000
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 def _box_view(seed: int) -> tuple[trimesh.Trimesh, np.ndarray, np.ndarray]:
     """A box of seeded size, pose (4, 4) world, and a (1000, 3) world cloud of its +x/+z faces."""
     rng = np.random.default_rng(seed)
