@@ -433,9 +433,7 @@ def select_candidate(
     tried: list[Candidate] = []
     verdicts: dict[int, Verdict] = {}
     chosen: Candidate | None = None
-    passed: list[Candidate] = []
     deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
-    wanted = pool if ranked else 1
     drawn = iter(candidates)
 
     def reject(candidate: Candidate, at: int, rejection: Rejection) -> None:
@@ -446,16 +444,22 @@ def select_candidate(
         if rejection.deferred and deferred is None:
             deferred = (candidate, at + 1)
 
-    for candidate in drawn:
-        tried.append(candidate)
-        at, rejection = _apply(candidate, head)
-        if rejection is None:
-            passed.append(candidate)
-            verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
-            if len(passed) >= wanted:
-                break
-            continue
-        reject(candidate, at, rejection)
+    def draw(chain: Sequence[CandidateFilter], wanted: int) -> list[Candidate]:
+        """Draw candidates through ``chain`` (a prefix of ``filters``) until ``wanted`` pass."""
+        passed: list[Candidate] = []
+        for candidate in drawn:
+            tried.append(candidate)
+            at, rejection = _apply(candidate, chain)
+            if rejection is None:
+                passed.append(candidate)
+                verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
+                if len(passed) >= wanted:
+                    break
+                continue
+            reject(candidate, at, rejection)
+        return passed
+
+    passed = draw(head, pool if ranked else 1)
     if passed and ranked:
         for candidate in passed:
             candidate.entry["score"] = float(score(candidate))
@@ -472,14 +476,7 @@ def select_candidate(
             else:
                 reject(candidate, split + at, rejection)
         if chosen is None:  # the costly filters rejected the whole pool: one at a time on
-            for candidate in drawn:
-                tried.append(candidate)
-                at, rejection = _apply(candidate, filters)
-                if rejection is None:
-                    chosen = candidate
-                    verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
-                    break
-                reject(candidate, at, rejection)
+            chosen = next(iter(draw(filters, 1)), None)
     elif passed:
         chosen = passed[0]
     if chosen is None and deferred is not None:
