@@ -18,7 +18,9 @@ give any subset; see :func:`load_sim_config`. Field layout::
                      skin_friction_anchor, link_lateral_friction
     joints           hand_damping, arm_damping
     drive            hand_position_gain, hand_velocity_gain, arm_position_gain,
-                     arm_velocity_gain, hand_effort, arm_effort
+                     arm_velocity_gain, hand_effort, arm_effort, hand_joint_pd,
+                     hand_armature, hand_pd_kp_finger, hand_pd_kp_thumb,
+                     hand_pd_kd_finger, hand_pd_kd_thumb, hand_gravity_compensation
     table            size, center_xy, top_z, lateral_friction, rgba
     object_contact   default (ContactParams), overrides (object name -> ContactOverride)
     object_xy
@@ -109,7 +111,8 @@ class JointConfig:
 
 @dataclass(frozen=True)
 class DriveConfig:
-    """Joint-space position control with effort caps (PyBullet POSITION_CONTROL is a PD loop)."""
+    """Joint-space position control with effort caps: PyBullet's stiff POSITION_CONTROL servos, or
+    for the hand (``hand_joint_pd``) the Allegro's joint PD applied as torques."""
 
     hand_position_gain: float = _bounded(0.3, ge=0.0)
     """PyBullet ``positionGain`` of the hand motors (dimensionless, per step)."""
@@ -124,6 +127,40 @@ class DriveConfig:
         (176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0), ge=0.0
     )
     """N*m, motor caps of lbr4_j0..j6 (K1a, the LL4MA LBR4 model)."""
+    hand_joint_pd: bool = False
+    """The hand's motors as the Allegro's own joint PD (instead of the stiff servo above): each
+    joint is given the torque ``kp (q_target - q) - kd dq/dt``, clipped to ``hand_effort``, at
+    every physics step, so a finger stopped by the object presses with ``kp`` times its angle
+    error instead of with the whole cap. Needs ``hand_armature``: without motor inertia the
+    10-65 g finger links make an explicit torque PD swing at +-100 rad/s at 1/300 s."""
+    hand_armature: float = _bounded(1e-3, ge=0.0)
+    """kg*m^2 added to each moving hand link's principal moments with ``hand_joint_pd``: the
+    motor's rotor inertia seen through its gearbox (J_rotor N^2). ESTIMATE: the Allegro's
+    rotor and reduction are not published; a coreless micromotor rotor of ~1e-8 kg*m^2 through
+    a reduction of a few hundred gives 1e-4-1e-3. Of 3e-4 and 1e-3 (the order of magnitude the
+    environment notes give), 1e-3 is the one at which the PD below holds a preshape under
+    gravity at the 1/300 s step (3e-4 drifted 0.27 rad in 2 s); no evaluation chose it."""
+    hand_pd_kp_finger: tuple[float, float, float, float] = _bounded((0.5, 0.5, 0.5, 0.833), ge=0.0)
+    """N*m/rad, joints 0-3 of index, middle and ring: the Allegro driver's default PD gains
+    (600, 600, 600, 1000; simlabrobotics/allegro_hand_ros_v4, allegro_hand_joint_pd.cpp)
+    divided by its torque conversion constant 1200 of a version-4 hand (AllegroHandDrv); the
+    MuJoCo Menagerie's Allegro uses kp 1."""
+    hand_pd_kp_thumb: tuple[float, float, float, float] = _bounded(
+        (0.833, 0.833, 0.833, 0.5), ge=0.0
+    )
+    """N*m/rad, thumb joints 0-3: the same source's (1000, 1000, 1000, 600) / 1200."""
+    hand_pd_kd_finger: tuple[float, float, float, float] = _bounded(
+        (0.0125, 0.0167, 0.0125, 0.0125), ge=0.0
+    )
+    """N*m*s/rad, joints 0-3 of the fingers: the same source's (15, 20, 15, 15) / 1200."""
+    hand_pd_kd_thumb: tuple[float, float, float, float] = _bounded(
+        (0.025, 0.0167, 0.0167, 0.0125), ge=0.0
+    )
+    """N*m*s/rad, thumb joints 0-3: the same source's (30, 20, 20, 15) / 1200."""
+    hand_gravity_compensation: bool = True
+    """With ``hand_joint_pd``: the hand's links carry their own weight (an upward m g at each
+    link's centre of mass every physics step), as the Allegro's grasp library compensates
+    gravity; without it the soft PD sags ~0.1 rad under a 0.14 kg finger."""
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,10 @@
 Frames: world z up; the table top is the plane z = ``table.top_z`` (0 by default); the robot base
 (``lbr4_base_link``) stands on it at the world origin, facing +x, where the object's test location
 is. Control: joint position targets at 100 Hz, each held for ``steps_per_control`` physics steps
-(PyBullet's PD position motors with the config's effort caps); the BioTac model is advanced at
-every physics step and sampled once per control step.
+(PyBullet's stiff position servos with the config's effort caps, or, for the hand with
+``drive.hand_joint_pd``, the Allegro's joint PD as torques with motor inertia and gravity
+compensation); the BioTac model is advanced at every physics step and sampled once per control
+step.
 
 Every physics number comes from the world's :class:`SimConfig`: the URDFs carry geometry, inertia
 and limits only, and :class:`World` sets joint damping, frictions, effort caps and drive gains at
@@ -102,6 +104,7 @@ class World:
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         self.tactile: BioTacArray | None = None
+        self._hand_target: np.ndarray | None = None
         self.time = 0.0
         if robot is not None:
             self._load_robot(robot, T_world_palm, tactile, seed)
@@ -185,6 +188,9 @@ class World:
         """(16,) N*m motor caps of the hand joints (the ``forces`` of :meth:`command`)."""
         self.arm_efforts = np.asarray(drive.arm_effort[: len(self.arm_joints)], float)
         """(7,) N*m motor caps of the arm joints; (0,) without the arm."""
+        self._hand_caps = self.hand_efforts.copy()
+        if drive.hand_joint_pd:
+            self._setup_joint_pd()
         rc = self.config.robot_contact
         skins = [self.link_index[n] for n in SKIN_LINKS]
         for link in [-1, *self.link_index.values()]:
@@ -196,6 +202,69 @@ class World:
         self.tactile = BioTacArray(
             c, self.robot, skins, self.config.physics.time_step, tactile, seed=seed
         )
+
+    def _setup_joint_pd(self) -> None:
+        """The joint PD's gains (16,), the motors' inertia on the moving hand links (every link
+        below the palm), their weights (for gravity compensation), and the servos released."""
+        d, c = self.config.drive, self.client
+        self._kp = np.array(3 * list(d.hand_pd_kp_finger) + list(d.hand_pd_kp_thumb), float)
+        self._kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
+        palm = self.link_index[PALM_LINK]
+        parent = {
+            i: p.getJointInfo(self.robot, i, physicsClientId=c)[16]
+            for i in range(p.getNumJoints(self.robot, physicsClientId=c))
+        }
+
+        def below_palm(link: int) -> bool:
+            if palm == -1:  # the hand alone: the palm is the base
+                return True
+            while link != -1:
+                link = parent[link]
+                if link == palm:
+                    return True
+            return False
+
+        self._carried_links = [i for i in parent if below_palm(i)]
+        g = -self.config.physics.gravity
+        self._carried_lift = []
+        for i in self._carried_links:
+            mass, _, inertia = p.getDynamicsInfo(self.robot, i, physicsClientId=c)[:3]
+            self._carried_lift.append((0.0, 0.0, g * mass))
+            if i in self.hand_joints:  # the link a motor turns carries that motor's inertia
+                p.changeDynamics(
+                    self.robot,
+                    i,
+                    localInertiaDiagonal=[m + d.hand_armature for m in inertia],
+                    physicsClientId=c,
+                )
+        p.setJointMotorControlArray(
+            self.robot, self.hand_joints, p.VELOCITY_CONTROL, forces=[0.0] * 16, physicsClientId=c
+        )
+
+    def _drive_hand(self) -> None:
+        """The joint PD's torques for the next physics step, clipped to the effort caps, and
+        the hand links' weight carried (gravity compensation)."""
+        c, d = self.client, self.config.drive
+        states = p.getJointStates(self.robot, self.hand_joints, physicsClientId=c)
+        q = np.fromiter((s[0] for s in states), float, 16)
+        dq = np.fromiter((s[1] for s in states), float, 16)
+        torque = self._kp * (self._hand_target - q) - self._kd * dq
+        torque = np.clip(torque, -self._hand_caps, self._hand_caps)
+        p.setJointMotorControlArray(
+            self.robot,
+            self.hand_joints,
+            p.TORQUE_CONTROL,
+            forces=torque.tolist(),
+            physicsClientId=c,
+        )
+        if d.hand_gravity_compensation:
+            links = p.getLinkStates(self.robot, self._carried_links, physicsClientId=c)
+            for link, state, lift in zip(
+                self._carried_links, links, self._carried_lift, strict=True
+            ):
+                p.applyExternalForce(
+                    self.robot, link, lift, state[0], p.WORLD_FRAME, physicsClientId=c
+                )
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
@@ -249,16 +318,23 @@ class World:
                 if hand_efforts is None
                 else np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
             )
-            p.setJointMotorControlArray(
-                self.robot,
-                self.hand_joints,
-                p.POSITION_CONTROL,
-                targetPositions=np.asarray(q_hand, float).tolist(),
-                forces=efforts.tolist(),
-                positionGains=[d.hand_position_gain] * 16,
-                velocityGains=[d.hand_velocity_gain] * 16,
-                physicsClientId=c,
-            )
+            self._hand_target = np.asarray(q_hand, float).copy()
+            self._hand_caps = efforts
+            if not d.hand_joint_pd:  # (the joint PD sets its torques at every physics step)
+                p.setJointMotorControlArray(
+                    self.robot,
+                    self.hand_joints,
+                    p.POSITION_CONTROL,
+                    targetPositions=self._hand_target.tolist(),
+                    forces=efforts.tolist(),
+                    positionGains=[d.hand_position_gain] * 16,
+                    velocityGains=[d.hand_velocity_gain] * 16,
+                    physicsClientId=c,
+                )
+        self._command_arm(q_arm)
+
+    def _command_arm(self, q_arm) -> None:
+        d, c = self.config.drive, self.client
         if q_arm is not None and self.arm_joints:
             p.setJointMotorControlArray(
                 self.robot,
@@ -310,7 +386,10 @@ class World:
     # ----------------------------------------------------------------------------- time
 
     def physics_step(self) -> None:
-        """One physics step; the BioTacs integrate their skin forces."""
+        """One physics step (the hand's joint PD driven first, when configured); the BioTacs
+        integrate their skin forces."""
+        if self.config.drive.hand_joint_pd and self._hand_target is not None:
+            self._drive_hand()
         p.stepSimulation(physicsClientId=self.client)
         self.time += self.config.physics.time_step
         if self.tactile is not None:
