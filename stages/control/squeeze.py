@@ -19,8 +19,11 @@ the other joints held, held 0.6 kg in PyBullet; every joint pushed at its cap sq
 out). The flexor's motor is commanded ``push`` rad past contact with its torque capped at
 ``F * lever``, so the pad presses with about F newtons; F follows a target through an integral
 law on the normal force the finger's own BioTac reports (tared P_DC / gain, the tactile model's
-inverse). Targets are balanced: the thumb is given the normal force that cancels the fingers'
-along its own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
+inverse). The target is ramped in from the force each skin feels when the squeeze takes over
+(ramping from zero released the fingers that closing had left pressing), and the integral
+stands still while a skin feels nothing (it cannot regulate a force that is not there).
+Targets are balanced: the thumb is given the normal force that cancels the fingers' along its
+own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
 The grip is kept, and regulated, through the lift and the hold.
 """
 
@@ -36,6 +39,9 @@ from stages.robot.description import hand_joint_limits
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
 SQUEEZE_MODES = ("normal", "joints", "force")
+FORCE_FELT = 0.1
+"""N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
+stops, it cannot regulate a force the skin does not feel)."""
 FLEXOR_CANDIDATES = ((1, 2, 3), (5, 6, 7), (9, 10, 11), (13, 14, 15))
 """Per finger, the joints that may push the pad (abduction of the fingers, joint 0, and the
 thumb's rotation, joint 12, move it sideways)."""
@@ -193,6 +199,7 @@ class Squeeze:
         self.target_force = self._balanced_targets(normals)
         self.force_command = np.zeros(4)
         self.integral = np.zeros(4)
+        self.start_force = None
         self._q_from = q_command
 
     def _balanced_targets(self, normals: np.ndarray) -> np.ndarray:
@@ -216,10 +223,14 @@ class Squeeze:
     def _force_command(self, k: int, force_estimate: np.ndarray):
         cfg = self.config
         s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
-        wanted = s * self.target_force
         active = self.flexor >= 0
-        error = np.where(active, wanted - np.asarray(force_estimate, float), 0.0)
-        self.integral = self.integral + cfg.force_gain * error * self.dt
+        estimate = np.asarray(force_estimate, float)
+        if self.start_force is None:  # take over from the force the skins feel at the switch
+            self.start_force = np.where(active, estimate, 0.0)
+        wanted = self.start_force + s * (self.target_force - self.start_force)
+        error = np.where(active, wanted - estimate, 0.0)
+        feels = estimate > FORCE_FELT  # no wind-up while a skin feels nothing
+        self.integral = self.integral + np.where(feels, cfg.force_gain * error * self.dt, 0.0)
         self.force_command = np.clip(wanted + self.integral, 0.0, None)
         efforts = np.full(16, np.inf)
         for f in np.flatnonzero(active):

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from stages.control.squeeze import FLEXOR_CANDIDATES, Squeeze, SqueezeConfig, squeeze_ramp
+from stages.geometry.interpolation import smoothstep
 from stages.robot.joints import HAND_OPEN
 
 RATE = 100.0
@@ -58,9 +59,36 @@ def test_force_mode_pushes_one_flexor_per_touching_finger_under_a_cap(kinematics
 def test_the_force_loop_raises_the_cap_when_the_biotac_reads_too_little(kinematics):
     cfg = SqueezeConfig(mode="force", force_gain=4.0)
     squeeze = Squeeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
-    low = [squeeze.command(k, np.zeros(4))[1] for k in range(1, squeeze.ramp_steps + 1)]
+    little = np.full(4, 0.2)  # felt, but far below the target
+    low = [squeeze.command(k, little)[1] for k in range(1, squeeze.ramp_steps + 1)]
     again = Squeeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
     on_target = [again.command(k, again.target_force) for k in range(1, again.ramp_steps + 1)]
     j = squeeze.flexor[0]
-    assert low[-1][j] > on_target[-1][1][j]  # reading zero force: it pushes harder
+    assert low[-1][j] > on_target[-1][1][j]  # reading too little force: it pushes harder
     assert squeeze.force_command[0] > squeeze.target_force[0]
+
+
+def test_the_force_squeeze_takes_over_from_the_force_the_skins_feel(kinematics):
+    """Closing leaves fingers pressing: the first command keeps that force (ramping from zero
+    released them, and the object with them)."""
+    squeeze = Squeeze(
+        HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, SqueezeConfig(mode="force"), kinematics
+    )
+    felt = np.array([3.0, 2.0, 4.0, 6.0])
+    squeeze.command(1, felt)
+    active = squeeze.flexor >= 0
+    np.testing.assert_allclose(squeeze.force_command[active], felt[active], rtol=0.05)
+    for k in range(2, squeeze.ramp_steps + 1):  # the skins feel what is asked: no correction
+        s = smoothstep(k / squeeze.ramp_steps)
+        squeeze.command(k, felt + s * (squeeze.target_force - felt))
+    np.testing.assert_allclose(squeeze.force_command, squeeze.target_force, atol=1e-3)
+
+
+def test_the_force_integral_stands_still_while_a_skin_feels_nothing(kinematics):
+    squeeze = Squeeze(
+        HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, SqueezeConfig(mode="force"), kinematics
+    )
+    for k in range(1, squeeze.steps + 200):
+        squeeze.command(k, np.zeros(4))  # the object is gone
+    np.testing.assert_array_equal(squeeze.integral, np.zeros(4))
+    np.testing.assert_allclose(squeeze.force_command, squeeze.target_force)
