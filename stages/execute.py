@@ -24,8 +24,9 @@ that cannot be executed (preshape or contact status not usable) gives outcome st
 that lost the object, :func:`stages.episode.engine.lost_in`), ``approach_contact`` (the first
 approach step at which the robot touched the object, and the links), ``grip``
 (:mod:`stages.episode.grip`: after closing the skins on the object, their normal forces, the
-links touching it and each planned-to-actual contact distance mm; after the squeeze the skins,
-forces, grip margin and the object's displacement; the skins after lift and hold),
+links touching it, the table load (:func:`stages.episode.grip.table_load`) and each
+planned-to-actual contact distance mm; after the squeeze the skins, forces, grip margin, table
+load and the object's displacement; the skins after lift and hold),
 ``controller``, ``config`` (the resolved config,
 the sha256 of the three input files and the physics: a rerun with the same key returns the
 stored outcome unless ``force``), ``physics`` (the resolved :class:`stages.sim.config.

@@ -32,7 +32,13 @@ import numpy as np
 
 from stages.episode.config import EpisodeConfig
 from stages.episode.contacts import links_touching, skin_contact_state, skin_contacts, touching
-from stages.episode.grip import grip_margin, object_friction, object_mass, plan_error_mm
+from stages.episode.grip import (
+    grip_margin,
+    object_friction,
+    object_mass,
+    plan_error_mm,
+    table_load,
+)
 from stages.episode.judge import judge_lift
 from stages.geometry.interpolation import along_arc_length, along_waypoints
 from stages.io.episode import EpisodeLog
@@ -271,6 +277,7 @@ def run_episode(
             "skins": int(closed.touching.sum()),
             "normal_force_n": closed.normal_force.tolist(),
             "links_touching": links_touching(world, bodies),
+            "table_load": table_load(world, bodies),
             "plan_error_mm": plan_error_mm(plan.contact_points, closed),
             "skin_contact_points": [
                 point.tolist() if hit else None
@@ -343,6 +350,7 @@ def run_episode(
         "skins": int(squeezed.touching.sum()),
         "normal_force_n": squeezed.normal_force.tolist(),
         "margin": grip_margin(squeezed.normal_force, friction, mass),
+        "table_load": table_load(world, bodies),
         "object_displacement_m": float(np.linalg.norm(pose_squeezed[:3, 3] - pose_after[:3, 3])),
     }
     result["fingertips_in_contact"]["after_squeeze_true"] = int(squeezed.touching.sum())

@@ -1,6 +1,7 @@
 """Measurements of a grasp in the simulated world: the object's mass and friction, the friction
-margin against its weight, and how far the skins touch from the planned contact points (the
-contacts themselves: :mod:`stages.episode.contacts`). Finger order: index, middle, ring, thumb.
+margin against its weight, how hard the table pushes on the object (the table load), and how far
+the skins touch from the planned contact points (the contacts themselves:
+:mod:`stages.episode.contacts`). Finger order: index, middle, ring, thumb.
 """
 
 from __future__ import annotations
@@ -36,6 +37,20 @@ def grip_margin(normal_force: np.ndarray, friction: float, mass: float) -> float
     weight (>= 1 is necessary, not sufficient, to hold it against gravity)."""
     weight = mass * GRAVITY
     return float(friction * np.sum(normal_force) / weight) if weight > 0 else math.inf
+
+
+def table_load(world, bodies) -> float:
+    """The table's push on the object now over the object's weight: the summed normal force (N)
+    of the table's contact points on ``bodies`` / (m g). 1 for an object resting on the table
+    alone; above 1 when the hand presses it into the table, whose extra push then vanishes at
+    lift-off, so the grip's net force acts on the object alone; 0 once it is off the table."""
+    force = sum(
+        max(c[9], 0.0)
+        for body in bodies
+        for c in p.getContactPoints(body, world.table, physicsClientId=world.client)
+    )
+    weight = object_mass(world, bodies) * GRAVITY
+    return float(force / weight) if weight > 0 else math.nan
 
 
 def plan_error_mm(planned_points: np.ndarray | None, actual: SkinContacts) -> list[float | None]:

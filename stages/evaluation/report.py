@@ -426,8 +426,10 @@ def _lost_section(rows: list[dict]) -> list[str]:
         "Executed episodes by the phase in which a failure lost the object (closing / squeeze: "
         "fewer than two BioTac skins on it at the phase's end; approach: the robot touched it "
         "on the way to the preshape), and medians of the grip: planned-to-actual contact "
-        "distance (mm), object displacement while closing and while squeezing (mm), and the "
-        "grip margin mu * sum N / (m g) after the squeeze.",
+        "distance (mm), object displacement while closing and while squeezing (mm), the "
+        "grip margin mu * sum N / (m g) after the squeeze, and the table load after the "
+        "squeeze (the table's push on the object over its weight: above 1, the hand presses "
+        "it into the table, and that extra push is gone at lift-off).",
         "",
     ]
     body = []
@@ -442,10 +444,11 @@ def _lost_section(rows: list[dict]) -> list[str]:
                 _median([r.get("displacement_closing_mm") for r in mine]),
                 _median([r.get("displacement_squeeze_mm") for r in mine]),
                 _median([r.get("grip_margin") for r in mine]),
+                _median([r.get("table_load_after_squeeze") for r in mine]),
             ]
         )
     header = ["method", "lifted"] + [f"lost: {p}" for p in LOST_PHASES]
-    header += ["plan error", "moved closing", "moved squeeze", "margin"]
+    header += ["plan error", "moved closing", "moved squeeze", "margin", "table load"]
     lines += _table(header, body)
     return lines + [""]
 

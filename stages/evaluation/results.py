@@ -31,6 +31,8 @@ Columns (:data:`COLUMNS`; empty cell = not applicable / unknown):
 | ``plan_error_mm`` | float | median distance, planned contact point to the skin's actual contact |
 | ``displacement_closing_mm``, ``displacement_squeeze_mm`` | float | object origin moved |
 | ``grip_margin`` | float | mu * sum of the skins' normal forces / (m g), after the squeeze |
+| ``table_load_after_squeeze`` | float | the table's push on the object / (m g) after the squeeze |
+| | | (1: resting; above 1: the hand presses it into the table) |
 | ``hc_probability`` | float | h_c(q after squeeze), when the gate was on |
 | ``hc_threshold`` | float | the gate's threshold (0: recorded, never rejects) |
 | ``t_scene_s``, ``t_preshape_s``, ``t_contact_s``, ``t_execute_s`` | float | wall seconds |
@@ -77,6 +79,7 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("displacement_closing_mm", float),
     ("displacement_squeeze_mm", float),
     ("grip_margin", float),
+    ("table_load_after_squeeze", float),
     ("opposition_deg", float),
     ("hc_probability", float),
     ("hc_threshold", float),

@@ -41,6 +41,7 @@ def _grip_columns(outcome: dict[str, Any]) -> dict[str, Any]:
             else 1e3 * squeeze["object_displacement_m"]
         ),
         "grip_margin": squeeze.get("margin"),
+        "table_load_after_squeeze": squeeze.get("table_load"),
     }
 
 

@@ -101,3 +101,37 @@ def test_an_approach_that_touches_the_object_ends_the_episode():
     assert record["status"] == "approach_contact" and record["lost_in"] == "approach"
     assert record["approach_contact"]["step"] == 1 and record["approach_contact"]["links"]
     assert "closing" not in record
+
+
+def test_table_load_is_the_tables_push_over_the_weight():
+    """1 for an object resting on the table, (m g + F) / (m g) while pressed down with F, 0
+    once it is lifted off."""
+    import pybullet as p
+
+    from stages.episode.grip import object_mass, table_load
+    from stages.objects.registry import get_object
+    from stages.sim.world import World
+
+    with World(robot=None) as world:
+        spawned = world.spawn_object(get_object("ycb-like", "master_chef"), 0.0)
+        world.settle(spawned.body_id)
+        bodies, c = list(spawned.body_ids), world.client
+        assert table_load(world, bodies) == pytest.approx(1.0, abs=0.02)
+        weight = object_mass(world, bodies) * GRAVITY
+        centre = spawned.pose_world_obj()[:3, 3]
+        for _ in range(60):  # pressed down through its centre with one weight more
+            p.applyExternalForce(
+                spawned.body_id,
+                -1,
+                (0, 0, -weight),
+                centre.tolist(),
+                p.WORLD_FRAME,
+                physicsClientId=c,
+            )
+            world.physics_step()
+        assert table_load(world, bodies) == pytest.approx(2.0, abs=0.05)
+        T = spawned.pose_world_obj()
+        T[2, 3] += 0.1
+        spawned.reset_pose(T)
+        world.physics_step()
+        assert table_load(world, bodies) == 0.0
