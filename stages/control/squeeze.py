@@ -41,7 +41,9 @@ THUMB_SQUEEZE_JOINTS = (14, 15)
 SQUEEZE_MODES = ("normal", "joints", "force")
 FORCE_FELT = 0.1
 """N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
-stops, it cannot regulate a force the skin does not feel)."""
+stops, it cannot regulate a force the skin does not feel). ESTIMATE, set before any run: under
+the tactile classifier's threshold (10 counts x 36.5 Pa / 2600 Pa/N = 0.14 N), so every touch
+the classifier counts is regulated."""
 FLEXOR_CANDIDATES = ((1, 2, 3), (5, 6, 7), (9, 10, 11), (13, 14, 15))
 """Per finger, the joints that may push the pad (abduction of the fingers, joint 0, and the
 thumb's rotation, joint 12, move it sideways)."""

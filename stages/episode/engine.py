@@ -277,7 +277,7 @@ def run_episode(
             "skins": int(closed.touching.sum()),
             "normal_force_n": closed.normal_force.tolist(),
             "links_touching": links_touching(world, bodies),
-            "table_load": table_load(world, bodies),
+            "table_load": table_load(world, bodies, mass),
             "plan_error_mm": plan_error_mm(plan.contact_points, closed),
             "skin_contact_points": [
                 point.tolist() if hit else None
@@ -350,7 +350,7 @@ def run_episode(
         "skins": int(squeezed.touching.sum()),
         "normal_force_n": squeezed.normal_force.tolist(),
         "margin": grip_margin(squeezed.normal_force, friction, mass),
-        "table_load": table_load(world, bodies),
+        "table_load": table_load(world, bodies, mass),
         "object_displacement_m": float(np.linalg.norm(pose_squeezed[:3, 3] - pose_after[:3, 3])),
     }
     result["fingertips_in_contact"]["after_squeeze_true"] = int(squeezed.touching.sum())

@@ -39,17 +39,17 @@ def grip_margin(normal_force: np.ndarray, friction: float, mass: float) -> float
     return float(friction * np.sum(normal_force) / weight) if weight > 0 else math.inf
 
 
-def table_load(world, bodies) -> float:
-    """The table's push on the object now over the object's weight: the summed normal force (N)
-    of the table's contact points on ``bodies`` / (m g). 1 for an object resting on the table
-    alone; above 1 when the hand presses it into the table, whose extra push then vanishes at
-    lift-off, so the grip's net force acts on the object alone; 0 once it is off the table."""
+def table_load(world, bodies, mass: float) -> float:
+    """The table's push on the object now over its weight: the summed normal force (N) of the
+    table's contact points on ``bodies`` / (``mass`` kg * g). 1 for an object resting on the
+    table alone; above 1 when the hand presses it into the table, whose extra push then vanishes
+    at lift-off, so the grip's net force acts on the object alone; 0 once it is off the table."""
     force = sum(
         max(c[9], 0.0)
         for body in bodies
         for c in p.getContactPoints(body, world.table, physicsClientId=world.client)
     )
-    weight = object_mass(world, bodies) * GRAVITY
+    weight = mass * GRAVITY
     return float(force / weight) if weight > 0 else math.nan
 
 

@@ -224,12 +224,13 @@ class World:
                     return True
             return False
 
-        self._carried_links = [i for i in parent if below_palm(i)]
         g = -self.config.physics.gravity
-        self._carried_lift = []
-        for i in self._carried_links:
+        self._carried_links, self._carried_lift = [], []
+        for i in filter(below_palm, parent):
             mass, _, inertia = p.getDynamicsInfo(self.robot, i, physicsClientId=c)[:3]
-            self._carried_lift.append((0.0, 0.0, g * mass))
+            if mass > 0:  # massless frames (the BioTac surface) carry no weight
+                self._carried_links.append(i)
+                self._carried_lift.append((0.0, 0.0, g * mass))
             if i in self.hand_joints:  # the link a motor turns carries that motor's inertia
                 p.changeDynamics(
                     self.robot,

@@ -116,8 +116,9 @@ def test_table_load_is_the_tables_push_over_the_weight():
         spawned = world.spawn_object(get_object("ycb-like", "master_chef"), 0.0)
         world.settle(spawned.body_id)
         bodies, c = list(spawned.body_ids), world.client
-        assert table_load(world, bodies) == pytest.approx(1.0, abs=0.02)
-        weight = object_mass(world, bodies) * GRAVITY
+        mass = object_mass(world, bodies)
+        assert table_load(world, bodies, mass) == pytest.approx(1.0, abs=0.02)
+        weight = mass * GRAVITY
         centre = spawned.pose_world_obj()[:3, 3]
         for _ in range(60):  # pressed down through its centre with one weight more
             p.applyExternalForce(
@@ -129,9 +130,9 @@ def test_table_load_is_the_tables_push_over_the_weight():
                 physicsClientId=c,
             )
             world.physics_step()
-        assert table_load(world, bodies) == pytest.approx(2.0, abs=0.05)
+        assert table_load(world, bodies, mass) == pytest.approx(2.0, abs=0.05)
         T = spawned.pose_world_obj()
         T[2, 3] += 0.1
         spawned.reset_pose(T)
         world.physics_step()
-        assert table_load(world, bodies) == 0.0
+        assert table_load(world, bodies, mass) == 0.0
