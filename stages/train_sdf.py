@@ -178,6 +178,14 @@ class TrainSDFConfig:
             raise InputError(f"--lr must be a positive number, got {self.lr}")
         if self.loss not in LOSSES:
             raise InputError(f"--loss must be one of {', '.join(LOSSES)}, got {self.loss!r}")
+        net = self.network
+        for flag, value, least in (
+            ("--decoder-width", net.decoder_width, 1),
+            ("--decoder-layers", net.decoder_layers, 2),
+            ("--query-embed", net.query_embed_dim, 1),
+        ):
+            if value < least:
+                raise InputError(f"{flag} must be at least {least}, got {value}")
         if not all(math.isfinite(y) for y in self.eval_yaws_deg) or not self.eval_yaws_deg:
             raise InputError(f"--eval-yaws must be finite degrees, got {self.eval_yaws_deg}")
 

@@ -62,8 +62,24 @@ def train_sdf_command(
     loss: str = typer.Option(
         default(TrainSDFConfig, "loss"), "--loss", help="l1 or mse, on the tanh outputs."
     ),
+    decoder_width: int | None = typer.Option(
+        None, "--decoder-width", help="Width of the decoder's layers (default: PointSDFConfig's)."
+    ),
+    decoder_layers: int | None = typer.Option(
+        None, "--decoder-layers", help="Hidden layers of the decoder (default: PointSDFConfig's)."
+    ),
+    query_embed: int | None = typer.Option(
+        None, "--query-embed", help="Width of the query embedding (default: PointSDFConfig's)."
+    ),
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
+    from stages.models.pointsdf import PointSDFConfig  # torch: not at CLI start-up
+
+    sizes = {
+        "decoder_width": decoder_width,
+        "decoder_layers": decoder_layers,
+        "query_embed_dim": query_embed,
+    }
     config = TrainSDFConfig(
         data=data,
         out=out,
@@ -75,6 +91,7 @@ def train_sdf_command(
         val_fraction=val_fraction,
         restart=restart,
         loss=loss,
+        network=PointSDFConfig(**{k: v for k, v in sizes.items() if v is not None}),
         eval_objects=eval_objects,
         eval_yaws_deg=parse_numbers(eval_yaws, "--eval-yaws"),
     )

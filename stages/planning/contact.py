@@ -172,14 +172,15 @@ class ContactOptions:
     clearance_margin: float = 5e-4
     """m; clearance the projected step aims to keep between the hand's links."""
     clearance_gradient: Literal["finite_difference", "spheres"] = "finite_difference"
-    """How a self-collision cut's clearance gradient is had: forward differences of Bullet's
-    smallest distance over the colliding fingers' joints (four checks per finger, mostly
-    answered from the checker's memory), or the closed-form Jacobian of the closest pair's
-    clearance in the hand's sphere model (:mod:`stages.robot.hand_spheres`). On the 54 survey
-    scenes both put 53 plans within 5 mm, with the same median solve (0.42 s against 0.43 s):
-    the differences mostly hit the checker's memory, and a sphere-model call with Jacobians at
-    a colliding configuration costs about 5 ms. Differences stay the default because they
-    linearise the geometry the check itself uses (Bullet's), not a 1.5 mm approximation."""
+    """How a self-collision cut's clearance gradient is had, both for the closest pair (the one
+    whose distance is the hand's clearance): forward differences of Bullet's distance of that
+    pair over its fingers' joints (one Bullet query per joint), or the closed-form Jacobian of
+    the pair's clearance in the hand's sphere model (:mod:`stages.robot.hand_spheres`; a call
+    with Jacobians at a colliding configuration costs about 5 ms). Differences stay the default
+    because they linearise the geometry the check itself uses (Bullet's), not a 1.5 mm
+    approximation. (Until 2026-12-24 the differences were of the whole check's smallest
+    distance over every colliding finger's joints, a full check per joint: the same gradient
+    where the closest pair does not change within the step, at 10x the cost.)"""
     clearance_step: float = 1e-3
     """rad; finite-difference step of the clearance gradient (``finite_difference``)."""
     check_self_collision: bool = True
@@ -689,25 +690,28 @@ class _ContactProblem:
     ) -> tuple[np.ndarray, float] | None:
         """Linearised clearance at a colliding trial ``q_c`` as a cut ``a . dx >= b`` on the step
         ``dx`` (28,) from ``q``: ``c(q_c) + a . (q + dq - q_c) >= margin``, with ``c`` Bullet's
-        smallest pair distance and ``a`` its gradient (``options.clearance_gradient``: the
-        sphere model's Jacobian of that pair's clearance, or forward differences over the
-        colliding fingers' joints, each moving one finger so that the checker answers the
-        other fingers' pairs from memory). None when no finger is involved or the gradient
-        vanishes."""
-        fingers = sorted(_colliding_fingers(collision))
+        smallest pair distance and ``a`` its gradient: the gradient of that closest pair's
+        distance (``options.clearance_gradient``: the sphere model's Jacobian of the pair's
+        clearance, or forward differences of Bullet's distance of that one pair over the joints
+        of the fingers its two links ride on, one query each). None when the pair involves no
+        finger or the gradient vanishes."""
+        pair = collision.closest
+        if pair is None:
+            return None
+        fingers = sorted({_finger_of(link) for link in pair} - {None})
         if not fingers:
             return None
         c0 = collision.min_distance
         a = np.zeros(N_VARS)
-        if self.opts.clearance_gradient == "spheres" and collision.closest is not None:
-            a[:N_JOINTS] = _sphere_clearance_gradient(q_c, collision.closest)
+        if self.opts.clearance_gradient == "spheres":
+            a[:N_JOINTS] = _sphere_clearance_gradient(q_c, pair)
         if not np.any(a):  # finite differences (asked for, or the sphere model has no gradient)
             h = self.opts.clearance_step
             for finger in fingers:
                 for k in range(4 * finger, 4 * finger + 4):
                     qk = q_c.copy()
                     qk[k] = qk[k] + h if qk[k] + h <= self._upper[k] else qk[k] - h
-                    a[k] = (self.checker.check(qk).min_distance - c0) / (qk[k] - q_c[k])
+                    a[k] = (self.checker.pair_distance(qk, pair) - c0) / (qk[k] - q_c[k])
         if not np.any(a):
             return None
         return a, self.opts.clearance_margin - c0 + float(a[:N_JOINTS] @ (q_c - q))

@@ -89,6 +89,7 @@ class HandSelfCollision:
         n = p.getNumJoints(self._body, physicsClientId=self._client)
         infos = [p.getJointInfo(self._body, i, physicsClientId=self._client) for i in range(n)]
         self.link_names = {-1: PALM_LINK} | {i: info[12].decode() for i, info in enumerate(infos)}
+        self._link_index = {name: i for i, name in self.link_names.items()}
         index_of = {info[1].decode(): i for i, info in enumerate(infos)}
         self._joint_indices = [index_of[name] for name in HAND_JOINTS]
         parent = {i: info[16] for i, info in enumerate(infos)}
@@ -234,6 +235,20 @@ class HandSelfCollision:
         self._set(q)
         distances = [self._distance(a, b, max_distance) for a, b in self.pairs]
         return np.array([max_distance if d is None else d for d in distances])
+
+    def pair_distance(
+        self, q, pair: tuple[str, str], max_distance: float = QUERY_DISTANCE
+    ) -> float:
+        """Bullet's signed distance (m) between the two links of ``pair`` (names) at joints
+        ``q`` (16,), capped at ``max_distance``: one query, no cull, no memory. It is the
+        distance :meth:`check` reports for that pair at the same joints, bit for bit."""
+        try:
+            a, b = (self._link_index[name] for name in pair)
+        except KeyError:
+            raise ValueError(f"not a pair of hand links: {pair}") from None
+        self._set(q)
+        d = self._distance(a, b, max_distance)
+        return max_distance if d is None else d
 
     def _distance(self, a: int, b: int, max_distance: float) -> float | None:
         """Bullet's smallest signed distance (m) between links ``a`` and ``b`` at the current

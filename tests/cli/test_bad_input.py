@@ -395,6 +395,16 @@ def train_sdf_zero_batch(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     return [*argv, "--batch-size", "0"], "--batch-size"
 
 
+def train_sdf_zero_decoder_width(tmp: Path, monkeypatch) -> tuple[list[str], str]:
+    argv = ["train-sdf", "--data", str(_grasps(tmp)), "--out", str(tmp / "sdf.pt")]
+    return [*argv, "--decoder-width", "0"], "--decoder-width"
+
+
+def train_sdf_one_decoder_layer(tmp: Path, monkeypatch) -> tuple[list[str], str]:
+    argv = ["train-sdf", "--data", str(_grasps(tmp)), "--out", str(tmp / "sdf.pt")]
+    return [*argv, "--decoder-layers", "1"], "--decoder-layers"
+
+
 def eval_sdf_missing_model(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     argv = ["eval-sdf", "--model", str(tmp / "sdf.pt"), "--objects", "ycb-like"]
     return [*argv, "--out", str(tmp / "m.json")], r"sdf\.pt"
@@ -922,6 +932,8 @@ CASES: list[Callable] = [
     train_sdf_bad_eval_yaws,
     train_sdf_negative_lr,
     train_sdf_zero_batch,
+    train_sdf_zero_decoder_width,
+    train_sdf_one_decoder_layer,
     eval_sdf_missing_model,
     eval_sdf_corrupt_model,
     eval_sdf_unknown_set,

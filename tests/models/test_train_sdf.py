@@ -197,6 +197,20 @@ def test_cli_command_reports_bad_input_as_input_error(tmp_path):
     assert "grasp dataset not found" in str(result.exception)
 
 
+def test_cli_network_sizes_reach_the_checkpoint(dataset, tmp_path):
+    app = typer.Typer()
+    app.command()(train_sdf_command)
+    out = tmp_path / "p.pt"
+    argv = ["--data", str(dataset), "--out", str(out), "--epochs", "1", "--batch-size", "2"]
+    argv += ["--queries", "16", "--val-fraction", "0.3"]
+    sizes = ["--decoder-width", "12", "--decoder-layers", "3", "--query-embed", "6"]
+    result = CliRunner().invoke(app, argv + sizes)
+    assert result.exit_code == 0, result.output
+    config = load_pointsdf(out).config
+    assert (config.decoder_width, config.decoder_layers, config.query_embed_dim) == (12, 3, 6)
+    assert config.feature_dim == PointSDFConfig().feature_dim  # not given: the default
+
+
 def test_metrics_are_in_metres():
     scale = np.array([10.0])  # 10 normalised units per metre
     d_true = np.array([[0.001, -0.004, 0.02, 0.5]]) * scale[:, None]  # normalised

@@ -412,3 +412,29 @@ def test_batched_finger_objectives_equal_the_residuals_row_by_row():
     for alpha in (0.0, 0.25):
         rows = np.array([finger_objectives(objective.residual_of(t, alpha)) for t in trials])
         np.testing.assert_array_equal(objective.finger_objectives_of(trials, alpha), rows)
+
+
+def test_clearance_cut_linearises_the_closest_pairs_bullet_distance():
+    """The default cut: forward differences of the closest pair's Bullet distance over its two
+    fingers' joints (other fingers get no gradient); a small step along the cut's gradient
+    changes that distance as the cut predicts."""
+    from stages.robot.description import hand_joint_limits
+    from stages.robot.self_collision import HandSelfCollision
+
+    q_c = HAND_OPEN.copy()
+    q_c[[0, 1, 4, 5]] = [-0.5, 1.0, 0.5, 1.0]  # index and middle crossed
+    limits = hand_joint_limits()
+    with HandSelfCollision() as checker:
+        hit = checker.check(q_c)
+        assert not hit.free and hit.closest == ("index_link_2", "middle_link_2")
+        problem = contact._ContactProblem(
+            None, ContactOptions(), limits[:, 0], limits[:, 1], checker
+        )
+        a, b = problem._clearance_cut(HAND_OPEN, q_c, hit)
+        assert np.all(a[8:] == 0.0) and np.any(a[:8] != 0.0)  # index and middle joints only
+        # the cut on dx from HAND_OPEN: c(q_c) + a . (HAND_OPEN + dq - q_c) >= margin
+        assert b == pytest.approx(5e-4 - hit.min_distance + a[:16] @ (q_c - HAND_OPEN))
+        dq = 2e-3 * a[:16] / np.linalg.norm(a[:16])
+        predicted = hit.min_distance + a[:16] @ dq
+        assert checker.pair_distance(q_c + dq, hit.closest) == pytest.approx(predicted, abs=2e-4)
+        assert checker.pair_distance(q_c + dq, hit.closest) > hit.min_distance

@@ -107,3 +107,24 @@ def test_remembered_finger_groups_give_the_same_answers(checker):
                 fresh._answers.clear()
                 assert checker.check(q) == fresh.check(q)
                 assert checker.check(base) == fresh.check(base)
+
+
+def test_pair_distance_is_the_distance_the_check_reports(checker):
+    """One pair's query (the contact planner's finite-difference cuts) gives, bit for bit, the
+    smallest distance a full check reports when that pair is the closest, and the query radius
+    for a pair out of reach."""
+    limits = hand_joint_limits()
+    lower, upper = limits[:, 0], limits[:, 1]
+    rng = np.random.default_rng(3)
+    seen = 0
+    for q in lower + (upper - lower) * rng.random((60, 16)):
+        result = checker.check(q)
+        if result.closest is None:
+            continue
+        seen += 1
+        assert checker.pair_distance(q, result.closest) == result.min_distance
+    assert seen > 30
+    far = ("index_biotac_skin", "thumb_biotac_skin")
+    assert checker.pair_distance(HAND_OPEN, far) == pytest.approx(0.02)
+    with pytest.raises(ValueError, match="pair of hand links"):
+        checker.pair_distance(HAND_OPEN, ("palm_link", "no_such_link"))
