@@ -115,16 +115,24 @@ def _default_network() -> PointSDFConfig:
     return PointSDFConfig()
 
 
+def network_sizes(**sizes: int | None) -> PointSDFConfig:
+    """The default :class:`~stages.models.pointsdf.PointSDFConfig` with the given fields
+    (``decoder_width``, ``decoder_layers``, ``query_embed_dim``, ...) replaced; None keeps a
+    field's default."""
+    return dataclasses.replace(
+        _default_network(), **{k: v for k, v in sizes.items() if v is not None}
+    )
+
+
 @dataclass
 class TrainSDFConfig:
     """One PointSDF training run.
 
-    CPU budget of the defaults (default :class:`PointSDFConfig`, one torch thread, measured on
-    a shared 2-core machine under load): a training step costs about 16 ms per view at 8 views
-    x 256 queries (the encoder's 1000 points per view and the decoder's 256 queries cost about
-    the same), and the per-epoch validation about 20 ms per view (1024 queries, no grad). For
-    2000 views (1800 train / 200 validation) that is about 33 s per epoch, so 40 epochs (9000
-    steps) take about 22 min. Small batches of 8 views (PointSDF: 32 x 64 queries) give 4x the
+    CPU budget (one torch thread, a 2-core machine with another training on the other core,
+    2026-12-24): 1,005 views (907 train / 98 validation), 60 epochs took about 5 s per epoch
+    with the default :class:`PointSDFConfig` (128-wide decoder) and about 11 s with the
+    256-wide one shipped before (whose step cost about 16 ms per view at 8 views x 256 queries,
+    the encoder's 1000 points and the decoder's queries about equally). Small batches of 8 views (PointSDF: 32 x 64 queries) give 4x the
     optimiser steps for the same compute, which is what a run this short is limited by. The
     one-off label build adds about 0.25 s per row (558 rows of the train set in 134 s; cached).
     """

@@ -73,13 +73,6 @@ def train_sdf_command(
     ),
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
-    from stages.models.pointsdf import PointSDFConfig  # torch: not at CLI start-up
-
-    sizes = {
-        "decoder_width": decoder_width,
-        "decoder_layers": decoder_layers,
-        "query_embed_dim": query_embed,
-    }
     config = TrainSDFConfig(
         data=data,
         out=out,
@@ -91,7 +84,9 @@ def train_sdf_command(
         val_fraction=val_fraction,
         restart=restart,
         loss=loss,
-        network=PointSDFConfig(**{k: v for k, v in sizes.items() if v is not None}),
+        network=train_sdf.network_sizes(
+            decoder_width=decoder_width, decoder_layers=decoder_layers, query_embed_dim=query_embed
+        ),
         eval_objects=eval_objects,
         eval_yaws_deg=parse_numbers(eval_yaws, "--eval-yaws"),
     )

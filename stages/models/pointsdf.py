@@ -12,14 +12,21 @@ search and per-neighbour weight MLPs cost far more than the whole decoder and do
 time, while the planner only needs one feature per view (it is cached). We use a plain PointNet
 instead: a shared per-point MLP (3 -> 64 -> 128 -> 256, ReLU) and a max-pool, then a linear
 layer to the feature. It is permutation invariant, needs no neighbour search, costs three small
-matrix products per point and encodes a 1000-point cloud in about 3 ms on one CPU thread
-(measured with the default sizes; the field's queries run at about 88k points/s, gradients
-included). What it gives up is PointConv's local-geometry features, which matter for fine detail on
-thin parts; the decoder, which dominates query time, is unchanged in kind.
+matrix products per point and encodes a 1000-point cloud in about 3 ms on one CPU thread.
+What it gives up is PointConv's local-geometry features, which matter for fine detail on thin
+parts; the decoder, which dominates query time, is unchanged in kind.
 
 Decoder. As in PointSDF: the query is embedded by a small MLP, concatenated with the cloud
 feature, passed through a ReLU MLP whose input is fed again half-way (skip connection), and a
 single tanh unit.
+
+Sizes for a CPU (since 2026-12-24): four decoder layers of 128 and a 64-wide query embedding
+(about 70k multiply-adds per query, once the cloud feature is folded in) where the first
+shipped network had 256 and 128 (about 280k), and about 4x the points per second (gradients
+included, one thread; ``make bench``). Both sizes trained on one set of 1,005 views (60
+epochs, seed 0), on the four real YCB scans: near-surface MAE 2.49 mm (128) against 2.44 mm
+(256), uniform-query sign accuracy 0.968 against 0.967, inside IoU 0.72 against 0.70; the
+checkpoint shipped before, 256 wide on an earlier 1,005 views: 2.61 mm, 0.966, 0.72.
 
 :class:`PointSDFField` wraps a trained model and one observed cloud as a
 :class:`~stages.geometry.sdf.SignedDistance` in the world frame (metres), which is what the
@@ -44,6 +51,8 @@ log = logging.getLogger(__name__)
 
 TANH_CLAMP = 1.0 - 1e-6
 """Outputs are clamped to ``[-TANH_CLAMP, TANH_CLAMP]`` before ``atanh`` (|d_norm| <= 7.25)."""
+Z_CLAMP = float(np.arctanh(TANH_CLAMP))
+"""The same clamp on the tanh unit's input ``z`` (``y = tanh(z)``)."""
 
 
 @dataclass(frozen=True)
@@ -61,8 +70,8 @@ class PointSDFConfig:
 
     feature_dim: int = 256
     encoder_widths: tuple[int, ...] = (64, 128, 256)
-    query_embed_dim: int = 128
-    decoder_width: int = 256
+    query_embed_dim: int = 64
+    decoder_width: int = 128
     decoder_layers: int = 4
     tanh_gain: float = SDF_TANH_GAIN
 
@@ -91,7 +100,7 @@ class PointSDF(nn.Module):
     """Partial-view cloud + query points -> tanh-scaled signed distance, normalised frame.
 
     Args:
-        config: network sizes; defaults give a 256-d feature.
+        config: network sizes; defaults give a 256-d feature and a 128-wide decoder.
     """
 
     def __init__(self, config: PointSDFConfig | None = None):
@@ -191,24 +200,25 @@ class PointSDFField:
         """Signed distances (N,) m and gradients (N, 3) world at ``points`` (N, 3) world, m.
 
         Decoded by :class:`_CloudDecoder` (this cloud's feature folded into the decoder's
-        biases, input gradients by a hand-written backward pass); :meth:`query_autograd` gives
-        the same values through autograd."""
+        biases, input gradients by a hand-written backward pass, in NumPy);
+        :meth:`query_autograd` gives the same values through autograd."""
         points = as_query_points(points)
         values = np.empty(len(points))
         gradients = np.empty((len(points), 3))
         decoder = self._decoder
-        with torch.no_grad():
-            for start in range(0, len(points), self.chunk):
-                stop = start + self.chunk
-                p = torch.as_tensor(points[start:stop], dtype=self._dtype, device=self._device)
-                y, dy_dq = decoder.forward_backward((p - self._centre) * self.frame.scale)
-                inside = y.abs() < TANH_CLAMP  # the clamp passes no gradient, as in autograd
-                y = y.clamp(-TANH_CLAMP, TANH_CLAMP)
-                d_norm = torch.atanh(y) / self._gain
-                # d(d_m)/dp = d(d_norm)/dy * dy/dq * scale / scale
-                slope = torch.where(inside, 1.0 / (self._gain * (1.0 - y * y)), 0.0)
-                values[start:stop] = (d_norm / self.frame.scale).cpu().numpy()
-                gradients[start:stop] = (dy_dq * slope[:, None]).cpu().numpy()
+        centre = self.frame.centre.astype(decoder.dtype)
+        scale = decoder.dtype.type(self.frame.scale)
+        for start in range(0, len(points), self.chunk):
+            stop = start + self.chunk
+            q = (points[start:stop].astype(decoder.dtype) - centre) * scale
+            z, dz_dq = decoder.forward_backward(q)
+            # atanh(clamp(tanh(z))) is z clipped at atanh(TANH_CLAMP): taken directly, without
+            # float32 tanh's rounding near +-1 (which atanh amplifies by 1 / (1 - y^2))
+            inside = np.abs(z) < Z_CLAMP  # the clamp passes no gradient, as in autograd
+            d_norm = np.clip(z, -Z_CLAMP, Z_CLAMP) / self._gain
+            # d(d_m)/dp = d(d_norm)/dz * dz/dq * scale / scale
+            values[start:stop] = d_norm / self.frame.scale
+            gradients[start:stop] = np.where(inside[:, None], dz_dq / self._gain, 0.0)
         return DistanceQuery(values, gradients)
 
     def query_autograd(self, points: np.ndarray) -> DistanceQuery:
@@ -238,10 +248,13 @@ class _CloudDecoder:
     The cloud feature enters the decoder only through the first layer of each half (it is
     concatenated with the query embedding, and again at the skip connection), so its share
     ``W_feature @ feature`` is folded into those layers' biases once; a query then costs the
-    embedding and the two halves' remaining columns (about a third fewer multiply-adds). The
-    gradient dy/dq (Q, 3) comes from one hand-written backward pass through the ReLU masks:
-    the transposed weights only, as autograd would do for an input gradient, without its
-    bookkeeping. Same values as :meth:`PointSDF.decode` up to float rounding.
+    embedding and the two halves' remaining columns. The gradient dy/dq (Q, 3) comes from one
+    hand-written backward pass through the ReLU masks: the transposed weights only, as
+    autograd would do for an input gradient, without its bookkeeping. The weights are NumPy
+    arrays in the model's dtype (float32 as trained): on the planner's blocks of tens of
+    points, torch's per-operation overhead is most of the cost (NumPy: 0.29 ms against torch's
+    0.39 ms for 40 points, 4.3 against 5.9 ms for 1,024, one thread, the 128-wide decoder).
+    Same values as :meth:`PointSDF.decode` up to rounding.
     """
 
     def __init__(self, model: PointSDF, feature: torch.Tensor):
@@ -267,35 +280,43 @@ class _CloudDecoder:
                 )
             )
             layers += [(m.weight, m.bias) for m in half_b[1:]]
-            # (W^T contiguous for x @ W^T, bias)
-            self.layers = [(wt.T.contiguous(), b.clone()) for wt, b in layers]
+
+            def array(t: torch.Tensor) -> np.ndarray:
+                return np.ascontiguousarray(t.detach().cpu().numpy())
+
+            self.dtype = array(model.out.weight).dtype
+
+            # (W^T for x @ W^T, W for the backward pass, bias)
+            self.layers = [(array(wt.T), array(wt), array(b)) for wt, b in layers]
             self.n_embed, self.n_a = len(embed), len(half_a)
             self.hidden = H
-            self.out_w = model.out.weight[0].clone()
-            self.out_b = model.out.bias.clone()
+            self.out_w = array(model.out.weight[0])
+            self.out_b = array(model.out.bias)
 
-    def forward_backward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Normalised queries (Q, 3) -> outputs (Q,) in (-1, 1) and dy/dq (Q, 3)."""
-        masks, x = [], q
+    def forward_backward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised queries (Q, 3) -> the tanh unit's input ``z`` (Q,) (the output is
+        ``tanh(z)``) and dz/dq (Q, 3), in the model's dtype."""
+        masks, x = [], np.asarray(q, dtype=self.dtype)
         embedding = None
-        for k, (wt, b) in enumerate(self.layers):
+        for k, (wt, _, b) in enumerate(self.layers):
             if k == self.n_embed + self.n_a:  # the skip connection
-                x = torch.cat([x, embedding], dim=1)
-            x = torch.relu(torch.addmm(b, x, wt))
+                x = np.concatenate([x, embedding], axis=1)
+            x = x @ wt
+            x += b
+            np.maximum(x, 0.0, out=x)
             masks.append(x > 0)
             if k == self.n_embed - 1:
                 embedding = x
-        y = torch.tanh(x @ self.out_w + self.out_b)
-        g = (1.0 - y * y)[:, None] * self.out_w  # dy/d(last hidden)
+        z = x @ self.out_w + self.out_b
+        g = np.broadcast_to(self.out_w, x.shape)  # dz/d(last hidden)
         g_embedding = None
         for k in range(len(self.layers) - 1, -1, -1):
-            wt = self.layers[k][0]
-            g = (g * masks[k]) @ wt.T  # dy/d(this layer's input)
+            g = (g * masks[k]) @ self.layers[k][1]  # dy/d(this layer's input)
             if k == self.n_embed + self.n_a:  # split the skip input: [hidden, embedding]
                 g, g_embedding = g[:, : self.hidden], g[:, self.hidden :]
             if k == self.n_embed:  # the first decoder layer's input is the embedding
                 g = g + g_embedding
-        return y, g
+        return z, g
 
 
 def load_pointsdf(path) -> PointSDF:

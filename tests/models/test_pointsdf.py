@@ -186,9 +186,11 @@ def test_fast_query_equals_autograd(trained, layers):
         config = PointSDFConfig(**{**OVERFIT_CONFIG.to_dict(), "decoder_layers": layers})
         model = PointSDF(PointSDFConfig.from_dict(config.to_dict())).eval()
     field = PointSDFField(model, cloud, chunk=700)
+    # the reference in float64: float32's tanh rounds near +-1, which atanh amplifies
+    reference = PointSDFField(copy.deepcopy(model).double(), cloud)
     rng = np.random.default_rng(4)
     points = ex.frame.to_world(rng.uniform(-0.8, 0.8, size=(3000, 3)))
     points = np.vstack([points, ex.frame.to_world(rng.uniform(-30.0, 30.0, size=(50, 3)))])
-    fast, slow = field.query(points), field.query_autograd(points)
+    fast, slow = field.query(points), reference.query_autograd(points)
     np.testing.assert_allclose(fast.values, slow.values, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(fast.gradients, slow.gradients, rtol=1e-3, atol=1e-4)
