@@ -132,9 +132,10 @@ class TrainSDFConfig:
     2026-12-24): 1,005 views (907 train / 98 validation), 60 epochs took about 5 s per epoch
     with the default :class:`PointSDFConfig` (128-wide decoder) and about 11 s with the
     256-wide one shipped before (whose step cost about 16 ms per view at 8 views x 256 queries,
-    the encoder's 1000 points and the decoder's queries about equally). Small batches of 8 views (PointSDF: 32 x 64 queries) give 4x the
-    optimiser steps for the same compute, which is what a run this short is limited by. The
-    one-off label build adds about 0.25 s per row (558 rows of the train set in 134 s; cached).
+    the encoder's 1000 points and the decoder's queries about equally). Small batches of 8
+    views (PointSDF: 32 x 64 queries) give 4x the optimiser steps for the same compute, which
+    is what a run this short is limited by. The one-off label build adds about 0.1-0.25 s per
+    row (1,005 rows in about 60 s; cached).
     """
 
     data: Path

@@ -19,11 +19,25 @@ from stages.robot.description import SKIN_LINKS
 class SkinContacts:
     """Per finger: ``touching`` (4,) bool, ``points`` (4, 3) m world (force-weighted mean of the
     skin's contact points; NaN where it does not touch), ``normal_force`` (4,) N (sum over the
-    skin's contact points)."""
+    skin's contact points), ``friction_force`` (4,) N (the length of the summed friction force
+    vectors of the skin's contact points: Bullet's two lateral friction impulses per point along
+    its two friction directions)."""
 
     touching: np.ndarray
     points: np.ndarray
     normal_force: np.ndarray
+    friction_force: np.ndarray
+
+    def friction_use(self, friction: float) -> list[float | None]:
+        """(4,) per touching finger: friction force / (``friction`` x normal force), the share
+        of its Coulomb cone the contact uses (1: at the cone's edge, about to slide); None
+        where it does not touch or presses with no force."""
+        return [
+            float(self.friction_force[f] / (friction * self.normal_force[f]))
+            if self.touching[f] and self.normal_force[f] > 0 and friction > 0
+            else None
+            for f in range(4)
+        ]
 
 
 def skin_contact_state(world, bodies) -> SkinContacts:
@@ -31,6 +45,7 @@ def skin_contact_state(world, bodies) -> SkinContacts:
     touching = np.zeros(4, bool)
     points = np.full((4, 3), np.nan)
     force = np.zeros(4)
+    tangential = np.zeros(4)
     for f, skin in enumerate(SKIN_LINKS):
         hits = [
             hit
@@ -47,7 +62,12 @@ def skin_contact_state(world, bodies) -> SkinContacts:
         total = weights.sum()
         points[f] = (weights[:, None] * where).sum(0) / total if total > 0 else where.mean(0)
         force[f] = float(weights.sum())
-    return SkinContacts(touching, points, force)
+        # getContactPoints: [10] lateral friction 1 (N) along [11], [12] along [13]
+        friction = sum(
+            hit[10] * np.asarray(hit[11]) + hit[12] * np.asarray(hit[13]) for hit in hits
+        )
+        tangential[f] = float(np.linalg.norm(friction))
+    return SkinContacts(touching, points, force, tangential)
 
 
 def links_touching(world, bodies) -> list[str]:

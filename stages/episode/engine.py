@@ -276,6 +276,7 @@ def run_episode(
         "after_closing": {
             "skins": int(closed.touching.sum()),
             "normal_force_n": closed.normal_force.tolist(),
+            "friction_use": closed.friction_use(friction),
             "links_touching": links_touching(world, bodies),
             "table_load": table_load(world, bodies, mass),
             "plan_error_mm": plan_error_mm(plan.contact_points, closed),
@@ -350,6 +351,7 @@ def run_episode(
         "skins": int(squeezed.touching.sum()),
         "normal_force_n": squeezed.normal_force.tolist(),
         "margin": grip_margin(squeezed.normal_force, friction, mass),
+        "friction_use": squeezed.friction_use(friction),
         "table_load": table_load(world, bodies, mass),
         "object_displacement_m": float(np.linalg.norm(pose_squeezed[:3, 3] - pose_after[:3, 3])),
     }

@@ -429,7 +429,9 @@ def _lost_section(rows: list[dict]) -> list[str]:
         "distance (mm), object displacement while closing and while squeezing (mm), the "
         "grip margin mu * sum N / (m g) after the squeeze, and the table load after the "
         "squeeze (the table's push on the object over its weight: above 1, the hand presses "
-        "it into the table, and that extra push is gone at lift-off).",
+        "it into the table, and that extra push is gone at lift-off) and the friction use "
+        "after the squeeze (the largest over the skins of friction force / (mu x normal "
+        "force): near 1, a skin is at the edge of its friction cone before the lift loads it).",
         "",
     ]
     body = []
@@ -445,10 +447,12 @@ def _lost_section(rows: list[dict]) -> list[str]:
                 _median([r.get("displacement_squeeze_mm") for r in mine]),
                 _median([r.get("grip_margin") for r in mine]),
                 _median([r.get("table_load_after_squeeze") for r in mine]),
+                _median([r.get("friction_use_after_squeeze") for r in mine]),
             ]
         )
     header = ["method", "lifted"] + [f"lost: {p}" for p in LOST_PHASES]
     header += ["plan error", "moved closing", "moved squeeze", "margin", "table load"]
+    header += ["friction use"]
     lines += _table(header, body)
     return lines + [""]
 

@@ -33,6 +33,8 @@ Columns (:data:`COLUMNS`; empty cell = not applicable / unknown):
 | ``grip_margin`` | float | mu * sum of the skins' normal forces / (m g), after the squeeze |
 | ``table_load_after_squeeze`` | float | the table's push on the object / (m g) after the squeeze |
 | | | (1: resting; above 1: the hand presses it into the table) |
+| ``friction_use_after_squeeze`` | float | the largest over the skins on the object of friction |
+| | | force / (mu x normal force) after the squeeze (1: a skin at its cone's edge) |
 | ``hc_probability`` | float | h_c(q after squeeze), when the gate was on |
 | ``hc_threshold`` | float | the gate's threshold (0: recorded, never rejects) |
 | ``t_scene_s``, ``t_preshape_s``, ``t_contact_s``, ``t_execute_s`` | float | wall seconds |
@@ -80,6 +82,7 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("displacement_squeeze_mm", float),
     ("grip_margin", float),
     ("table_load_after_squeeze", float),
+    ("friction_use_after_squeeze", float),
     ("opposition_deg", float),
     ("hc_probability", float),
     ("hc_threshold", float),

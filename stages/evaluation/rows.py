@@ -42,6 +42,9 @@ def _grip_columns(outcome: dict[str, Any]) -> dict[str, Any]:
         ),
         "grip_margin": squeeze.get("margin"),
         "table_load_after_squeeze": squeeze.get("table_load"),
+        "friction_use_after_squeeze": max(
+            (u for u in squeeze.get("friction_use") or [] if u is not None), default=None
+        ),
     }
 
 

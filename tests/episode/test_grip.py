@@ -136,3 +136,36 @@ def test_table_load_is_the_tables_push_over_the_weight():
         spawned.reset_pose(T)
         world.physics_step()
         assert table_load(world, bodies, mass) == 0.0
+
+
+def test_friction_use_sums_each_skins_friction_vectors(monkeypatch):
+    """A skin's friction force is the length of its contact points' summed friction vectors
+    (Bullet's two lateral impulses per point along their directions), and its friction use is
+    that over mu times its normal force; fingers not touching have none."""
+    from types import SimpleNamespace
+
+    import stages.episode.contacts as contacts
+    from stages.robot.description import SKIN_LINKS
+
+    def point(position, normal_n, f1, d1, f2, d2):
+        # getContactPoints' layout: [5] position on A, [9] normal force, [10]-[13] friction
+        return (0, 0, 0, 0, 0, position, (0, 0, 0), (0, 0, 1), 0.0, normal_n, f1, d1, f2, d2)
+
+    index_points = [
+        point((0, 0, 0), 2.0, 1.0, (1, 0, 0), 1.0, (0, 1, 0)),
+        point((0.01, 0, 0), 3.0, -1.0, (1, 0, 0), 0.0, (0, 0, 1)),
+    ]
+
+    def fake_contacts(robot, body, linkIndexA, physicsClientId):
+        return index_points if linkIndexA == 0 else []
+
+    monkeypatch.setattr(contacts.p, "getContactPoints", fake_contacts)
+    world = SimpleNamespace(
+        robot=1, client=0, link_index={skin: k for k, skin in enumerate(SKIN_LINKS)}
+    )
+    state = contacts.skin_contact_state(world, [2])
+    assert state.touching.tolist() == [True, False, False, False]
+    assert state.normal_force[0] == pytest.approx(5.0)
+    assert state.friction_force[0] == pytest.approx(1.0)  # (1, 1, 0) + (-1, 0, 0)
+    assert state.points[0] == pytest.approx([0.006, 0.0, 0.0])  # force-weighted
+    assert state.friction_use(0.8) == [pytest.approx(0.25), None, None, None]
