@@ -112,6 +112,9 @@ class EvaluateConfig:
     """ours' plan-preshape takes, of its first N feasible candidates, the one whose checked
     contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`;
     1: the first, the paper's order)."""
+    approach_sdf: bool = False
+    """plan-preshape's arm paths keep the hand off SDF^ on the final approach
+    (:attr:`stages.plan_preshape.PlanPreshapeConfig.approach_sdf`; opt-in)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
@@ -175,6 +178,7 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "squeeze": config.squeeze,
         "physics": _physics_record(config.physics),
         "prefer_opposed": config.prefer_opposed,
+        **({"approach_sdf": True} if config.approach_sdf else {}),
     }
 
 
@@ -259,6 +263,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     models=str(models_dir),
                     paper_faithful=config.paper_faithful,
                     prefer_opposed=config.prefer_opposed,
+                    approach_sdf=config.approach_sdf,
                     contact_sdf=config.contact_sdf,
                     hc_threshold=float(config.hc_threshold),
                     squeeze=config.squeeze,
@@ -340,6 +345,7 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
                 seed=task.scene_seed,
                 paper_faithful=task.paper_faithful,
                 prefer_opposed=task.prefer_opposed,
+                approach_sdf=task.approach_sdf,
             )
         )
 

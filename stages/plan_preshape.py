@@ -107,6 +107,10 @@ class PlanPreshapeConfig:
     grasping evaluation (18 objects x 3 yaws): ours lifted 23/54 against 11/54 with N = 1
     (PointSDF contact plans) and 24/54 against 13/54 (true-mesh plans); plan-preshape takes
     about 2 s longer (more arm paths)."""
+    approach_sdf: bool = False
+    """Beyond the paper, opt-in (``--approach-sdf``): the final approach of the arm path keeps
+    the hand ``clearance`` off SDF^ (PointSDF) where the box rule exempts the distal finger
+    links (:mod:`stages.planning.arm_path`)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -299,9 +303,18 @@ def run(config: PlanPreshapeConfig) -> dict:
     record["opposition_check"] = bool(budget and config.opposition)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
+        @functools.cache
+        def reach_check() -> pc.ContactReachCheck:
+            return pc.ContactReachCheck(run_dir, scene, models_dir, config.seed, self_collision)
+
         def make_planner(rank: int) -> ArmPathPlanner:
             options = ArmPathOptions(timeout=config.path_timeout, clearance=config.clearance)
-            return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options)
+            clearance = (
+                functools.partial(reach_check().hand_clearance, q_hands[rank])
+                if config.approach_sdf
+                else None
+            )
+            return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options, clearance)
 
         def candidates():
             for rank, k in enumerate(order):
@@ -316,7 +329,7 @@ def run(config: PlanPreshapeConfig) -> dict:
                 )
 
         contact_filter = pc.ContactReachFilter(
-            lambda: pc.ContactReachCheck(run_dir, scene, models_dir, config.seed, self_collision),
+            reach_check,
             budget,
             config.contact_tolerance,
             friction_cone_deg() if config.opposition else None,
@@ -354,7 +367,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         "voxels": run_dir / "voxels.npy",
         **{name: models_dir / name for name in models.checksums},
     }
-    if contact_filter.used:
+    if contact_filter.used or config.approach_sdf:
         inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
     write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
     return record

@@ -60,6 +60,12 @@ def evaluate_command(
         help="Beyond the paper: ours' plan-preshape takes, of its first N feasible candidates, "
         "the one whose checked contacts oppose best; 1: the first (the paper's order).",
     ),
+    approach_sdf: bool = typer.Option(
+        default(EvaluateConfig, "approach_sdf"),
+        "--approach-sdf",
+        help="Beyond the paper (opt-in): plan-preshape's arm paths keep the hand off SDF^ on "
+        "the final approach, where the box rule exempts the fingers.",
+    ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
         "--contact-sdf",
@@ -100,6 +106,7 @@ def evaluate_command(
         ray_address=address,
         paper_faithful=paper_faithful,
         prefer_opposed=prefer_opposed,
+        approach_sdf=approach_sdf,
         contact_sdf=contact_sdf,
         hc_threshold=hc_threshold,
         squeeze=squeeze,
@@ -127,6 +134,7 @@ def evaluate_command(
     ]
     words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]
     words += ["--paper-faithful"] * paper_faithful + ["--no-pictures"] * no_pictures
+    words += ["--approach-sdf"] * approach_sdf
     config.command = shlex.join(words)
     evaluate.resolve(config)  # bad input: one line before the progress bar opens
     columns = (

@@ -38,6 +38,12 @@ def plan_preshape_command(
         help="Beyond the paper: of the first N feasible candidates take the one whose checked "
         "contacts oppose best; 1: the first (the paper's order).",
     ),
+    approach_sdf: bool = typer.Option(
+        False,  # PlanPreshapeConfig.approach_sdf
+        "--approach-sdf/--no-approach-sdf",
+        help="Beyond the paper (opt-in): the arm path's final approach keeps the hand off "
+        "SDF^ where the box rule exempts the fingers.",
+    ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
     from stages import plan_preshape as stage
@@ -52,6 +58,7 @@ def plan_preshape_command(
         contact_checks=contact_checks,
         opposition=opposition,
         prefer_opposed=prefer_opposed,
+        approach_sdf=approach_sdf,
     )
     record = stage.run(config)
     line = f"preshape: {record['status']}"

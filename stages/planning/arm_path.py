@@ -9,7 +9,11 @@ The goal state itself sits next to the object: there the *uninflated* box is the
 the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may already reach
 around the box (the contact planner closes them from there); the same rule holds within
 ``approach`` rad of the goal in every joint, the final approach. Elsewhere the inflated box
-applies to every link (:meth:`ArmPathPlanner.valid_on_path`).
+applies to every link (:meth:`ArmPathPlanner.valid_on_path`). Beyond the paper (opt-in, a
+``hand_clearance`` given): where that exemption applies and a distal finger link comes within
+``sdf_trigger`` of the box, the hand must keep ``clearance`` from SDF^, the estimated whole
+object, instead (the box is a coarse stand-in; the fingers it exempted touched the object on
+8 of 54 approaches of the grasping evaluation and 11 of 25 of the contact experiment).
 
 The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
 the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
@@ -26,12 +30,13 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
-from stages.robot.description import arm_joint_limits
+from stages.robot.description import PALM_LINK, arm_joint_limits
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +74,10 @@ class ArmPathOptions:
     most 2.7 mm (14 of 270), for 3x the checks (0.4 s instead of 0.08 s a plan, median)."""
     waypoints: int = 40
     """States of the returned (interpolated) path."""
+    sdf_trigger: float = 0.03
+    """m; with a ``hand_clearance``, a state of the final approach whose exempt finger links
+    come this close to the goal box is checked against SDF^ (the box from one view may be
+    smaller than the object, so the trigger reaches beyond it)."""
     approach: float = 0.15
     """rad; within this of the goal in every joint (the final approach) the goal's obstacle rule
     applies. At the old 0.05, with checks every 0.027 rad, the goals of tall objects (pitcher,
@@ -155,6 +164,9 @@ class ArmPathPlanner:
         T_world_box: (4, 4) the perceived object frame; size: (3,) m, the box's extents.
         q_hand: (16,) hand joints kept during the motion.
         options: planner settings.
+        hand_clearance: optional; the palm pose (4, 4) world -> the smallest SDF^ (m) over the
+            hand's distal link and fingertip points at ``q_hand`` (see the module docstring);
+            None: the paper's box rule alone.
     """
 
     def __init__(
@@ -164,10 +176,14 @@ class ArmPathPlanner:
         size: np.ndarray,
         q_hand: np.ndarray,
         options: ArmPathOptions | None = None,
+        hand_clearance: Callable[[np.ndarray], float] | None = None,
     ):
         from scipy.spatial.transform import Rotation
 
         self.world, self.options = world, options or ArmPathOptions()
+        self.hand_clearance = hand_clearance
+        self.sdf_checks = 0
+        """States checked against SDF^ so far (a part of :attr:`checks`)."""
         c = world.client
         self._q_hand = np.asarray(q_hand, dtype=float)
         quat = Rotation.from_matrix(np.asarray(T_world_box)[:3, :3]).as_quat().tolist()
@@ -189,6 +205,7 @@ class ArmPathPlanner:
             and not name.endswith("_1")
             and not name.endswith("_0")
         }
+        self._palm = world.link_index[PALM_LINK]
         self.checks = 0
         """State-validity checks made so far (:meth:`valid` calls), the planner's unit of work."""
         world.reset_joints(self._q_hand, None)  # the hand keeps the preshape; the arm moves
@@ -218,11 +235,36 @@ class ArmPathPlanner:
             if hit[3] not in self._base_links:
                 return False
         ignored = self._finger_links if box == "goal" else set()
-        for hit in p.getClosestPoints(w.robot, self.boxes[box], d, physicsClientId=c):
-            if hit[3] not in ignored:
+        if box == "goal" and self.hand_clearance is not None:
+            reach = max(d, self.options.sdf_trigger)
+            exempt_near = False
+            for hit in p.getClosestPoints(w.robot, self.boxes[box], reach, physicsClientId=c):
+                if hit[3] in ignored:
+                    exempt_near = True
+                elif hit[8] < d:
+                    return False
+            if exempt_near and not self._clear_of_sdf():
                 return False
+        else:
+            for hit in p.getClosestPoints(w.robot, self.boxes[box], d, physicsClientId=c):
+                if hit[3] not in ignored:
+                    return False
         p.performCollisionDetection(physicsClientId=c)
         return not p.getContactPoints(w.robot, w.robot, physicsClientId=c)
+
+    def _clear_of_sdf(self) -> bool:
+        """The hand, at the arm joints just set, keeps ``clearance`` from SDF^."""
+        self.sdf_checks += 1
+        state = p.getLinkState(
+            self.world.robot,
+            self._palm,
+            computeForwardKinematics=1,
+            physicsClientId=self.world.client,
+        )
+        T = np.eye(4)
+        T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        T[:3, 3] = state[4]
+        return self.hand_clearance(T) >= self.options.clearance
 
     def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
         """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's

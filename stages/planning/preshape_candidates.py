@@ -336,6 +336,7 @@ class ContactReachCheck:
         self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
         self.self_collision = self_collision
         self._hand_points = None
+        self._palm_cache: dict[bytes, np.ndarray] = {}
 
     def check(
         self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
@@ -361,30 +362,38 @@ class ContactReachCheck:
         return ContactCheckResult(
             worst_sdf=float(np.abs(result.sdf_at_fingertips).max()),
             opposition_deg=opposition_angle(tips, normals),
-            preshape_clearance=self._preshape_clearance(q_hand, T_world_palm)
-            if clearance
-            else None,
+            preshape_clearance=self.hand_clearance(q_hand, T_world_palm) if clearance else None,
         )
 
-    def _preshape_clearance(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
-        """m; the smallest SDF^ over the hand's distal link and fingertip points at ``q_hand``."""
+    def hand_clearance(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
+        """m; the smallest SDF^ over the hand's distal link and fingertip points
+        (:func:`~stages.planning.contact_objective.distal_link_points`, about 2,900) at hand
+        joints ``q_hand`` (16,) rad with the palm at ``T_world_palm`` (4, 4) world. The points'
+        palm-frame positions are computed once per ``q_hand``."""
+        R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
+        return float(self.sdf.query(self._palm_points(q_hand) @ R.T + t).values.min())
+
+    def _palm_points(self, q_hand: np.ndarray) -> np.ndarray:
+        """(K, 3) palm frame, m: the hand points of :meth:`hand_clearance` at ``q_hand``."""
         import torch
 
         from stages.planning.contact import shared_kinematics
         from stages.planning.contact_objective import distal_link_points
 
-        kinematics = shared_kinematics()
-        if self._hand_points is None:
-            self._hand_points = distal_link_points(kinematics)[0]
-        q = torch.as_tensor(np.asarray(q_hand, float), dtype=kinematics.dtype)[None]
-        palm = np.concatenate(
-            [
-                kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
-                kinematics.fingertips(q).points[0].numpy(),
-            ]
-        )
-        R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
-        return float(self.sdf.query(palm @ R.T + t).values.min())
+        q_hand = np.asarray(q_hand, float)
+        key = q_hand.tobytes()
+        if key not in self._palm_cache:
+            kinematics = shared_kinematics()
+            if self._hand_points is None:
+                self._hand_points = distal_link_points(kinematics)[0]
+            q = torch.as_tensor(q_hand, dtype=kinematics.dtype)[None]
+            self._palm_cache[key] = np.concatenate(
+                [
+                    kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
+                    kinematics.fingertips(q).points[0].numpy(),
+                ]
+            )
+        return self._palm_cache[key]
 
 
 # ------------------------------------------------------------------------------------------
