@@ -120,6 +120,34 @@ def test_an_approach_goal_next_to_the_object_is_reached(planner):
     assert path.length == pytest.approx(np.linalg.norm(APPROACH - RIGHT), rel=1e-6)
 
 
+def test_the_final_approach_keeps_the_exempt_fingers_off_sdf(world):
+    """With a ``hand_clearance`` (SDF^ of the hand at a palm pose), the fingers the box rule
+    exempts on the final approach must keep ``clearance`` from SDF^: a hand inside SDF^ there
+    is refused, one clear of it passes; away from the box SDF^ is not asked. The palm pose
+    given is the palm link's world pose at the state."""
+    from stages.robot.description import PALM_LINK
+
+    poses = []
+
+    def inside(T):
+        poses.append(T)
+        return -0.01
+
+    far = ArmPathPlanner(world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=lambda T: 1.0)
+    into = ArmPathPlanner(world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=inside)
+    try:
+        assert far.valid(APPROACH, box="goal") and far.sdf_checks == 1
+        assert not into.valid(APPROACH, box="goal") and into.sdf_checks == 1
+        pose = world.link_pose(PALM_LINK)
+        np.testing.assert_allclose(poses[-1][:3, 3], pose.position, atol=1e-9)
+        assert into.valid(RIGHT, box="goal") and into.sdf_checks == 1  # away from the box
+        assert not into.valid(APPROACH) and into.sdf_checks == 1  # the motion rule: the box
+        assert into.plan(RIGHT, APPROACH, seed=0).status == "goal_invalid"
+    finally:
+        far.close()
+        into.close()
+
+
 @pytest.mark.parametrize(
     ("start", "goal", "status"),
     [

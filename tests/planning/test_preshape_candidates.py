@@ -318,3 +318,29 @@ def test_preshape_clearance_is_measured_only_when_checked():
         candidate = pc.Candidate(0, 0, np.zeros(16), np.eye(4), np.zeros(7), {}, lambda: None)
         pc.ContactReachFilter(lambda c=contact: c, 4, 0.005, None, limit)(candidate)
     assert asked == [False, True]
+
+
+def test_hand_clearance_is_the_smallest_sdf_over_the_hand_points():
+    """``ContactReachCheck.hand_clearance`` (the preshape check and ``--approach-sdf``): the
+    smallest SDF^ over the hand's distal link and fingertip points at the palm pose; moving the
+    palm up by 1 cm above a floor-like SDF raises it by 1 cm; the palm-frame points are built
+    once per hand configuration."""
+    from stages.geometry.sdf import DistanceQuery
+    from stages.robot.joints import HAND_OPEN
+
+    class Floor:  # SDF of the half-space z <= 0: the height above it
+        def query(self, points):
+            points = np.asarray(points, float)
+            return DistanceQuery(points[:, 2], np.tile([0.0, 0.0, 1.0], (len(points), 1)))
+
+    check = object.__new__(pc.ContactReachCheck)
+    check.sdf, check._hand_points, check._palm_cache = Floor(), None, {}
+    T = np.eye(4)
+    T[2, 3] = 0.3
+    low = check.hand_clearance(HAND_OPEN, T)
+    points = check._palm_points(HAND_OPEN)
+    assert low == pytest.approx(0.3 + points[:, 2].min())
+    assert len(points) > 1000
+    T[2, 3] += 0.01
+    assert check.hand_clearance(HAND_OPEN, T) == pytest.approx(low + 0.01)
+    assert len(check._palm_cache) == 1
