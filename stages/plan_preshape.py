@@ -107,10 +107,15 @@ class PlanPreshapeConfig:
     grasping evaluation (18 objects x 3 yaws): ours lifted 23/54 against 11/54 with N = 1
     (PointSDF contact plans) and 24/54 against 13/54 (true-mesh plans); plan-preshape takes
     about 2 s longer (more arm paths)."""
-    approach_sdf: bool = False
-    """Beyond the paper, opt-in (``--approach-sdf``): the final approach of the arm path keeps
-    the hand ``clearance`` off SDF^ (PointSDF) where the box rule exempts the distal finger
-    links (:mod:`stages.planning.arm_path`)."""
+    approach_sdf: bool = True
+    """Beyond the paper (``--no-approach-sdf`` or ``paper_faithful`` turn it off): the final
+    approach of the arm path keeps the hand ``clearance`` off SDF^ (PointSDF) where the box
+    rule exempts the distal finger links (:mod:`stages.planning.arm_path`). Made the default
+    on 2026-12-24 after measuring it on the evaluations (its 3 cm trigger and the clearance
+    were set before any run): episodes ending with the robot touching the object on the
+    approach fell from 8 to 4 of ours' 54 grasping scenes (13 -> 15 lifted) and from 11 to 2
+    of the contact experiment's 25 (ours 3 -> 8 lifted); plan-preshape's median on the 54
+    survey scenes 0.67 -> 0.88 s, one of them without a path (53 of 54 feasible)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -215,6 +220,19 @@ def _contact_budget(config: PlanPreshapeConfig, models_dir: Path) -> int:
     return budget
 
 
+def _approach_sdf(config: PlanPreshapeConfig, models_dir: Path) -> bool:
+    """Whether the arm paths' final approach is checked against SDF^: ``approach_sdf``, not
+    ``paper_faithful``, and a PointSDF in the models folder."""
+    from stages.models.bundle import POINTSDF_FILE
+
+    if not config.approach_sdf or config.paper_faithful:
+        return False
+    if not (models_dir / POINTSDF_FILE).is_file():
+        log.warning("plan-preshape: no %s in %s, approach check off", POINTSDF_FILE, models_dir)
+        return False
+    return True
+
+
 def _chosen_record(chosen, ranked: _Ranked, T_object_palm, T_world_palm, q_arms) -> dict:
     """``preshape.json``'s fields of the chosen candidate: its status, palm pose (object and
     world frame), joints (rad), arm path (W, 7) from ``ARM_HOME`` and objective terms.
@@ -300,6 +318,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         "candidates": [],
     }
     record["contact_checks"] = budget = _contact_budget(config, models_dir)
+    record["approach_sdf"] = approach_sdf = _approach_sdf(config, models_dir)
     record["opposition_check"] = bool(budget and config.opposition)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
@@ -311,7 +330,7 @@ def run(config: PlanPreshapeConfig) -> dict:
             options = ArmPathOptions(timeout=config.path_timeout, clearance=config.clearance)
             clearance = (
                 functools.partial(reach_check().hand_clearance, q_hands[rank])
-                if config.approach_sdf
+                if approach_sdf
                 else None
             )
             return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options, clearance)
@@ -367,7 +386,7 @@ def run(config: PlanPreshapeConfig) -> dict:
         "voxels": run_dir / "voxels.npy",
         **{name: models_dir / name for name in models.checksums},
     }
-    if contact_filter.used or config.approach_sdf:
+    if contact_filter.used or approach_sdf:
         inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
     write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
     return record

@@ -129,6 +129,9 @@ class _FakeCheck:
     def __init__(self, *args, **kwargs):
         pass
 
+    def hand_clearance(self, q_hand, T_world_palm, fingers=None):
+        return 1.0  # the approach is clear of SDF^
+
     def check(self, q_hand, T_world_palm, clearance=False):
         rank = len(_FakeCheck.calls)
         _FakeCheck.calls.append(rank)
@@ -241,3 +244,15 @@ def test_prefer_opposed_takes_the_best_of_the_feasible_pool(scene_run, tmp_path,
         assert record["objective"]["total"] == pytest.approx(feasible[2]["total"])
     finally:
         _FakeCheck.crossed = set()
+
+
+def test_the_approach_check_needs_pointsdf_and_is_off_when_paper_faithful(tmp_path):
+    from stages.plan_preshape import PlanPreshapeConfig, _approach_sdf
+
+    (tmp_path / "pointsdf.pt").write_bytes(b"")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert _approach_sdf(PlanPreshapeConfig(run=tmp_path), tmp_path)  # the default
+    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path, approach_sdf=False), tmp_path)
+    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path, paper_faithful=True), tmp_path)
+    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path), empty)  # no PointSDF there

@@ -39,10 +39,10 @@ def plan_preshape_command(
         "contacts oppose best; 1: the first (the paper's order).",
     ),
     approach_sdf: bool = typer.Option(
-        False,  # PlanPreshapeConfig.approach_sdf
+        True,  # PlanPreshapeConfig.approach_sdf
         "--approach-sdf/--no-approach-sdf",
-        help="Beyond the paper (opt-in): the arm path's final approach keeps the hand off "
-        "SDF^ where the box rule exempts the fingers.",
+        help="Beyond the paper: the arm path's final approach keeps the hand off SDF^ where "
+        "the box rule exempts the fingers.",
     ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""

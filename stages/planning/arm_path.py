@@ -9,11 +9,12 @@ The goal state itself sits next to the object: there the *uninflated* box is the
 the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may already reach
 around the box (the contact planner closes them from there); the same rule holds within
 ``approach`` rad of the goal in every joint, the final approach. Elsewhere the inflated box
-applies to every link (:meth:`ArmPathPlanner.valid_on_path`). Beyond the paper (opt-in, a
-``hand_clearance`` given): where that exemption applies and a distal finger link comes within
-``sdf_trigger`` of the box, the hand must keep ``clearance`` from SDF^, the estimated whole
-object, instead (the box is a coarse stand-in; the fingers it exempted touched the object on
-8 of 54 approaches of the grasping evaluation and 11 of 25 of the contact experiment).
+applies to every link (:meth:`ArmPathPlanner.valid_on_path`). Beyond the paper (with a
+``hand_clearance``, as plan-preshape gives by default): where that exemption applies and a
+distal finger link comes within ``sdf_trigger`` of the box, that finger must keep
+``clearance`` from SDF^, the estimated whole object, instead (the box is a coarse stand-in;
+the fingers it exempted touched the object on 8 of 54 approaches of the grasping evaluation
+and 11 of 25 of the contact experiment).
 
 The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
 the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
@@ -164,9 +165,9 @@ class ArmPathPlanner:
         T_world_box: (4, 4) the perceived object frame; size: (3,) m, the box's extents.
         q_hand: (16,) hand joints kept during the motion.
         options: planner settings.
-        hand_clearance: optional; the palm pose (4, 4) world -> the smallest SDF^ (m) over the
-            hand's distal link and fingertip points at ``q_hand`` (see the module docstring);
-            None: the paper's box rule alone.
+        hand_clearance: optional; ``(palm pose (4, 4) world, fingers)`` -> the smallest SDF^
+            (m) over those fingers' (0-3: index, middle, ring, thumb) distal link and fingertip
+            points at ``q_hand`` (see the module docstring); None: the paper's box rule alone.
     """
 
     def __init__(
@@ -176,7 +177,7 @@ class ArmPathPlanner:
         size: np.ndarray,
         q_hand: np.ndarray,
         options: ArmPathOptions | None = None,
-        hand_clearance: Callable[[np.ndarray], float] | None = None,
+        hand_clearance: Callable[[np.ndarray, set[int]], float] | None = None,
     ):
         from scipy.spatial.transform import Rotation
 
@@ -204,6 +205,11 @@ class ArmPathPlanner:
             if name.startswith(FINGER_PREFIXES)
             and not name.endswith("_1")
             and not name.endswith("_0")
+        }
+        self._finger_of_link = {
+            i: next(f for f, prefix in enumerate(FINGER_PREFIXES) if name.startswith(prefix))
+            for name, i in world.link_index.items()
+            if i in self._finger_links
         }
         self._palm = world.link_index[PALM_LINK]
         self.checks = 0
@@ -237,13 +243,13 @@ class ArmPathPlanner:
         ignored = self._finger_links if box == "goal" else set()
         if box == "goal" and self.hand_clearance is not None:
             reach = max(d, self.options.sdf_trigger)
-            exempt_near = False
+            near: set[int] = set()  # fingers whose exempt links come within reach of the box
             for hit in p.getClosestPoints(w.robot, self.boxes[box], reach, physicsClientId=c):
                 if hit[3] in ignored:
-                    exempt_near = True
+                    near.add(self._finger_of_link[hit[3]])
                 elif hit[8] < d:
                     return False
-            if exempt_near and not self._clear_of_sdf():
+            if near and not self._clear_of_sdf(near):
                 return False
         else:
             for hit in p.getClosestPoints(w.robot, self.boxes[box], d, physicsClientId=c):
@@ -252,8 +258,9 @@ class ArmPathPlanner:
         p.performCollisionDetection(physicsClientId=c)
         return not p.getContactPoints(w.robot, w.robot, physicsClientId=c)
 
-    def _clear_of_sdf(self) -> bool:
-        """The hand, at the arm joints just set, keeps ``clearance`` from SDF^."""
+    def _clear_of_sdf(self, fingers: set[int]) -> bool:
+        """The hand's ``fingers`` (0-3), at the arm joints just set, keep ``clearance`` from
+        SDF^."""
         self.sdf_checks += 1
         state = p.getLinkState(
             self.world.robot,
@@ -264,7 +271,7 @@ class ArmPathPlanner:
         T = np.eye(4)
         T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         T[:3, 3] = state[4]
-        return self.hand_clearance(T) >= self.options.clearance
+        return self.hand_clearance(T, fingers) >= self.options.clearance
 
     def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
         """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's

@@ -33,6 +33,7 @@ when chosen as the fallback) and what the filters measured (``lift_height_reache
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -312,6 +313,8 @@ class ArmPathFilter:
         path = candidate.planner.plan(self.q_start, candidate.q_arm, seed=self.seed)
         candidate.path = path
         candidate.entry["path_status"] = path.status
+        if candidate.planner.hand_clearance is not None:
+            candidate.entry["path_sdf_checks"] = candidate.planner.sdf_checks
         if path.status != "ok":
             return Rejection(path.status)
         return None
@@ -365,16 +368,25 @@ class ContactReachCheck:
             preshape_clearance=self.hand_clearance(q_hand, T_world_palm) if clearance else None,
         )
 
-    def hand_clearance(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> float:
+    def hand_clearance(
+        self, q_hand: np.ndarray, T_world_palm: np.ndarray, fingers: Iterable[int] | None = None
+    ) -> float:
         """m; the smallest SDF^ over the hand's distal link and fingertip points
         (:func:`~stages.planning.contact_objective.distal_link_points`, about 2,900) at hand
-        joints ``q_hand`` (16,) rad with the palm at ``T_world_palm`` (4, 4) world. The points'
-        palm-frame positions are computed once per ``q_hand``."""
+        joints ``q_hand`` (16,) rad with the palm at ``T_world_palm`` (4, 4) world; with
+        ``fingers`` (0-3: index, middle, ring, thumb), over those fingers' points only (inf for
+        none). The points' palm-frame positions are computed once per ``q_hand``."""
+        points, finger = self._palm_points(q_hand)
+        if fingers is not None:
+            points = points[np.isin(finger, list(fingers))]
+            if not len(points):
+                return math.inf
         R, t = np.asarray(T_world_palm, float)[:3, :3], np.asarray(T_world_palm, float)[:3, 3]
-        return float(self.sdf.query(self._palm_points(q_hand) @ R.T + t).values.min())
+        return float(self.sdf.query(points @ R.T + t).values.min())
 
-    def _palm_points(self, q_hand: np.ndarray) -> np.ndarray:
-        """(K, 3) palm frame, m: the hand points of :meth:`hand_clearance` at ``q_hand``."""
+    def _palm_points(self, q_hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The hand points of :meth:`hand_clearance` at ``q_hand``: (K, 3) palm frame, m, and
+        (K,) the finger (0-3) each rides on."""
         import torch
 
         from stages.planning.contact import shared_kinematics
@@ -387,11 +399,11 @@ class ContactReachCheck:
             if self._hand_points is None:
                 self._hand_points = distal_link_points(kinematics)[0]
             q = torch.as_tensor(q_hand, dtype=kinematics.dtype)[None]
-            self._palm_cache[key] = np.concatenate(
-                [
-                    kinematics.link_points(q, self._hand_points, False).points[0].numpy(),
-                    kinematics.fingertips(q).points[0].numpy(),
-                ]
+            points = kinematics.link_points(q, self._hand_points, False).points[0].numpy()
+            tips = kinematics.fingertips(q).points[0].numpy()
+            self._palm_cache[key] = (
+                np.concatenate([points, tips]),
+                np.concatenate([self._hand_points.finger.cpu().numpy(), np.arange(4)]),
             )
         return self._palm_cache[key]
 

@@ -129,17 +129,20 @@ def test_the_final_approach_keeps_the_exempt_fingers_off_sdf(world):
 
     poses = []
 
-    def inside(T):
-        poses.append(T)
+    def inside(T, fingers):
+        poses.append((T, fingers))
         return -0.01
 
-    far = ArmPathPlanner(world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=lambda T: 1.0)
+    far = ArmPathPlanner(
+        world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=lambda T, fingers: 1.0
+    )
     into = ArmPathPlanner(world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=inside)
     try:
         assert far.valid(APPROACH, box="goal") and far.sdf_checks == 1
         assert not into.valid(APPROACH, box="goal") and into.sdf_checks == 1
         pose = world.link_pose(PALM_LINK)
-        np.testing.assert_allclose(poses[-1][:3, 3], pose.position, atol=1e-9)
+        np.testing.assert_allclose(poses[-1][0][:3, 3], pose.position, atol=1e-9)
+        assert poses[-1][1] and poses[-1][1] <= {0, 1, 2, 3}  # the fingers near the box
         assert into.valid(RIGHT, box="goal") and into.sdf_checks == 1  # away from the box
         assert not into.valid(APPROACH) and into.sdf_checks == 1  # the motion rule: the box
         assert into.plan(RIGHT, APPROACH, seed=0).status == "goal_invalid"

@@ -17,6 +17,7 @@ class FakePlanner:
 
     made: list[int] = []
     closed: list[int] = []
+    hand_clearance = None
 
     def __init__(self, rank: int, table: set, goal: set, path: dict):
         self.rank, self.table, self.goal, self.path = rank, table, goal, path
@@ -338,9 +339,12 @@ def test_hand_clearance_is_the_smallest_sdf_over_the_hand_points():
     T = np.eye(4)
     T[2, 3] = 0.3
     low = check.hand_clearance(HAND_OPEN, T)
-    points = check._palm_points(HAND_OPEN)
+    points, finger = check._palm_points(HAND_OPEN)
     assert low == pytest.approx(0.3 + points[:, 2].min())
-    assert len(points) > 1000
+    assert len(points) > 1000 and set(finger.tolist()) == {0, 1, 2, 3}
+    thumb = check.hand_clearance(HAND_OPEN, T, fingers={3})
+    assert thumb == pytest.approx(0.3 + points[finger == 3, 2].min()) and thumb >= low
+    assert check.hand_clearance(HAND_OPEN, T, fingers=set()) == np.inf
     T[2, 3] += 0.01
     assert check.hand_clearance(HAND_OPEN, T) == pytest.approx(low + 0.01)
     assert len(check._palm_cache) == 1
