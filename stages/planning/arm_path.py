@@ -10,11 +10,13 @@ the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may
 around the box (the contact planner closes them from there); the same rule holds within
 ``approach`` rad of the goal in every joint, the final approach. Elsewhere the inflated box
 applies to every link (:meth:`ArmPathPlanner.valid_on_path`). Beyond the paper (with a
-``hand_clearance``, as plan-preshape gives by default): where that exemption applies and a
-distal finger link comes within ``sdf_trigger`` of the box, that finger must keep
-``clearance`` from SDF^, the estimated whole object, instead (the box is a coarse stand-in;
-the fingers it exempted touched the object on 8 of 54 approaches of the grasping evaluation
-and 11 of 25 of the contact experiment).
+``hand_clearance``, as plan-preshape gives by default): on a planned path, where that
+exemption applies and a distal finger link comes within ``sdf_trigger`` of the box, those
+fingers must keep ``clearance`` from SDF^, the estimated whole object, or as much as the hand
+has at the goal where that is less (the goal itself is never refused for it: the preshape's
+nearness to the object is the contact planner's start). The box is a coarse stand-in: the
+fingers it exempted touched the object on 8 of 54 approaches of the grasping evaluation and
+11 of 25 of the contact experiment.
 
 The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
 the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
@@ -183,6 +185,7 @@ class ArmPathPlanner:
 
         self.world, self.options = world, options or ArmPathOptions()
         self.hand_clearance = hand_clearance
+        self._sdf_floor: float | None = None  # m, the SDF^ clearance the current plan keeps
         self.sdf_checks = 0
         """States checked against SDF^ so far (a part of :attr:`checks`)."""
         c = world.client
@@ -241,7 +244,7 @@ class ArmPathPlanner:
             if hit[3] not in self._base_links:
                 return False
         ignored = self._finger_links if box == "goal" else set()
-        if box == "goal" and self.hand_clearance is not None:
+        if box == "goal" and self._sdf_floor is not None:
             reach = max(d, self.options.sdf_trigger)
             near: set[int] = set()  # fingers whose exempt links come within reach of the box
             for hit in p.getClosestPoints(w.robot, self.boxes[box], reach, physicsClientId=c):
@@ -262,6 +265,11 @@ class ArmPathPlanner:
         """The hand's ``fingers`` (0-3), at the arm joints just set, keep ``clearance`` from
         SDF^."""
         self.sdf_checks += 1
+        T = self._palm_pose()
+        return self.hand_clearance(T, fingers) >= self._sdf_floor
+
+    def _palm_pose(self) -> np.ndarray:
+        """(4, 4) world pose of the palm at the arm joints just set."""
         state = p.getLinkState(
             self.world.robot,
             self._palm,
@@ -271,7 +279,7 @@ class ArmPathPlanner:
         T = np.eye(4)
         T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         T[:3, 3] = state[4]
-        return self.hand_clearance(T, fingers) >= self.options.clearance
+        return T
 
     def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
         """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's
@@ -286,8 +294,6 @@ class ArmPathPlanner:
         A start or goal beyond the joint limits or in collision is refused before any search
         (``start_invalid`` / ``goal_invalid``); ``no_path`` when a search spends its
         ``max_checks``, ``timeout`` past ``options.timeout`` s of wall time."""
-        from ompl import util as ou
-
         t0, c0 = time.perf_counter(), self.checks
         start, goal = (np.asarray(q, dtype=float).reshape(7) for q in (q_start, q_goal))
 
@@ -299,6 +305,28 @@ class ArmPathPlanner:
             return result("start_invalid")
         if not (within_joint_limits(goal) and self.valid(goal, box="goal")):
             return result("goal_invalid")
+        self._sdf_floor = self._goal_sdf_floor(goal)
+        try:
+            return self._plan(start, goal, seed, result, t0)
+        finally:
+            self._sdf_floor = None
+
+    def _goal_sdf_floor(self, goal: np.ndarray) -> float | None:
+        """m, the SDF^ clearance a path into ``goal`` (7,) keeps (None: no SDF^ rule): the
+        ``clearance``, or the hand's own at the goal less 1 mm where that is smaller."""
+        if self.hand_clearance is None:
+            return None
+        w = self.world
+        p.resetJointStatesMultiDof(
+            w.robot, w.arm_joints, [[float(v)] for v in goal], physicsClientId=w.client
+        )
+        at_goal = self.hand_clearance(self._palm_pose(), {0, 1, 2, 3})
+        return min(self.options.clearance, at_goal - 1e-3)
+
+    def _plan(self, start, goal, seed: int, result, t0: float) -> ArmPath:
+        """The search (and its repair) of :meth:`plan`, for a valid start and goal."""
+        from ompl import util as ou
+
         ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         _seed_ompl(ou, seed)
         deadline = t0 + self.options.timeout

@@ -121,34 +121,43 @@ def test_an_approach_goal_next_to_the_object_is_reached(planner):
 
 
 def test_the_final_approach_keeps_the_exempt_fingers_off_sdf(world):
-    """With a ``hand_clearance`` (SDF^ of the hand at a palm pose), the fingers the box rule
-    exempts on the final approach must keep ``clearance`` from SDF^: a hand inside SDF^ there
-    is refused, one clear of it passes; away from the box SDF^ is not asked. The palm pose
-    given is the palm link's world pose at the state."""
+    """With a ``hand_clearance`` (SDF^ of the hand at a palm pose), a planned path's final
+    approach must keep the fingers the box rule exempts ``clearance`` off SDF^, or as much as
+    the hand has at the goal where that is less; the goal itself is never refused for it; away
+    from the box SDF^ is not asked. The palm pose given is the palm link's world pose."""
     from stages.robot.description import PALM_LINK
 
-    poses = []
+    asked = []
 
     def inside(T, fingers):
-        poses.append((T, fingers))
+        asked.append((T, fingers))
         return -0.01
 
-    far = ArmPathPlanner(
-        world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=lambda T, fingers: 1.0
-    )
     into = ArmPathPlanner(world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=inside)
     try:
-        assert far.valid(APPROACH, box="goal") and far.sdf_checks == 1
+        assert into.valid(APPROACH, box="goal") and into.sdf_checks == 0  # not while planning
+        into._sdf_floor = ArmPathOptions().clearance  # as a plan into a clear goal sets it
         assert not into.valid(APPROACH, box="goal") and into.sdf_checks == 1
-        pose = world.link_pose(PALM_LINK)
-        np.testing.assert_allclose(poses[-1][0][:3, 3], pose.position, atol=1e-9)
-        assert poses[-1][1] and poses[-1][1] <= {0, 1, 2, 3}  # the fingers near the box
+        np.testing.assert_allclose(
+            asked[-1][0][:3, 3], world.link_pose(PALM_LINK).position, atol=1e-9
+        )
+        assert asked[-1][1] and asked[-1][1] <= {0, 1, 2, 3}  # the fingers near the box
         assert into.valid(RIGHT, box="goal") and into.sdf_checks == 1  # away from the box
         assert not into.valid(APPROACH) and into.sdf_checks == 1  # the motion rule: the box
-        assert into.plan(RIGHT, APPROACH, seed=0).status == "goal_invalid"
+        into._sdf_floor = None
+        # the goal has the hand 1 cm inside SDF^: paths keep that much (less 1 mm), not 4 mm
+        assert into._goal_sdf_floor(APPROACH) == pytest.approx(-0.011)
+        path = into.plan(RIGHT, APPROACH, seed=0)
+        assert path.status == "ok" and into.sdf_checks > 1 and into._sdf_floor is None
     finally:
-        far.close()
         into.close()
+    clear = ArmPathPlanner(
+        world, _box_pose(), BOX_SIZE, HAND_OPEN, hand_clearance=lambda T, fingers: 0.02
+    )
+    try:
+        assert clear._goal_sdf_floor(APPROACH) == ArmPathOptions().clearance
+    finally:
+        clear.close()
 
 
 @pytest.mark.parametrize(
