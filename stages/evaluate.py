@@ -112,9 +112,9 @@ class EvaluateConfig:
     """ours' plan-preshape takes, of its first N feasible candidates, the one whose checked
     contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`;
     1: the first, the paper's order)."""
-    approach_sdf: bool = True
-    """plan-preshape's arm paths keep the hand off SDF^ on the final approach
-    (:attr:`stages.plan_preshape.PlanPreshapeConfig.approach_sdf`)."""
+    approach_sdf: bool = False
+    """plan-preshape keeps the hand off SDF^ at the preshape and on the final approach
+    (:attr:`stages.plan_preshape.PlanPreshapeConfig.approach_sdf`; opt-in)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
@@ -178,7 +178,7 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "squeeze": config.squeeze,
         "physics": _physics_record(config.physics),
         "prefer_opposed": config.prefer_opposed,
-        "approach_sdf": config.approach_sdf,
+        **({"approach_sdf": True} if config.approach_sdf else {}),
     }
 
 

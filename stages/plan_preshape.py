@@ -107,15 +107,16 @@ class PlanPreshapeConfig:
     grasping evaluation (18 objects x 3 yaws): ours lifted 23/54 against 11/54 with N = 1
     (PointSDF contact plans) and 24/54 against 13/54 (true-mesh plans); plan-preshape takes
     about 2 s longer (more arm paths)."""
-    approach_sdf: bool = True
-    """Beyond the paper (``--no-approach-sdf`` or ``paper_faithful`` turn it off): the final
-    approach of the arm path keeps the hand ``clearance`` off SDF^ (PointSDF) where the box
-    rule exempts the distal finger links (:mod:`stages.planning.arm_path`). Made the default
-    on 2026-12-24 after measuring it on the evaluations (its 3 cm trigger and the clearance
-    were set before any run): episodes ending with the robot touching the object on the
-    approach fell from 8 to 4 of ours' 54 grasping scenes (13 -> 15 lifted) and from 11 to 2
-    of the contact experiment's 25 (ours 3 -> 8 lifted); plan-preshape's median on the 54
-    survey scenes 0.67 -> 0.88 s, one of them without a path (53 of 54 feasible)."""
+    approach_sdf: bool = False
+    """Beyond the paper, opt-in (``--approach-sdf``; off with ``paper_faithful``): a candidate
+    whose hand at the preshape comes within ``clearance`` of SDF^ (PointSDF) is passed over
+    (``preshape_touches``, deferred, before the contact check;
+    :class:`~stages.planning.preshape_candidates.ApproachClearanceFilter`), and its arm path's
+    final approach keeps that clearance where the box rule exempts the distal finger links
+    (:mod:`stages.planning.arm_path`; the 3 cm trigger and the clearance were set before any
+    run). Measured on 2026-12-24 (see the README): fewer approaches that touch the object, but
+    other preshapes, and on the 54 survey scenes 50 of 53 Eq. 5 plans within 5 mm (52 of 54
+    without) and plan-preshape 0.67 -> 0.92 s (median), so it is not the default."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -360,6 +361,7 @@ def run(config: PlanPreshapeConfig) -> dict:
             *([pc.LiftFilter(lift)] if lift is not None else []),
             pc.TableFilter(reject=not config.paper_faithful),
             pc.ArmGoalFilter(),
+            *([pc.ApproachClearanceFilter(reach_check, config.clearance)] if approach_sdf else []),
             contact_filter,
             pc.ArmPathFilter(ARM_HOME, config.seed),
         ]

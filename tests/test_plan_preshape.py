@@ -3,6 +3,7 @@ table-aware vs paper-faithful; bad input is refused; the file is written and det
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 
@@ -252,7 +253,8 @@ def test_the_approach_check_needs_pointsdf_and_is_off_when_paper_faithful(tmp_pa
     (tmp_path / "pointsdf.pt").write_bytes(b"")
     empty = tmp_path / "empty"
     empty.mkdir()
-    assert _approach_sdf(PlanPreshapeConfig(run=tmp_path), tmp_path)  # the default
-    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path, approach_sdf=False), tmp_path)
-    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path, paper_faithful=True), tmp_path)
-    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path), empty)  # no PointSDF there
+    asked = PlanPreshapeConfig(run=tmp_path, approach_sdf=True)
+    assert _approach_sdf(asked, tmp_path)
+    assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path), tmp_path)  # opt-in
+    assert not _approach_sdf(dataclasses.replace(asked, paper_faithful=True), tmp_path)
+    assert not _approach_sdf(asked, empty)  # no PointSDF there

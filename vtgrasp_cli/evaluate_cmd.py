@@ -62,9 +62,9 @@ def evaluate_command(
     ),
     approach_sdf: bool = typer.Option(
         default(EvaluateConfig, "approach_sdf"),
-        "--approach-sdf/--no-approach-sdf",
-        help="Beyond the paper: plan-preshape's arm paths keep the hand off SDF^ on the final "
-        "approach, where the box rule exempts the fingers.",
+        "--approach-sdf",
+        help="Beyond the paper (opt-in): plan-preshape keeps the hand off SDF^ at the "
+        "preshape and on the arm path's final approach.",
     ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
@@ -134,7 +134,7 @@ def evaluate_command(
     ]
     words = ["vtgrasp", "evaluate"] + [str(w) for f, v in flags if v is not None for w in (f, v)]
     words += ["--paper-faithful"] * paper_faithful + ["--no-pictures"] * no_pictures
-    words += [] if approach_sdf else ["--no-approach-sdf"]
+    words += ["--approach-sdf"] * approach_sdf
     config.command = shlex.join(words)
     evaluate.resolve(config)  # bad input: one line before the progress bar opens
     columns = (

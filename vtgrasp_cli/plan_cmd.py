@@ -39,10 +39,10 @@ def plan_preshape_command(
         "contacts oppose best; 1: the first (the paper's order).",
     ),
     approach_sdf: bool = typer.Option(
-        True,  # PlanPreshapeConfig.approach_sdf
+        False,  # PlanPreshapeConfig.approach_sdf
         "--approach-sdf/--no-approach-sdf",
-        help="Beyond the paper: the arm path's final approach keeps the hand off SDF^ where "
-        "the box rule exempts the fingers.",
+        help="Beyond the paper (opt-in): pass over preshapes whose hand is within the "
+        "clearance of SDF^, and keep it off SDF^ on the arm path's final approach.",
     ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""

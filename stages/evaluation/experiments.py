@@ -49,7 +49,7 @@ class SceneTask:
     pictures: bool
     physics: str | None = None
     prefer_opposed: int = 1
-    approach_sdf: bool = True
+    approach_sdf: bool = False
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method

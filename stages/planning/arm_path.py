@@ -10,7 +10,7 @@ the fingers' distal links (2, 3 and the BioTac) are exempt, since a preshape may
 around the box (the contact planner closes them from there); the same rule holds within
 ``approach`` rad of the goal in every joint, the final approach. Elsewhere the inflated box
 applies to every link (:meth:`ArmPathPlanner.valid_on_path`). Beyond the paper (with a
-``hand_clearance``, as plan-preshape gives by default): on a planned path, where that
+``hand_clearance``, as plan-preshape gives with ``approach_sdf``): on a planned path, where that
 exemption applies and a distal finger link comes within ``sdf_trigger`` of the box, those
 fingers must keep ``clearance`` from SDF^, the estimated whole object, or as much as the hand
 has at the goal where that is less (the goal itself is never refused for it: the preshape's

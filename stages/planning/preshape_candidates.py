@@ -12,6 +12,8 @@ filter                            rejection reason (``preshape.json`` ``rejected
 :class:`LiftFilter`               ``lift_unreachable``: the arm cannot then lift the palm
 :class:`TableFilter`              ``table``: the robot at the goal touches the table
 :class:`ArmGoalFilter`            ``goal_invalid``: the arm goal is in collision
+:class:`ApproachClearanceFilter`  ``preshape_touches``: the hand at the preshape is within
+                                  the clearance of SDF^ (``approach_sdf``; deferred)
 :class:`ContactReachFilter`       ``contact_out_of_reach``: Eq. 5 (alpha = 0) on PointSDF
                                   leaves a fingertip off the surface (deferred, see below);
                                   ``not_opposed``: its contacts do not oppose
@@ -209,6 +211,28 @@ class ArmGoalFilter:
     def __call__(self, candidate: Candidate) -> Rejection | None:
         if not candidate.planner.valid(candidate.q_arm, box="goal"):
             return Rejection("goal_invalid", {"path_status": "goal_invalid"})
+        return None
+
+
+class ApproachClearanceFilter:
+    """Beyond the paper (plan-preshape's ``approach_sdf``): passes over a candidate whose hand
+    at the preshape (distal links and fingertips) comes closer than ``clearance`` to SDF^
+    (``preshape_touches``, deferred: taken as the fallback if no candidate keeps it), before a
+    contact check is spent on it; its arm path's final approach then keeps that clearance too
+    (:mod:`stages.planning.arm_path`). ``make_check`` gives the PointSDF check
+    (:meth:`ContactReachCheck.hand_clearance`), built on first use."""
+
+    name = "approach_clearance"
+
+    def __init__(self, make_check: Callable[[], ContactReachCheck], clearance: float):
+        self.make_check = make_check
+        self.clearance = clearance
+
+    def __call__(self, candidate: Candidate) -> Rejection | None:
+        measured = self.make_check().hand_clearance(candidate.q_hand, candidate.T_world_palm)
+        candidate.entry["preshape_sdf_clearance_m"] = measured
+        if measured < self.clearance:
+            return Rejection("preshape_touches", deferred=True)
         return None
 
 

@@ -348,3 +348,18 @@ def test_hand_clearance_is_the_smallest_sdf_over_the_hand_points():
     T[2, 3] += 0.01
     assert check.hand_clearance(HAND_OPEN, T) == pytest.approx(low + 0.01)
     assert len(check._palm_cache) == 1
+
+
+def test_approach_clearance_filter_passes_over_preshapes_that_touch_sdf():
+    class Check:
+        def __init__(self, value):
+            self.value = value
+
+        def hand_clearance(self, q_hand, T_world_palm):
+            return self.value
+
+    candidate = pc.Candidate(0, 0, np.zeros(16), np.eye(4), np.zeros(7), {}, lambda: None)
+    touching = pc.ApproachClearanceFilter(lambda: Check(0.001), 0.004)(candidate)
+    assert touching.reason == "preshape_touches" and touching.deferred
+    assert candidate.entry["preshape_sdf_clearance_m"] == 0.001
+    assert pc.ApproachClearanceFilter(lambda: Check(0.01), 0.004)(candidate) is None
