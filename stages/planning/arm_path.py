@@ -214,7 +214,6 @@ class ArmPathPlanner:
             for name, i in world.link_index.items()
             if i in self._finger_links
         }
-        self._palm = world.link_index[PALM_LINK]
         self.checks = 0
         """State-validity checks made so far (:meth:`valid` calls), the planner's unit of work."""
         world.reset_joints(self._q_hand, None)  # the hand keeps the preshape; the arm moves
@@ -226,38 +225,37 @@ class ArmPathPlanner:
 
     def clear_of_table(self, q_arm: np.ndarray) -> bool:
         """True when every robot link above the base keeps ``clearance`` from the table."""
-        w, c = self.world, self.world.client
+        self._set_arm(q_arm)
+        return self.world.robot_clear([self.world.table], self.options.clearance)
+
+    def _set_arm(self, q_arm: np.ndarray) -> None:
+        """Put the arm at ``q_arm`` (7,) rad (no dynamics) for the queries that follow."""
+        w = self.world
         p.resetJointStatesMultiDof(
-            w.robot, w.arm_joints, [[float(v)] for v in q_arm], physicsClientId=c
+            w.robot, w.arm_joints, [[float(v)] for v in q_arm], physicsClientId=w.client
         )
-        return w.robot_clear([w.table], self.options.clearance)
 
     def valid(self, q_arm: np.ndarray, box: str = "motion") -> bool:
         """True when the robot at ``q_arm`` (7,) rad clears the table, the box and itself."""
         w, c = self.world, self.world.client
         self.checks += 1
-        p.resetJointStatesMultiDof(
-            w.robot, w.arm_joints, [[float(v)] for v in q_arm], physicsClientId=c
-        )
+        self._set_arm(q_arm)
         d = self.options.clearance
         for hit in p.getClosestPoints(w.robot, w.table, d, physicsClientId=c):
             if hit[3] not in self._base_links:
                 return False
         ignored = self._finger_links if box == "goal" else set()
-        if box == "goal" and self._sdf_floor is not None:
-            reach = max(d, self.options.sdf_trigger)
-            near: set[int] = set()  # fingers whose exempt links come within reach of the box
-            for hit in p.getClosestPoints(w.robot, self.boxes[box], reach, physicsClientId=c):
-                if hit[3] in ignored:
-                    near.add(self._finger_of_link[hit[3]])
-                elif hit[8] < d:
-                    return False
-            if near and not self._clear_of_sdf(near):
+        sdf_rule = box == "goal" and self._sdf_floor is not None
+        # with the SDF^ rule the query reaches further, to find the exempt fingers near the box
+        reach = max(d, self.options.sdf_trigger) if sdf_rule else d
+        near: set[int] = set()  # fingers whose exempt links come within reach of the box
+        for hit in p.getClosestPoints(w.robot, self.boxes[box], reach, physicsClientId=c):
+            if hit[3] in ignored:
+                near.add(self._finger_of_link[hit[3]])
+            elif not sdf_rule or hit[8] < d:
                 return False
-        else:
-            for hit in p.getClosestPoints(w.robot, self.boxes[box], d, physicsClientId=c):
-                if hit[3] not in ignored:
-                    return False
+        if sdf_rule and near and not self._clear_of_sdf(near):
+            return False
         p.performCollisionDetection(physicsClientId=c)
         return not p.getContactPoints(w.robot, w.robot, physicsClientId=c)
 
@@ -265,21 +263,8 @@ class ArmPathPlanner:
         """The hand's ``fingers`` (0-3), at the arm joints just set, keep ``clearance`` from
         SDF^."""
         self.sdf_checks += 1
-        T = self._palm_pose()
-        return self.hand_clearance(T, fingers) >= self._sdf_floor
-
-    def _palm_pose(self) -> np.ndarray:
-        """(4, 4) world pose of the palm at the arm joints just set."""
-        state = p.getLinkState(
-            self.world.robot,
-            self._palm,
-            computeForwardKinematics=1,
-            physicsClientId=self.world.client,
-        )
-        T = np.eye(4)
-        T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-        T[:3, 3] = state[4]
-        return T
+        palm = self.world.link_pose(PALM_LINK).matrix()
+        return self.hand_clearance(palm, fingers) >= self._sdf_floor
 
     def valid_on_path(self, q_arm: np.ndarray, q_goal: np.ndarray) -> bool:
         """The rule for a state ``q_arm`` (7,) rad of a path into ``q_goal`` (7,) rad: the goal's
@@ -316,11 +301,8 @@ class ArmPathPlanner:
         ``clearance``, or the hand's own at the goal less 1 mm where that is smaller."""
         if self.hand_clearance is None:
             return None
-        w = self.world
-        p.resetJointStatesMultiDof(
-            w.robot, w.arm_joints, [[float(v)] for v in goal], physicsClientId=w.client
-        )
-        at_goal = self.hand_clearance(self._palm_pose(), {0, 1, 2, 3})
+        self._set_arm(goal)
+        at_goal = self.hand_clearance(self.world.link_pose(PALM_LINK).matrix(), {0, 1, 2, 3})
         return min(self.options.clearance, at_goal - 1e-3)
 
     def _plan(self, start, goal, seed: int, result, t0: float) -> ArmPath:

@@ -363,7 +363,7 @@ class ContactReachCheck:
         self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
         self.self_collision = self_collision
         self._hand_points = None
-        self._palm_cache: dict[bytes, np.ndarray] = {}
+        self._palm_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     def check(
         self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
