@@ -120,8 +120,8 @@ class EvaluateConfig:
     hc_threshold: float = 0.0
     """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
     squeeze: str = "normal"
-    """The squeeze of every method (:mod:`stages.control.squeeze`): ``normal`` or ``joints``
-    (the paper's increments)."""
+    """The squeeze of every method: ``normal``, ``joints`` (the paper's increments) or ``force``
+    (:mod:`stages.control.squeeze`), or ``centroid`` (:mod:`stages.control.centroid_grip`)."""
     pictures: bool = True
     """execute's grasp.png / tactile.png per episode."""
     physics: Path | None = None

@@ -82,7 +82,8 @@ def evaluate_command(
     squeeze: str = typer.Option(
         default(EvaluateConfig, "squeeze"),
         "--squeeze",
-        help="normal (tips along their pad normals) or joints (paper).",
+        help="normal (tips along their pad normals), joints (paper), force (a flexor push "
+        "regulated by touch) or centroid (tip forces towards the tips' centroid on the joint PD).",
     ),
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."

@@ -59,8 +59,9 @@ def execute_command(
     squeeze: str = typer.Option(
         default(SqueezeConfig, "mode"),
         "--squeeze",
-        help=f"{' or '.join(SQUEEZE_MODES)}: tips 2 cm along their pad normals, or the paper's "
-        "+0.7/+0.5 rad.",
+        help=f"{' or '.join(SQUEEZE_MODES)}: tips 2 cm along their pad normals, the paper's "
+        "+0.7/+0.5 rad, a flexor push regulated by touch, or tip forces towards the tips' "
+        "centroid on the Allegro's joint PD.",
     ),
     regrasp: int = typer.Option(
         default(ExecuteConfig, "regrasp"),

@@ -25,6 +25,8 @@ stands still while a skin feels nothing (it cannot regulate a force that is not 
 Targets are balanced: the thumb is given the normal force that cancels the fingers' along its
 own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
 The grip is kept, and regulated, through the lift and the hold.
+
+``centroid`` (beyond the paper) is not a position squeeze: :mod:`stages.control.centroid_grip`.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
-SQUEEZE_MODES = ("normal", "joints", "force")
+SQUEEZE_MODES = ("normal", "joints", "force", "centroid")
 FORCE_FELT = 0.1
 """N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
 stops, it cannot regulate a force the skin does not feel). ESTIMATE, set before any run: under
@@ -63,7 +65,9 @@ class SqueezeConfig:
     """s held before the lift."""
     mode: str = "normal"
     """``joints``: the paper's fixed increments; ``normal`` (beyond the paper): every fingertip
-    is commanded ``depth`` further along its outward pad normal, into the object."""
+    is commanded ``depth`` further along its outward pad normal, into the object; ``force``: the
+    flexor push regulated by touch; ``centroid``: :mod:`stages.control.centroid_grip` (which
+    uses ``force``, ``duration``, ``hold`` and ``cap_margin``)."""
     depth: float = 0.02
     """m; the ``normal`` mode's push."""
     force: float = 5.0

@@ -8,7 +8,9 @@ lift, hold, judge (paper §IV-C, §V-D).
 3. **close** with the controller named in :data:`stages.control.registry.CONTROLLERS`, at the
    control rate, the tactile classifier t(.) fed every step;
 4. **squeeze** (:mod:`stages.control.squeeze`: every fingertip ``depth`` along its pad normal by
-   default, or the paper's +0.7 / +0.5 rad), held ``squeeze.hold``;
+   default, or the paper's +0.7 / +0.5 rad, or a flexor push regulated by touch; or
+   :mod:`stages.control.centroid_grip`: tip forces towards the tips' centroid, the hand switched
+   to the joint PD), held ``squeeze.hold`` and kept through the lift and the hold;
 5. **gate**: the in-hand classifier h_c on the measured joints, when one is given; below
    ``hc_threshold`` the episode ends ``rejected``;
 6. **lift** the palm straight up ``lift_height`` along a Cartesian line
@@ -164,6 +166,7 @@ def run_episode(
     recorded as null); ``kinematics``: a :class:`stages.robot.kinematics.RobotKinematics` to
     reuse (built when None).
     """
+    from stages.control.centroid_grip import CentroidGrip
     from stages.control.loop import run_closing
     from stages.control.registry import get_controller
     from stages.control.setup import ClosingSetup
@@ -188,12 +191,23 @@ def run_episode(
     object_poses = _ObjectPoseTrace(spawned)
     unfilled_pose = np.zeros(7)
 
-    def tick(phase: str, q_hand_cmd, q_arm_cmd=None, raw=None, contact_flags=None, efforts=None):
+    def tick(
+        phase: str,
+        q_hand_cmd,
+        q_arm_cmd=None,
+        raw=None,
+        contact_flags=None,
+        efforts=None,
+        drive=None,
+    ):
         if raw is None:
-            if efforts is None:
+            if efforts is None and drive is None:
                 world.command(q_hand_cmd, q_arm_cmd)
-            else:
+            elif drive is None:
                 world.command(q_hand_cmd, q_arm_cmd, hand_efforts=efforts)
+            else:
+                torque, gains = drive
+                world.command(q_hand_cmd, q_arm_cmd, hand_torque=torque, hand_gains=gains)
             raw = world.control_step()
         episode.append(
             world.time,
@@ -319,15 +333,29 @@ def run_episode(
 
     # 4. squeeze, 5. gate, 6. lift, hold, judge
     t0 = time.perf_counter()
-    squeeze = Squeeze(
-        controller.command.copy(),
-        world.hand_joint_positions(),
-        closing.contact,
-        rate,
-        cfg.squeeze,
-        kin.hand,
-        world.config.drive.hand_effort,
-    )
+    centroid = cfg.squeeze.mode == "centroid"
+    if centroid:  # the grip drives the hand by torques on the joint PD from here on
+        squeeze = CentroidGrip(
+            world.hand_joint_positions(),
+            np.ones(4, bool),
+            world.hand_joint_torques(),
+            rate,
+            cfg.squeeze,
+            kin.hand,
+            world.config.drive.hand_effort,
+            world.hand_pd_gains(),
+        )
+        world.use_hand_joint_pd()
+    else:
+        squeeze = Squeeze(
+            controller.command.copy(),
+            world.hand_joint_positions(),
+            closing.contact,
+            rate,
+            cfg.squeeze,
+            kin.hand,
+            world.config.drive.hand_effort,
+        )
     biotac = world.tactile.config
     newton_per_count = biotac.pascal_per_count / biotac.gain_pa_per_newton
     raw = episode.last_raw()
@@ -337,12 +365,15 @@ def run_episode(
         """The squeeze's command for its next step, from the BioTacs' last sample."""
         nonlocal step
         step += 1
+        if centroid:
+            q_cmd, torque, gains = squeeze.command(step, world.hand_joint_positions())
+            return q_cmd, None, (torque, gains)
         force = np.clip(world.tactile.tared(raw), 0.0, None) * newton_per_count
-        return squeeze.command(step, force)
+        return (*squeeze.command(step, force), None)
 
     for _ in range(squeeze.steps):
-        q_cmd, efforts = grip_command()
-        raw = tick("squeeze", q_cmd, efforts=efforts)
+        q_cmd, efforts, drive = grip_command()
+        raw = tick("squeeze", q_cmd, efforts=efforts, drive=drive)
     q_measured = world.hand_joint_positions()
     result["q_after_squeeze"] = q_measured.tolist()
     squeezed = skin_contact_state(world, bodies)
@@ -375,12 +406,12 @@ def run_episode(
         lift_path = lift_plan.q_arm[0]
         if lift_plan.height[0] > 0:  # as high as the arm reaches
             for q_arm in along_waypoints(lift_path, max(1, round(cfg.lift_time * rate))):
-                q_cmd, efforts = grip_command()
-                raw = tick("lift", q_cmd, q_arm, efforts=efforts)
+                q_cmd, efforts, drive = grip_command()
+                raw = tick("lift", q_cmd, q_arm, efforts=efforts, drive=drive)
         grip["after_lift"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         for _ in range(round(cfg.hold_time * rate)):
-            q_cmd, efforts = grip_command()
-            raw = tick("hold", q_cmd, lift_path[-1], efforts=efforts)
+            q_cmd, efforts, drive = grip_command()
+            raw = tick("hold", q_cmd, lift_path[-1], efforts=efforts, drive=drive)
         grip["after_hold"] = {"skins": int(sum(skin_contacts(world, bodies)))}
         lowest = float(spawned.bounds_world()[0, 2] - world.config.table.top_z)
         held = touching(world, bodies)

@@ -4,9 +4,10 @@ Frames: world z up; the table top is the plane z = ``table.top_z`` (0 by default
 (``lbr4_base_link``) stands on it at the world origin, facing +x, where the object's test location
 is. Control: joint position targets at 100 Hz, each held for ``steps_per_control`` physics steps
 (PyBullet's stiff position servos with the config's effort caps, or, for the hand with
-``drive.hand_joint_pd``, the Allegro's joint PD as torques with motor inertia and gravity
-compensation); the BioTac model is advanced at every physics step and sampled once per control
-step.
+``drive.hand_joint_pd`` or from :meth:`World.use_hand_joint_pd` on, the Allegro's joint PD as
+torques with motor inertia and gravity compensation, to which a command may add joint torques
+and full gain matrices); the BioTac model is advanced at every physics step and sampled once
+per control step.
 
 Every physics number comes from the world's :class:`SimConfig`: the URDFs carry geometry, inertia
 and limits only, and :class:`World` sets joint damping, frictions, effort caps and drive gains at
@@ -105,6 +106,10 @@ class World:
         self.link_index: dict[str, int] = {}
         self.tactile: BioTacArray | None = None
         self._hand_target: np.ndarray | None = None
+        self._hand_torque: np.ndarray | None = None
+        self._hand_stiffness: np.ndarray | None = None
+        self._hand_damping: np.ndarray | None = None
+        self._joint_pd = False
         self.time = 0.0
         if robot is not None:
             self._load_robot(robot, T_world_palm, tactile, seed)
@@ -190,7 +195,7 @@ class World:
         """(7,) N*m motor caps of the arm joints; (0,) without the arm."""
         self._hand_caps = self.hand_efforts.copy()
         if drive.hand_joint_pd:
-            self._setup_joint_pd()
+            self.use_hand_joint_pd()
         rc = self.config.robot_contact
         skins = [self.link_index[n] for n in SKIN_LINKS]
         for link in [-1, *self.link_index.values()]:
@@ -203,12 +208,29 @@ class World:
             c, self.robot, skins, self.config.physics.time_step, tactile, seed=seed
         )
 
-    def _setup_joint_pd(self) -> None:
-        """The joint PD's gains (16,), the motors' inertia on the moving hand links (every link
-        below the palm), their weights (for gravity compensation), and the servos released."""
+    @property
+    def hand_joint_pd(self) -> bool:
+        """Whether the hand is driven by the joint PD (from the config, or since
+        :meth:`use_hand_joint_pd`)."""
+        return self._joint_pd
+
+    def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order)."""
+        d = self.config.drive
+        kp = np.array(3 * list(d.hand_pd_kp_finger) + list(d.hand_pd_kp_thumb), float)
+        kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
+        return kp, kd
+
+    def use_hand_joint_pd(self) -> None:
+        """Drive the hand by the Allegro's joint PD from now on (a no-op when it already is):
+        the PD's gains (16,), the motors' inertia on the moving hand links (every link below
+        the palm), their weights (for gravity compensation), and the servos released. The PD
+        holds the joints measured now until the next :meth:`command`."""
+        if self._joint_pd:
+            return
+        self._joint_pd = True
         d, c = self.config.drive, self.client
-        self._kp = np.array(3 * list(d.hand_pd_kp_finger) + list(d.hand_pd_kp_thumb), float)
-        self._kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
+        self._kp, self._kd = self.hand_pd_gains()
         palm = self.link_index[PALM_LINK]
         parent = {
             i: p.getJointInfo(self.robot, i, physicsClientId=c)[16]
@@ -241,6 +263,8 @@ class World:
         p.setJointMotorControlArray(
             self.robot, self.hand_joints, p.VELOCITY_CONTROL, forces=[0.0] * 16, physicsClientId=c
         )
+        if self.hand_joints and self._hand_target is not None:
+            self._hand_target = self.hand_joint_positions()
 
     def _drive_hand(self) -> None:
         """The joint PD's torques for the next physics step, clipped to the effort caps, and
@@ -249,7 +273,12 @@ class World:
         states = p.getJointStates(self.robot, self.hand_joints, physicsClientId=c)
         q = np.fromiter((s[0] for s in states), float, 16)
         dq = np.fromiter((s[1] for s in states), float, 16)
-        torque = self._kp * (self._hand_target - q) - self._kd * dq
+        if self._hand_stiffness is None:
+            torque = self._kp * (self._hand_target - q) - self._kd * dq
+        else:
+            torque = self._hand_stiffness @ (self._hand_target - q) - self._hand_damping @ dq
+        if self._hand_torque is not None:
+            torque = torque + self._hand_torque
         torque = np.clip(torque, -self._hand_caps, self._hand_caps)
         p.setJointMotorControlArray(
             self.robot,
@@ -308,12 +337,30 @@ class World:
                 p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=c)
         self.command(q_hand, q_arm)
 
-    def command(self, q_hand=None, q_arm=None, hand_efforts=None) -> None:
+    def command(
+        self,
+        q_hand=None,
+        q_arm=None,
+        hand_efforts=None,
+        hand_torque=None,
+        hand_gains: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         """Set position targets (rad) for the hand (16,) and/or arm (7,) motors; ``hand_efforts``
         (16,) N*m caps the hand motors below their configured caps for this command (None:
-        the configured caps)."""
+        the configured caps). Only with the joint PD: ``hand_torque`` (16,) N*m is added to its
+        torques before the caps (None: none), and ``hand_gains`` = (stiffness, damping), each
+        (16, 16) N*m/rad and N*m*s/rad, replace its diagonal gains for this command (None: the
+        configured gains)."""
         d, c = self.config.drive, self.client
+        if (hand_torque is not None or hand_gains is not None) and not self._joint_pd:
+            raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
         if q_hand is not None:
+            self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
+            self._hand_stiffness, self._hand_damping = (
+                (None, None)
+                if hand_gains is None
+                else (np.asarray(hand_gains[0], float), np.asarray(hand_gains[1], float))
+            )
             efforts = (
                 self.hand_efforts
                 if hand_efforts is None
@@ -321,7 +368,7 @@ class World:
             )
             self._hand_target = np.asarray(q_hand, float).copy()
             self._hand_caps = efforts
-            if not d.hand_joint_pd:  # (the joint PD sets its torques at every physics step)
+            if not self._joint_pd:  # (the joint PD sets its torques at every physics step)
                 p.setJointMotorControlArray(
                     self.robot,
                     self.hand_joints,
@@ -352,6 +399,13 @@ class World:
         """(16,) measured hand joints, rad."""
         states = p.getJointStates(self.robot, self.hand_joints, physicsClientId=self.client)
         return np.array([s[0] for s in states])
+
+    def hand_joint_torques(self) -> np.ndarray:
+        """(16,) N*m, the torques the hand's motors applied in the last physics step, as
+        PyBullet reports them (``appliedJointMotorTorque``: what the position servos push
+        with)."""
+        states = p.getJointStates(self.robot, self.hand_joints, physicsClientId=self.client)
+        return np.array([s[3] for s in states])
 
     def arm_joint_positions(self) -> np.ndarray:
         """(7,) measured arm joints, rad."""
@@ -389,7 +443,7 @@ class World:
     def physics_step(self) -> None:
         """One physics step (the hand's joint PD driven first, when configured); the BioTacs
         integrate their skin forces."""
-        if self.config.drive.hand_joint_pd and self._hand_target is not None:
+        if self._joint_pd and self._hand_target is not None:
             self._drive_hand()
         p.stepSimulation(physicsClientId=self.client)
         self.time += self.config.physics.time_step

@@ -60,15 +60,21 @@ def hold_registered():
     CONTROLLERS.pop("test-hold")
 
 
-def _episode(controller: str, options: dict | None = None, seed: int = 0):
+def _episode(controller: str, options: dict | None = None, seed: int = 0, squeeze: str = "normal"):
     from stages.episode.engine import EpisodePlan, run_episode
     from stages.episode.scene import place_object
     from stages.objects.registry import get_object
     from stages.sim.world import World
 
     torch.set_num_threads(1)
+    from stages.control.squeeze import SqueezeConfig
+
     config = EpisodeConfig(
-        controller=controller, controller_options=options or {}, lift_time=0.3, hold_time=0.2
+        controller=controller,
+        controller_options=options or {},
+        lift_time=0.3,
+        hold_time=0.2,
+        squeeze=SqueezeConfig(mode=squeeze),
     )
     plan = EpisodePlan(HAND_OPEN, ARM_HOME[None, :], HAND_OPEN)
     with World(robot="full", seed=seed) as world:
@@ -93,6 +99,18 @@ def test_episodes_repeat_exactly(hold_registered):
     for key, value in a.log.arrays(a.tare_counts).items():
         np.testing.assert_array_equal(value, b.log.arrays(b.tare_counts)[key])
     assert a.record["object_final_position"] == b.record["object_final_position"]
+
+
+def test_the_centroid_grip_runs_on_the_joint_pd_and_repeats_exactly(hold_registered):
+    a = _episode("test-hold", {"steps": 25}, seed=2, squeeze="centroid")
+    b = _episode("test-hold", {"steps": 25}, seed=2, squeeze="centroid")
+    assert a.record["status"] in ("dropped", "lift_unreachable")
+    arrays = a.log.arrays(a.tare_counts)
+    squeezed = np.asarray(arrays["phase"]) == 3
+    # the hand, gripping nothing, is pulled together: its joints leave the preshape
+    assert np.abs(np.asarray(arrays["q_measured"])[squeezed][-1] - HAND_OPEN).max() > 0.01
+    for key, value in arrays.items():
+        np.testing.assert_array_equal(value, b.log.arrays(b.tare_counts)[key])
 
 
 def test_unknown_controllers_and_options_are_input_errors(hold_registered):

@@ -63,10 +63,12 @@ def test_joint_pd_settles_a_step_with_little_overshoot():
     assert (track[4] < 0.2).all()  # not a jump: the PD is soft (50 ms in, still on its way)
 
 
-def _stopped_index_finger(config: SimConfig, push: float):
+def _stopped_index_finger(config: SimConfig, push: float, feedforward: float | None = None):
     """The index finger flexed ``push`` rad past a rigid, frictionless sphere that stops its
     fingertip; returns (the flexor's PD torque at rest (N*m), the contacts' moment about the
-    flexor's axis (N*m), the total normal force (N))."""
+    flexor's axis (N*m), the total normal force (N)). With ``feedforward`` (N*m), the hand is
+    switched to the joint PD mid-run and the flexor is driven by that torque alone (its PD
+    stiffness zeroed through full gain matrices), the other joints held."""
     world = _hand_world(config)
     c, robot = world.client, world.robot
     with world:
@@ -88,7 +90,15 @@ def _stopped_index_finger(config: SimConfig, push: float):
             )
         target = Q_POSE.copy()
         target[INDEX_FLEXOR] += push
-        world.command(target)
+        if feedforward is None:
+            world.command(target)
+        else:
+            world.use_hand_joint_pd()
+            kp, kd = world.hand_pd_gains()
+            kp[INDEX_FLEXOR] = 0.0
+            torque = np.zeros(16)
+            torque[INDEX_FLEXOR] = feedforward
+            world.command(Q_POSE, hand_torque=torque, hand_gains=(np.diag(kp), np.diag(kd)))
         for _ in range(150):
             world.control_step()
         q = world.hand_joint_positions()
@@ -102,6 +112,8 @@ def _stopped_index_finger(config: SimConfig, push: float):
             force = contact[9] * np.array(contact[7])  # on the robot: along the normal on B
             moment += float(np.cross(np.array(contact[5]) - origin, force) @ axis)
             normal += contact[9]
+    if feedforward is not None:
+        return feedforward, moment, normal
     kp = config.drive.hand_pd_kp_finger[INDEX_FLEXOR]
     return kp * (target[INDEX_FLEXOR] - q[INDEX_FLEXOR]), moment, normal
 
@@ -125,3 +137,27 @@ def test_the_stiff_servo_presses_with_its_cap_whatever_the_push():
     _, _, weak = _stopped_index_finger(cfg, push=0.3)
     _, _, strong = _stopped_index_finger(cfg, push=0.6)
     assert strong == pytest.approx(weak, rel=0.1)
+
+
+def test_a_feedforward_torque_presses_with_exactly_that_torque():
+    """Switched from the stiff servo to the joint PD mid-run, a flexor driven by a feedforward
+    torque alone presses the stop with that torque (the contacts' moment about its axis)."""
+    for feedforward in (0.1, 0.3):
+        torque, moment, normal = _stopped_index_finger(SimConfig(), 0.0, feedforward)
+        assert normal > 0.3
+        assert abs(moment) == pytest.approx(torque, rel=0.1)
+
+
+def test_torques_and_gains_need_the_joint_pd():
+    with _hand_world(SimConfig()) as world:
+        assert not world.hand_joint_pd
+        with pytest.raises(ValueError, match="joint PD"):
+            world.command(Q_POSE, hand_torque=np.zeros(16))
+        for _ in range(20):
+            world.control_step()
+        world.use_hand_joint_pd()  # the switch holds the joints measured now
+        assert world.hand_joint_pd
+        held = world.hand_joint_positions()
+        for _ in range(150):
+            world.control_step()
+        assert np.abs(world.hand_joint_positions() - held).max() < 5e-3
