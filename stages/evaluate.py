@@ -115,13 +115,17 @@ class EvaluateConfig:
     approach_sdf: bool = False
     """plan-preshape keeps the hand off SDF^ at the preshape and on the final approach
     (:attr:`stages.plan_preshape.PlanPreshapeConfig.approach_sdf`; opt-in)."""
+    pool_score: str = "opposition"
+    """How ours' plan-preshape ranks its pool
+    (:attr:`stages.plan_preshape.PlanPreshapeConfig.pool_score`)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
     """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
     squeeze: str = "normal"
     """The squeeze of every method: ``normal``, ``joints`` (the paper's increments) or ``force``
-    (:mod:`stages.control.squeeze`), or ``centroid`` (:mod:`stages.control.centroid_grip`)."""
+    (:mod:`stages.control.squeeze`), or ``centroid`` / ``balanced``
+    (:mod:`stages.control.centroid_grip`, :mod:`stages.control.balanced_grip`)."""
     pictures: bool = True
     """execute's grasp.png / tactile.png per episode."""
     physics: Path | None = None
@@ -179,6 +183,7 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "physics": _physics_record(config.physics),
         "prefer_opposed": config.prefer_opposed,
         **({"approach_sdf": True} if config.approach_sdf else {}),
+        **({"pool_score": config.pool_score} if config.pool_score != "opposition" else {}),
     }
 
 
@@ -216,6 +221,12 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
         )
     if config.prefer_opposed < 1:
         raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
+    from stages.plan_preshape import POOL_SCORES
+
+    if config.pool_score not in POOL_SCORES:
+        raise InputError(
+            f"--pool-score must be one of {', '.join(POOL_SCORES)}, got {config.pool_score!r}"
+        )
     if config.contact_sdf not in SDF_SOURCES:
         raise InputError(
             f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, got {config.contact_sdf!r}"
@@ -264,6 +275,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     paper_faithful=config.paper_faithful,
                     prefer_opposed=config.prefer_opposed,
                     approach_sdf=config.approach_sdf,
+                    pool_score=config.pool_score,
                     contact_sdf=config.contact_sdf,
                     hc_threshold=float(config.hc_threshold),
                     squeeze=config.squeeze,
@@ -346,6 +358,7 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
                 paper_faithful=task.paper_faithful,
                 prefer_opposed=task.prefer_opposed,
                 approach_sdf=task.approach_sdf,
+                pool_score=task.pool_score,
             )
         )
 

@@ -117,6 +117,13 @@ class PlanPreshapeConfig:
     run). Measured on 2026-12-24 (see the README): fewer approaches that touch the object, but
     other preshapes, and on the 54 survey scenes 50 of 53 Eq. 5 plans within 5 mm (52 of 54
     without) and plan-preshape 0.67 -> 0.92 s (median), so it is not the default."""
+    pool_score: str = "opposition"
+    """How ``prefer_opposed``'s pool is ranked (``--pool-score``): ``opposition``, the smallest
+    opposition angle of the checked contacts; or ``weight`` (beyond the paper, opt-in), the
+    largest weight they hold against gravity at SDF^'s centroid per unit normal force
+    (:mod:`stages.planning.gravity_hold`: friction 0.8 and the skin's torsion, so contacts
+    whose pinch passes beside the centroid, about which the weight turns the object, score
+    low)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -221,6 +228,17 @@ def _contact_budget(config: PlanPreshapeConfig, models_dir: Path) -> int:
     return budget
 
 
+POOL_SCORES = ("opposition", "weight")
+
+
+def _pool_score(name: str):
+    """The pool's ranking score of a candidate (lower is better) for ``pool_score`` ``name``;
+    an unchecked candidate scores worst."""
+    if name == "weight":
+        return lambda c: -float(c.entry.get("contact_check_liftable_weight", 0.0))
+    return lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0))
+
+
 def _approach_sdf(config: PlanPreshapeConfig, models_dir: Path) -> bool:
     """Whether the arm paths' final approach is checked against SDF^: ``approach_sdf``, not
     ``paper_faithful``, and a PointSDF in the models folder."""
@@ -283,6 +301,10 @@ def run(config: PlanPreshapeConfig) -> dict:
         raise InputError("--contact-checks must be 0 or more")
     if config.prefer_opposed < 1:
         raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
+    if config.pool_score not in POOL_SCORES:
+        raise InputError(
+            f"--pool-score must be one of {', '.join(POOL_SCORES)}, got {config.pool_score!r}"
+        )
     run_dir = Path(config.run)
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
@@ -320,12 +342,21 @@ def run(config: PlanPreshapeConfig) -> dict:
     }
     record["contact_checks"] = budget = _contact_budget(config, models_dir)
     record["approach_sdf"] = approach_sdf = _approach_sdf(config, models_dir)
+    if config.pool_score != "opposition":
+        record["pool_score"] = config.pool_score
     record["opposition_check"] = bool(budget and config.opposition)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
         @functools.cache
         def reach_check() -> pc.ContactReachCheck:
-            return pc.ContactReachCheck(run_dir, scene, models_dir, config.seed, self_collision)
+            return pc.ContactReachCheck(
+                run_dir,
+                scene,
+                models_dir,
+                config.seed,
+                self_collision,
+                weigh=config.pool_score == "weight",
+            )
 
         def make_planner(rank: int) -> ArmPathPlanner:
             options = ArmPathOptions(timeout=config.path_timeout, clearance=config.clearance)
@@ -369,7 +400,7 @@ def run(config: PlanPreshapeConfig) -> dict:
             candidates(),
             filters,
             pool=config.prefer_opposed if budget else 1,  # scores come from the check
-            score=lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0)),
+            score=_pool_score(config.pool_score),
             after_ranking=1,  # the arm path: planned for the pool's best first, not for all
         )
     timing["arm"] = time.perf_counter() - t2

@@ -66,6 +66,13 @@ def evaluate_command(
         help="Beyond the paper (opt-in): plan-preshape keeps the hand off SDF^ at the "
         "preshape and on the arm path's final approach.",
     ),
+    pool_score: str = typer.Option(
+        default(EvaluateConfig, "pool_score"),
+        "--pool-score",
+        help="How --prefer-opposed's pool is ranked: opposition (the checked contacts' "
+        "opposition angle) or weight (beyond the paper: the weight they hold at SDF^'s "
+        "centroid).",
+    ),
     contact_sdf: str = typer.Option(
         default(EvaluateConfig, "contact_sdf"),
         "--contact-sdf",
@@ -83,7 +90,8 @@ def evaluate_command(
         default(EvaluateConfig, "squeeze"),
         "--squeeze",
         help="normal (tips along their pad normals), joints (paper), force (a flexor push "
-        "regulated by touch) or centroid (tip forces towards the tips' centroid on the joint PD).",
+        "regulated by touch), centroid (tip forces towards the tips' centroid on the joint PD) or "
+        "balanced (internal forces inside the contacts' friction cones, on the joint PD).",
     ),
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
@@ -108,6 +116,7 @@ def evaluate_command(
         paper_faithful=paper_faithful,
         prefer_opposed=prefer_opposed,
         approach_sdf=approach_sdf,
+        pool_score=pool_score,
         contact_sdf=contact_sdf,
         hc_threshold=hc_threshold,
         squeeze=squeeze,
@@ -127,6 +136,7 @@ def evaluate_command(
         ("--executor", executor),
         ("--address", address),
         ("--prefer-opposed", prefer_opposed),
+        ("--pool-score", None if pool_score == "opposition" else pool_score),
         ("--contact-sdf", contact_sdf),
         ("--hc-threshold", hc_threshold),
         ("--squeeze", squeeze),

@@ -60,8 +60,9 @@ def execute_command(
         default(SqueezeConfig, "mode"),
         "--squeeze",
         help=f"{' or '.join(SQUEEZE_MODES)}: tips 2 cm along their pad normals, the paper's "
-        "+0.7/+0.5 rad, a flexor push regulated by touch, or tip forces towards the tips' "
-        "centroid on the Allegro's joint PD.",
+        "+0.7/+0.5 rad, a flexor push regulated by touch, tip forces towards the tips' "
+        "centroid on the Allegro's joint PD, or balanced forces inside the contacts' friction "
+        "cones on it.",
     ),
     regrasp: int = typer.Option(
         default(ExecuteConfig, "regrasp"),

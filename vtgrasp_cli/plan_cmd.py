@@ -44,6 +44,13 @@ def plan_preshape_command(
         help="Beyond the paper (opt-in): pass over preshapes whose hand is within the "
         "clearance of SDF^, and keep it off SDF^ on the arm path's final approach.",
     ),
+    pool_score: str = typer.Option(
+        "opposition",  # PlanPreshapeConfig.pool_score
+        "--pool-score",
+        help="How --prefer-opposed's pool is ranked: opposition (the checked contacts' "
+        "opposition angle) or weight (beyond the paper: the weight they hold at SDF^'s "
+        "centroid).",
+    ),
 ) -> None:
     """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
     from stages import plan_preshape as stage
@@ -59,6 +66,7 @@ def plan_preshape_command(
         opposition=opposition,
         prefer_opposed=prefer_opposed,
         approach_sdf=approach_sdf,
+        pool_score=pool_score,
     )
     record = stage.run(config)
     line = f"preshape: {record['status']}"

@@ -113,13 +113,11 @@ class CentroidGrip:
         q_t = torch.as_tensor(q, dtype=kin.dtype)
         points = kin.fingertips(q_t).points[0].numpy()  # (4, 3) palm
         J = kin.fingertip_jacobians(q_t)[0][0].numpy()  # (4, 3, 16) palm
-        forces = np.zeros((N_FINGERS, 3))
         torque = np.zeros(16)
         K, D = np.diag(self.kp), np.diag(self.kd)
+        forces = stiffness * self.unit_forces(points)
         if self.gripping.any():
-            centre = points[self.gripping].mean(axis=0)
             for f in np.flatnonzero(self.gripping):
-                forces[f] = stiffness * (centre - points[f])
                 s = finger_slice(f)
                 Jf = J[f, :, s]
                 torque[s] = Jf.T @ forces[f]
@@ -130,6 +128,15 @@ class CentroidGrip:
         if gains:
             return forces, torque, (K, D)
         return forces, torque
+
+    def unit_forces(self, points: np.ndarray) -> np.ndarray:
+        """(4, 3) fingertip forces (palm frame) at unit scale for fingertip points ``points``
+        (4, 3) m palm: ``c - p_i`` for the gripping tips (N/m x m), zero rows for the others."""
+        forces = np.zeros((N_FINGERS, 3))
+        if self.gripping.any():
+            centre = points[self.gripping].mean(axis=0)
+            forces[self.gripping] = centre - points[self.gripping]
+        return forces
 
     def forces(self, q_measured) -> np.ndarray:
         """(4, 3) N, the grip's fingertip forces (palm frame) at the measured joints."""

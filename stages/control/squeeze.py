@@ -26,7 +26,9 @@ Targets are balanced: the thumb is given the normal force that cancels the finge
 own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
 The grip is kept, and regulated, through the lift and the hold.
 
-``centroid`` (beyond the paper) is not a position squeeze: :mod:`stages.control.centroid_grip`.
+``centroid`` and ``balanced`` (beyond the paper) are not position squeezes: the hand is switched
+to torques on its joint PD (:mod:`stages.control.centroid_grip`,
+:mod:`stages.control.balanced_grip`).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
-SQUEEZE_MODES = ("normal", "joints", "force", "centroid")
+SQUEEZE_MODES = ("normal", "joints", "force", "centroid", "balanced")
 FORCE_FELT = 0.1
 """N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
 stops, it cannot regulate a force the skin does not feel). ESTIMATE, set before any run: under
@@ -66,8 +68,9 @@ class SqueezeConfig:
     mode: str = "normal"
     """``joints``: the paper's fixed increments; ``normal`` (beyond the paper): every fingertip
     is commanded ``depth`` further along its outward pad normal, into the object; ``force``: the
-    flexor push regulated by touch; ``centroid``: :mod:`stages.control.centroid_grip` (which
-    uses ``force``, ``duration``, ``hold`` and ``cap_margin``)."""
+    flexor push regulated by touch; ``centroid`` / ``balanced``:
+    :mod:`stages.control.centroid_grip` / :mod:`stages.control.balanced_grip` (which use
+    ``force``, ``duration``, ``hold`` and ``cap_margin``)."""
     depth: float = 0.02
     """m; the ``normal`` mode's push."""
     force: float = 5.0

@@ -9,8 +9,9 @@ lift, hold, judge (paper §IV-C, §V-D).
    control rate, the tactile classifier t(.) fed every step;
 4. **squeeze** (:mod:`stages.control.squeeze`: every fingertip ``depth`` along its pad normal by
    default, or the paper's +0.7 / +0.5 rad, or a flexor push regulated by touch; or
-   :mod:`stages.control.centroid_grip`: tip forces towards the tips' centroid, the hand switched
-   to the joint PD), held ``squeeze.hold`` and kept through the lift and the hold;
+   :mod:`stages.control.centroid_grip` / :mod:`stages.control.balanced_grip`: tip forces
+   towards the tips' centroid or inside the contacts' friction cones, the hand switched to the
+   joint PD), held ``squeeze.hold`` and kept through the lift and the hold;
 5. **gate**: the in-hand classifier h_c on the measured joints, when one is given; below
    ``hc_threshold`` the episode ends ``rejected``;
 6. **lift** the palm straight up ``lift_height`` along a Cartesian line
@@ -148,6 +149,21 @@ def lost_in(record: dict[str, Any], grip: dict[str, Any]) -> str | None:
     return "hold"
 
 
+def _inward_normals(q_hand, T_world_palm, sdf, kinematics) -> np.ndarray:
+    """(4, 3) unit contact normals into the object at the fingertip points of hand joints
+    ``q_hand`` (16,) rad, palm frame: SDF^'s negated gradient there (``sdf``, world frame), or
+    without an SDF^ the fingertips' outward pad normals."""
+    import torch
+
+    q_t = torch.as_tensor(np.asarray(q_hand, float), dtype=kinematics.hand.dtype)
+    tips = kinematics.hand.fingertips(q_t)
+    if sdf is None:
+        return tips.normals[0].numpy()
+    R, t = T_world_palm[:3, :3], T_world_palm[:3, 3]
+    gradients = sdf.query(tips.points[0].numpy() @ R.T + t).gradients  # (4, 3) world
+    return -(gradients @ R)
+
+
 def run_episode(
     world,
     spawned,
@@ -166,6 +182,7 @@ def run_episode(
     recorded as null); ``kinematics``: a :class:`stages.robot.kinematics.RobotKinematics` to
     reuse (built when None).
     """
+    from stages.control.balanced_grip import BalancedGrip
     from stages.control.centroid_grip import CentroidGrip
     from stages.control.loop import run_closing
     from stages.control.registry import get_controller
@@ -333,11 +350,9 @@ def run_episode(
 
     # 4. squeeze, 5. gate, 6. lift, hold, judge
     t0 = time.perf_counter()
-    centroid = cfg.squeeze.mode == "centroid"
+    centroid = cfg.squeeze.mode in ("centroid", "balanced")
     if centroid:  # the grip drives the hand by torques on the joint PD from here on
-        squeeze = CentroidGrip(
-            world.hand_joint_positions(),
-            np.ones(4, bool),
+        grip_args = (
             world.hand_joint_torques(),
             rate,
             cfg.squeeze,
@@ -345,6 +360,17 @@ def run_episode(
             world.config.drive.hand_effort,
             world.hand_pd_gains(),
         )
+        q_switch = world.hand_joint_positions()
+        if cfg.squeeze.mode == "balanced":
+            squeeze = BalancedGrip(
+                q_switch,
+                np.ones(4, bool),
+                _inward_normals(q_switch, T_world_palm, sdf, kin),
+                *grip_args,
+            )
+            result["grip_friction_needed"] = squeeze.friction_used
+        else:
+            squeeze = CentroidGrip(q_switch, np.ones(4, bool), *grip_args)
         world.use_hand_joint_pd()
     else:
         squeeze = Squeeze(

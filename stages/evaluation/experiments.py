@@ -50,6 +50,7 @@ class SceneTask:
     physics: str | None = None
     prefer_opposed: int = 1
     approach_sdf: bool = False
+    pool_score: str = "opposition"
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method

@@ -247,6 +247,10 @@ class ContactCheckResult:
     preshape_clearance: float | None = None
     """m; the smallest SDF^ over the hand's distal link points and fingertip points at the
     preshape itself (None: not measured)."""
+    liftable_weight: float | None = None
+    """The heaviest weight the solved contacts hold against gravity at SDF^'s centroid, per
+    unit normal force (:func:`stages.planning.gravity_hold.liftable_weight`; None: not
+    measured)."""
 
 
 class ContactCheck(Protocol):
@@ -302,6 +306,8 @@ class ContactReachFilter:
             candidate.entry["contact_check_opposition_deg"] = measured.opposition_deg
         if measured.preshape_clearance is not None:
             candidate.entry["contact_check_preshape_clearance_m"] = measured.preshape_clearance
+        if measured.liftable_weight is not None:
+            candidate.entry["contact_check_liftable_weight"] = measured.liftable_weight
         reason = None
         if (
             self.min_preshape_clearance is not None
@@ -355,13 +361,25 @@ class ContactReachCheck:
         models_dir: folder with ``pointsdf.pt``.
         seed: seeds PointSDF's resampling of the cloud.
         self_collision: checker shared with the solves (not closed here).
+        weigh: also measure the solved contacts' liftable weight (:meth:`check`).
     """
 
-    def __init__(self, run_dir: Path, scene: dict, models_dir: Path, seed: int, self_collision):
+    def __init__(
+        self,
+        run_dir: Path,
+        scene: dict,
+        models_dir: Path,
+        seed: int,
+        self_collision,
+        weigh: bool = False,
+    ):
         from stages.planning.sdf_sources import build_sdf
 
         self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
         self.self_collision = self_collision
+        self.run_dir = run_dir
+        self.weigh = weigh
+        self._centre_of_mass: np.ndarray | None = None
         self._hand_points = None
         self._palm_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -373,9 +391,11 @@ class ContactReachCheck:
         solved fingertip points with SDF^'s gradients there as the outward normals, and, with
         ``clearance``, the smallest SDF^ (m) over the distal link points (:func:`~stages.
         planning.contact_objective.distal_link_points`) and fingertip points of the preshape
-        itself (about 2,900 PointSDF queries, so only when asked)."""
+        itself (about 2,900 PointSDF queries, so only when asked); with ``weigh``, the weight
+        the solved contacts hold at SDF^'s centroid (:meth:`centre_of_mass`)."""
         from stages.planning.contact import ContactOptions, solve_contact
-        from stages.planning.opposition import opposition_angle
+        from stages.planning.gravity_hold import PLANNING_TORSION, liftable_weight
+        from stages.planning.opposition import PLANNING_FRICTION, opposition_angle
 
         result = solve_contact(
             q_hand,
@@ -386,11 +406,34 @@ class ContactReachCheck:
         )
         tips = np.asarray(result.fingertip_points, dtype=float)
         normals = self.sdf.query(tips).gradients
+        weight = None
+        if self.weigh:
+            weight = liftable_weight(
+                tips, -normals, self.centre_of_mass(), PLANNING_FRICTION, PLANNING_TORSION
+            )
         return ContactCheckResult(
             worst_sdf=float(np.abs(result.sdf_at_fingertips).max()),
             opposition_deg=opposition_angle(tips, normals),
             preshape_clearance=self.hand_clearance(q_hand, T_world_palm) if clearance else None,
+            liftable_weight=weight,
         )
+
+    def centre_of_mass(self) -> np.ndarray:
+        """(3,) m world, the object's centre of mass as the robot estimates it: the centroid of
+        SDF^ (PointSDF, without the table cut) over the cloud's bounds widened by
+        :data:`~stages.planning.gravity_hold.HIDDEN_MARGIN` sideways (the side the camera does
+        not see) and from the table top up (computed once)."""
+        if self._centre_of_mass is None:
+            from stages.io.run_files import read_cloud
+            from stages.planning.gravity_hold import HIDDEN_MARGIN, solid_centroid
+            from stages.sim.world import World
+
+            cloud = read_cloud(self.run_dir)
+            lower, upper = cloud.min(axis=0) - HIDDEN_MARGIN, cloud.max(axis=0) + HIDDEN_MARGIN
+            lower[2] = World.default_table_top()
+            sdf = getattr(self.sdf, "sdf", self.sdf)  # the uncut SDF^ under the table cut
+            self._centre_of_mass = solid_centroid(sdf, lower, upper)
+        return self._centre_of_mass
 
     def hand_clearance(
         self, q_hand: np.ndarray, T_world_palm: np.ndarray, fingers: Iterable[int] | None = None

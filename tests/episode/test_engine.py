@@ -101,9 +101,10 @@ def test_episodes_repeat_exactly(hold_registered):
     assert a.record["object_final_position"] == b.record["object_final_position"]
 
 
-def test_the_centroid_grip_runs_on_the_joint_pd_and_repeats_exactly(hold_registered):
-    a = _episode("test-hold", {"steps": 25}, seed=2, squeeze="centroid")
-    b = _episode("test-hold", {"steps": 25}, seed=2, squeeze="centroid")
+@pytest.mark.parametrize("grip", ["centroid", "balanced"])
+def test_the_torque_grips_run_on_the_joint_pd_and_repeat_exactly(hold_registered, grip):
+    a = _episode("test-hold", {"steps": 25}, seed=2, squeeze=grip)
+    b = _episode("test-hold", {"steps": 25}, seed=2, squeeze=grip)
     assert a.record["status"] in ("dropped", "lift_unreachable")
     arrays = a.log.arrays(a.tare_counts)
     squeezed = np.asarray(arrays["phase"]) == 3

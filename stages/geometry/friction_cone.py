@@ -1,0 +1,27 @@
+"""Linearised Coulomb friction cones: a contact force inside the cone of half-angle atan(mu)
+about an inward normal as a non-negative combination of a pyramid's edges (the standard
+linearisation of grasp analysis, e.g. Kerr & Roth 1986)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+FRICTION_EDGES = 8
+"""Sides of the pyramid that linearises each friction cone (it lies inside the cone, its edges
+on it: the inscribed radius is cos(pi / 8) = 0.92 of the cone's)."""
+
+
+def pyramid_edges(normal: np.ndarray, mu: float, edges: int = FRICTION_EDGES) -> np.ndarray:
+    """(edges, 3): the edges ``n + mu (cos a t1 + sin a t2)`` of the friction pyramid about the
+    unit ``normal`` (3,) (any frame) for friction ``mu``; a force with normal component N is a
+    combination of them with weights that sum to N."""
+    normal = np.asarray(normal, float)
+    normal = normal / np.linalg.norm(normal)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(normal, helper)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(normal, t1)
+    angles = 2.0 * math.pi * np.arange(edges) / edges
+    return normal + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
