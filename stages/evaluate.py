@@ -71,6 +71,7 @@ from stages.evaluation.results import write_results
 from stages.evaluation.rows import episode_row, error_rows
 from stages.io.atomic import atomic_path, write_text
 from stages.io.run_files import SCENE_FILES
+from stages.planning.sdf_sources import TABLE_CLEARANCE
 from stages.runtime.parallel import EXECUTORS
 
 log = logging.getLogger(__name__)
@@ -375,6 +376,63 @@ def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
         plan_contact.run(config)
 
 
+ORACLE = {
+    "choose": 8,
+    "attempts": 512,
+    "ik_batch": 64,
+    "link_clearance": True,
+    "table_clearance": TABLE_CLEARANCE,
+}
+"""The ``oracle`` method's :class:`stages.planning.oracle.OracleConfig`: of up to ``attempts``
+heuristic preshapes, the first ``ik_batch`` clear of the table and of self-collision go to the
+arm IK, and of the feasible ones the first ``choose`` get contact plans, the one that holds the
+most weight kept (set before any run: twice the contact-check budget of plan-preshape, and
+enough draws that most tall scenes have eight); Eq. 5 with the links kept off the true mesh and
+the mesh cut 15 mm above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): on the
+first oracle run without them, 21 of 42 closings ended with fewer than two skins on the object
+and distal links on it instead."""
+
+
+def _plan_oracle(run: Path, task: SceneTask) -> None:
+    """``preshape.json`` and ``contact.json`` of the oracle: heuristic preshapes on the true
+    object of the run's scene, the best-holding of its true-mesh plans (:data:`ORACLE`)."""
+    from stages.episode.scene import rebuild_scene
+    from stages.io.manifest import write_manifest
+    from stages.io.run_files import (
+        CONTACT_SCHEMA,
+        PRESHAPE_SCHEMA,
+        read_scene,
+        write_json_file,
+    )
+    from stages.planning.oracle import OracleConfig, plan_oracle
+    from stages.sim.config import load_sim_config
+    from stages.sim.world import World
+
+    if (run / "preshape.json").is_file() and (run / "contact.json").is_file():
+        return
+    scene = read_scene(run)
+    sim = load_sim_config(task.physics)
+    with World(sim, robot="full", seed=task.scene_seed) as world:
+        model, spawned, _ = rebuild_scene(world, scene, where=str(run / "scene.json"))
+        preshape, contact = plan_oracle(
+            world, spawned, model, task.scene_seed, OracleConfig(**ORACLE)
+        )
+    if preshape["status"] == "ok":  # h_c reads the palm in the perceived object frame
+        import numpy as np
+
+        from stages.io.grasp_dataset import palm_pose_vector
+
+        T_world_seen = np.asarray(scene["perception"]["T_world_object"], float)
+        T_seen_palm = np.linalg.inv(T_world_seen) @ np.asarray(preshape["T_world_palm"], float)
+        preshape["palm_pose"] = palm_pose_vector(T_seen_palm).tolist()
+    config = {"oracle": ORACLE, "seed": task.scene_seed}
+    path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
+    write_manifest(path, "evaluate-oracle", config, {"scene": run / "scene.json"}, task.scene_seed)
+    path = write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
+    inputs = {"scene": run / "scene.json", "preshape": run / "preshape.json"}
+    write_manifest(path, "evaluate-oracle", config, inputs, task.scene_seed)
+
+
 def _execute(run: Path, task: SceneTask, method: str) -> None:
     from stages import execute
     from stages.control.squeeze import SqueezeConfig
@@ -406,12 +464,16 @@ def run_method(task: SceneTask, method: str) -> None:
     shared = _ensure_scene(task)
     run = task.method_dir(method)
     _copy(shared, run, tuple(n for name in SCENE_FILES for n in _with_manifest(name)))
-    if pipeline.preshape == "shared":
+    if pipeline.preshape == "oracle":
+        _plan_oracle(run, task)
+    elif pipeline.preshape == "shared":
         _plan_preshape(shared, task, "ours")
         _copy(shared, run, _with_manifest("preshape.json"))
     else:
         _plan_preshape(run, task, pipeline.preshape)
-    if pipeline.contact == "shared":
+    if pipeline.contact == "oracle":
+        pass  # planned with the preshape
+    elif pipeline.contact == "shared":
         _plan_contact(shared, task, task.contact_sdf)
         _copy(shared, run, _with_manifest("contact.json"))
     else:

@@ -194,10 +194,12 @@ def _stored_outcome(path: Path, key: dict) -> dict | None:
 
 
 def _controller_sdf(cfg: ExecuteConfig, run_dir: Path, scene: dict, contact: dict):
-    """SDF^ for a controller that needs one: ``(field or None, source name or None)``."""
+    """SDF^ for a controller that needs one, or for the ``balanced`` grip's normals (which every
+    controller's episode gets: the grip is the same for all): ``(field or None, source name or
+    None)``."""
     from stages.control.registry import get_controller
 
-    if not get_controller(cfg.controller).needs_sdf:
+    if not (get_controller(cfg.controller).needs_sdf or cfg.episode.squeeze.mode == "balanced"):
         return None, None
     source = contact.get("sdf", "none") if cfg.sdf == "plan" else cfg.sdf
     if source in (None, "none"):

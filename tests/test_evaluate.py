@@ -193,6 +193,27 @@ def test_one_scene_two_methods_rows_report_and_shared_plans(tmp_path, dummy_mode
     assert seen[0] == (0, 2, 0, 0) and seen[-1] == (2, 2, 1, 2)
 
 
+def test_the_oracle_plans_its_own_preshape_and_contacts(
+    tmp_path, dummy_models, fake_stages, monkeypatch
+):
+    def fake_oracle(run, task):
+        fake_stages["oracle"] += 1
+        for name, schema, record in (
+            (PRESHAPE_FILE, PRESHAPE_SCHEMA, {"status": "ok", "palm_pose": [0.0] * 6}),
+            (CONTACT_FILE, CONTACT_SCHEMA, {"status": "converged", "sdf": "true-mesh"}),
+        ):
+            write_json_file(run / name, schema, {**record, "timing": {"total": 1.0}})
+
+    monkeypatch.setattr(evaluate, "_plan_oracle", fake_oracle)
+    out = tmp_path / "eval"
+    evaluate.run(_config(out, dummy_models, methods=("ours", "oracle")))
+    rows = {r["method"]: r for r in read_results(out / "results.csv")}
+    assert rows["oracle"]["executed"] is True and rows["oracle"]["preshape_method"] == "oracle"
+    assert fake_stages["oracle"] == 1 and fake_stages["preshape:ours"] == 1
+    assert fake_stages["contact:true-mesh"] == 1  # ours' plan only: the oracle planned its own
+    assert "| ORACLE |" in (out / "report.md").read_text()
+
+
 def test_resume_skips_finished_episodes_and_retries_errors(tmp_path, dummy_models, fake_stages):
     out = tmp_path / "eval"
     fake_stages.fail = {"b1"}

@@ -161,10 +161,11 @@ def run_trial(
         # 2. Eq. 5 with alpha = 0 on the true mesh, cut 15 mm above the table as plan-contact
         # does: uncut, the true mesh drew all four tips of low objects onto the bottom edge
         t1 = time.perf_counter()
+        planned_on = AboveTableSDF(MeshSDF(mesh_world), sim.table.top_z, TABLE_CLEARANCE)
         contact = solve_contact(
             preshape.q_hand,
             preshape.T_world_palm,
-            AboveTableSDF(MeshSDF(mesh_world), sim.table.top_z, TABLE_CLEARANCE),
+            planned_on,
             ContactOptions(alpha="zero"),
             self_collision=self_collision,
         )
@@ -186,7 +187,9 @@ def run_trial(
         plan = EpisodePlan(
             preshape.q_hand, q_arm[None, :], contact.q, preshape.T_world_palm, contact.points
         )
-        episode = run_episode(world, spawned, plan, episode_cfg, kinematics=kin)
+        episode = run_episode(
+            world, spawned, plan, episode_cfg, kinematics=kin, grip_sdf=planned_on
+        )
     outcome = episode.record
     lift = outcome.get("lift", {})
     record.update(

@@ -29,11 +29,12 @@ import numpy as np
 
 from stages.control.centroid_grip import CentroidGrip
 from stages.geometry.friction_cone import FRICTION_EDGES, pyramid_edges
-from stages.planning.opposition import PLANNING_FRICTION
 from stages.robot.joints import N_FINGERS
 
-GRIP_FRICTION = PLANNING_FRICTION
-"""The friction the grip's forces may use at most (dimensionless): the planning friction 0.8."""
+GRIP_FRICTION = 0.8
+"""The friction the grip's forces may use at most (dimensionless): the BioTac skin's
+FE-calibrated 0.78 (``shared/reference/biotac_ycb_contact_facts.md`` [S5]) rounded, as the
+physics config's ``skin_lateral_friction`` and the planners' ``PLANNING_FRICTION``."""
 BISECTIONS = 6
 """Halvings of the friction interval in :func:`least_friction_forces` (0.8 / 2^6 = 0.0125)."""
 

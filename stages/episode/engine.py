@@ -173,6 +173,7 @@ def run_episode(
     sdf=None,
     hc_gate: Callable[[np.ndarray], float] | None = None,
     kinematics=None,
+    grip_sdf=None,
 ) -> EpisodeResult:
     """Execute ``plan`` on ``world`` (a full-robot :class:`stages.sim.world.World`) holding the
     settled object ``spawned``.
@@ -180,7 +181,8 @@ def run_episode(
     ``sdf``: SDF^ (world frame) for a controller that needs it (None: its gradient step is
     skipped); ``hc_gate``: measured hand joints (16,) rad -> h_c probability (None: no gate,
     recorded as null); ``kinematics``: a :class:`stages.robot.kinematics.RobotKinematics` to
-    reuse (built when None).
+    reuse (built when None); ``grip_sdf``: SDF^ (world frame) along whose normals the
+    ``balanced`` grip pushes (None: ``sdf``; neither: the fingertips' pad normals).
     """
     from stages.control.balanced_grip import BalancedGrip
     from stages.control.centroid_grip import CentroidGrip
@@ -365,7 +367,7 @@ def run_episode(
             squeeze = BalancedGrip(
                 q_switch,
                 np.ones(4, bool),
-                _inward_normals(q_switch, T_world_palm, sdf, kin),
+                _inward_normals(q_switch, T_world_palm, grip_sdf or sdf, kin),
                 *grip_args,
             )
             result["grip_friction_needed"] = squeeze.friction_used

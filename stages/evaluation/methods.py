@@ -9,6 +9,7 @@ reads. Adding a method is one line in :data:`METHODS`.
 | ``b3`` | positives-only MDN samples | PointSDF (own) | ours | on |
 | ``b4`` | ours (shared) | visible-surface mesh (own) | ours, on that SDF | on |
 | ``b5`` | ours (shared) | PointSDF (shared) | the plan open loop | off |
+| ``oracle`` | heuristic, true object | true mesh, best of 8 | ours | on |
 
 Whether h_c is evaluated follows the controller's registry entry (``hc_default``,
 :mod:`stages.control.registry`).
@@ -24,9 +25,11 @@ class Method:
     """One method as stages.
 
     Attributes:
-        preshape: ``shared`` (ours', planned once per scene) or a plan-preshape method (``b3``).
-        contact: ``shared`` (ours' plan on the main SDF), ``main`` (own plan on the main SDF)
-            or an SDF source of its own (``visible-mesh``).
+        preshape: ``shared`` (ours', planned once per scene), a plan-preshape method (``b3``)
+            or ``oracle`` (:func:`stages.planning.oracle.plan_oracle` on the true object, which
+            plans the contacts too).
+        contact: ``shared`` (ours' plan on the main SDF), ``main`` (own plan on the main SDF),
+            an SDF source of its own (``visible-mesh``) or ``oracle``.
         controller: a closing controller of :mod:`stages.control.registry`.
         summary: one line for the report.
     """
@@ -55,6 +58,13 @@ METHODS: dict[str, Method] = {
     "b3": Method("b3", "main", "ours", "preshape from the positives-only MDN, no optimising"),
     "b4": Method("shared", "visible-mesh", "ours", "contacts on the visible surface only"),
     "b5": Method("shared", "shared", "b5", "ours' plans executed open loop"),
+    "oracle": Method(
+        "oracle",
+        "oracle",
+        "ours",
+        "beyond the paper, an upper bound: heuristic preshapes on the TRUE object, the true-mesh "
+        "contact plan that holds the most weight at the true centre of mass",
+    ),
 }
 METHOD_ORDER = tuple(METHODS)
 HC_METHODS = tuple(name for name, m in METHODS.items() if m.hc)

@@ -32,6 +32,17 @@ class OracleConfig:
     """m the first arm waypoint backs the palm off along its approach (palm -x)."""
     approach: str | None = None
     """``"top"`` or ``"side"`` to keep only that approach; None for both."""
+    link_clearance: bool = False
+    """Eq. 5 keeps the distal links, the BioTac base and the skin off the true mesh except at
+    the pad (:attr:`stages.planning.contact.ContactOptions.link_clearance`)."""
+    table_clearance: float | None = None
+    """m; the true mesh cut this far above the table for Eq. 5 (as ``plan-contact`` cuts SDF^;
+    None: uncut)."""
+    choose: int = 1
+    """Feasible candidates whose contacts are planned (Eq. 5 on the true mesh); of them the one
+    whose contacts hold the most weight at the object's true centre of mass is kept
+    (:func:`stages.planning.gravity_hold.liftable_weight`, planning friction and torsion);
+    1: the first feasible one, as data collection takes it."""
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
 
 
@@ -48,6 +59,8 @@ def plan_oracle(
     """
     from stages.geometry.sdf import MeshSDF
     from stages.planning.contact import ContactOptions, solve_contact
+    from stages.planning.gravity_hold import PLANNING_TORSION, liftable_weight
+    from stages.planning.opposition import PLANNING_FRICTION
     from stages.robot.arm_ik import ArmIK
     from stages.robot.kinematics import shared_robot_kinematics
     from stages.robot.lift import LIFT_HEIGHT, plan_lift
@@ -79,7 +92,7 @@ def plan_oracle(
                 candidates.append(c)
             if len(candidates) >= cfg.ik_batch:
                 break
-        chosen = q_arm = None
+        feasible = []
         if candidates:
             T_base = np.linalg.inv(T_world_base) @ np.stack([c.T_world_palm for c in candidates])
             solutions = ik.solve(T_base, seed=int(rng.integers(1 << 31)), q_preferred=np.zeros(7))
@@ -89,9 +102,39 @@ def plan_oracle(
                     continue
                 world.reset_joints(c.q_hand, solutions.q_arm[k])
                 if world.robot_clear([world.table, *spawned.body_ids], cfg.clearance):
-                    chosen, q_arm = c, solutions.q_arm[k]
-                    break
+                    feasible.append((c, solutions.q_arm[k]))
+                    if len(feasible) >= cfg.choose:
+                        break
         world.reset_joints(q_hand0, q_arm0)
+        true_sdf = MeshSDF(model.surface_mesh(), T_world_obj)
+        planned_on = true_sdf
+        if cfg.table_clearance is not None:
+            from stages.geometry.sdf import AboveTableSDF
+
+            planned_on = AboveTableSDF(true_sdf, table_z, cfg.table_clearance)
+        options = ContactOptions(link_clearance=cfg.link_clearance)
+
+        def plan(c):
+            return solve_contact(
+                c.q_hand, c.T_world_palm, planned_on, options, self_collision=self_collision
+            )
+
+        chosen = q_arm = contact = None
+        weights = []
+        if len(feasible) == 1:
+            (chosen, q_arm), contact = feasible[0], plan(feasible[0][0])
+        elif feasible:
+            centre = _centre_of_mass(spawned)
+            plans = [plan(c) for c, _ in feasible]
+            for solved in plans:
+                inward = -true_sdf.query(solved.points).gradients
+                weights.append(
+                    liftable_weight(
+                        solved.points, inward, centre, PLANNING_FRICTION, PLANNING_TORSION
+                    )
+                )
+            best = int(np.argmax(weights))
+            (chosen, q_arm), contact = feasible[best], plans[best]
         if chosen is None:
             return {"status": "no_preshape", "method": "oracle"}, {
                 "status": "no_preshape",
@@ -101,13 +144,6 @@ def plan_oracle(
         T_back[:3, 3] -= cfg.retreat * chosen.T_world_palm[:3, 0]
         back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)
         arm_path = [back.q_arm[0], q_arm] if back.reachable[0] else [q_arm]
-        contact = solve_contact(
-            chosen.q_hand,
-            chosen.T_world_palm,
-            MeshSDF(model.surface_mesh(), T_world_obj),
-            ContactOptions(),
-            self_collision=self_collision,
-        )
     T_object_palm = np.linalg.inv(T_world_obj) @ chosen.T_world_palm
     preshape = {
         "status": "ok",
@@ -131,4 +167,21 @@ def plan_oracle(
         "iterations": int(contact.iterations),
         "timing": {"solve": float(contact.solve_time)},
     }
+    if weights:
+        contact_record["liftable_weights"] = [float(w) for w in weights]
+    if cfg.table_clearance is not None:
+        contact_record["table_clearance"] = cfg.table_clearance
+    if cfg.link_clearance:
+        contact_record["link_clearance"] = True
     return preshape, contact_record
+
+
+def _centre_of_mass(spawned) -> np.ndarray:
+    """(3,) m world, the spawned object's centre of mass (mass-weighted over its bodies)."""
+    import pybullet as p
+
+    masses = np.array(
+        [p.getDynamicsInfo(b, -1, physicsClientId=spawned.client_id)[0] for b in spawned.body_ids]
+    )
+    centres = np.array([spawned.T_world_com(i)[:3, 3] for i in range(len(spawned.body_ids))])
+    return (masses[:, None] * centres).sum(axis=0) / masses.sum()
