@@ -266,6 +266,7 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
         ({"hc_threshold": 1.5}, "--hc-threshold"),
         ({"squeeze": "hard"}, "--squeeze must be one of"),
         ({"executor": "slurm"}, "--executor"),
+        ({"pool_score": "luck"}, "--pool-score must be one of"),
         ({"contact_sdf": "pointsdf"}, "pointsdf.pt"),
     ],
 )

@@ -127,17 +127,21 @@ class _FakeCheck:
     crossed: set[int] = set()
     calls: list[int] = []
 
-    def __init__(self, *args, **kwargs):
-        pass
-
     def hand_clearance(self, q_hand, T_world_palm, fingers=None):
         return 1.0  # the approach is clear of SDF^
+
+    weights: dict[int, float] = {}
+
+    def __init__(self, *args, weigh=False, **kwargs):
+        self.weigh = weigh
 
     def check(self, q_hand, T_world_palm, clearance=False):
         rank = len(_FakeCheck.calls)
         _FakeCheck.calls.append(rank)
         return preshape_candidates.ContactCheckResult(
-            0.05 if rank in _FakeCheck.bad else 0.001, 80.0 if rank in _FakeCheck.crossed else 10.0
+            0.05 if rank in _FakeCheck.bad else 0.001,
+            80.0 if rank in _FakeCheck.crossed else 10.0,
+            liftable_weight=_FakeCheck.weights.get(rank, 0.5) if self.weigh else None,
         )
 
 
@@ -224,7 +228,15 @@ def test_cli_defaults_are_the_configs():
     from vtgrasp_cli.plan_cmd import plan_preshape_command
 
     params = inspect.signature(plan_preshape_command).parameters
-    for name in ("contact_checks", "opposition", "prefer_opposed", "samples", "seed", "method"):
+    for name in (
+        "contact_checks",
+        "opposition",
+        "prefer_opposed",
+        "pool_score",
+        "samples",
+        "seed",
+        "method",
+    ):
         assert params[name].default.default == getattr(plan_preshape.PlanPreshapeConfig, name)
 
 
@@ -245,6 +257,34 @@ def test_prefer_opposed_takes_the_best_of_the_feasible_pool(scene_run, tmp_path,
         assert record["objective"]["total"] == pytest.approx(feasible[2]["total"])
     finally:
         _FakeCheck.crossed = set()
+
+
+def test_the_weight_score_takes_the_pool_member_that_holds_the_most(
+    scene_run, tmp_path, monkeypatch
+):
+    """``--pool-score weight``: of the first 4 feasible candidates, the one whose checked
+    contacts hold the most weight (the fake: 1.4 for the second, 0.5 for the others), whatever
+    their opposition (all 10 deg here); bad scores are refused."""
+    models = _shipped_models_with_fake_check(monkeypatch, bad=set())
+    _FakeCheck.weights = {1: 1.4}
+    try:
+        run = tmp_path / "weighed"
+        shutil.copytree(scene_run, run)
+        config = plan_preshape.PlanPreshapeConfig(run=run, models=models, pool_score="weight")
+        record = plan_preshape.run(config)
+        feasible = [c for c in record["candidates"] if "score" in c]
+        assert len(feasible) == 4 and record["pool_score"] == "weight"
+        assert [c["contact_check_liftable_weight"] for c in feasible] == [0.5, 1.4, 0.5, 0.5]
+        assert [c.get("rejected") for c in feasible] == [
+            "outscored",
+            None,
+            "outscored",
+            "outscored",
+        ]
+        with pytest.raises(InputError, match="--pool-score"):
+            plan_preshape.run(dataclasses.replace(config, pool_score="luck"))
+    finally:
+        _FakeCheck.weights = {}
 
 
 def test_the_approach_check_needs_pointsdf_and_is_off_when_paper_faithful(tmp_path):
