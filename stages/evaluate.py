@@ -382,6 +382,7 @@ ORACLE = {
     "ik_batch": 64,
     "link_clearance": True,
     "table_clearance": TABLE_CLEARANCE,
+    "back_offs": (0.0, 0.015, 0.03, 0.045),
 }
 """The ``oracle`` method's :class:`stages.planning.oracle.OracleConfig`: of up to ``attempts``
 heuristic preshapes, the first ``ik_batch`` clear of the table and of self-collision go to the
@@ -390,7 +391,8 @@ most weight kept (set before any run: twice the contact-check budget of plan-pre
 enough draws that most tall scenes have eight); Eq. 5 with the links kept off the true mesh and
 the mesh cut 15 mm above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): on the
 first oracle run without them, 21 of 42 closings ended with fewer than two skins on the object
-and distal links on it instead."""
+and distal links on it instead. Each draw is also tried backed off 1.5, 3 and 4.5 cm along its
+approach (set before any run): without it no side approach cleared the objects."""
 
 
 def _plan_oracle(run: Path, task: SceneTask) -> None:

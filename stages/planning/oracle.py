@@ -38,6 +38,10 @@ class OracleConfig:
     table_clearance: float | None = None
     """m; the true mesh cut this far above the table for Eq. 5 (as ``plan-contact`` cuts SDF^;
     None: uncut)."""
+    back_offs: tuple[float, ...] = (0.0,)
+    """m; each drawn preshape is also tried with its palm this much further back along its
+    approach (palm -x), nearest first: the heuristic's 3 cm side standoff puts the distal
+    links into most objects (of 32 side draws on the soft scrub, none cleared it)."""
     choose: int = 1
     """Feasible candidates whose contacts are planned (Eq. 5 on the true mesh); of them the one
     whose contacts hold the most weight at the object's true centre of mass is kept
@@ -83,13 +87,15 @@ def plan_oracle(
     with HandSelfCollision() as self_collision:
         candidates = []
         for _ in range(cfg.attempts):
-            c = sample_preshape(T_world_box, model.extents, rng, cfg.heuristic)
-            if cfg.approach is not None and c.approach != cfg.approach:
+            drawn = sample_preshape(T_world_box, model.extents, rng, cfg.heuristic)
+            if cfg.approach is not None and drawn.approach != cfg.approach:
                 continue
-            if kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm) < table_z + cfg.clearance:
+            if not self_collision.check(drawn.q_hand).free:
                 continue
-            if self_collision.check(c.q_hand).free:
-                candidates.append(c)
+            for back in cfg.back_offs:
+                c = _backed_off(drawn, back)
+                if kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_z + cfg.clearance:
+                    candidates.append(c)
             if len(candidates) >= cfg.ik_batch:
                 break
         feasible = []
@@ -174,6 +180,18 @@ def plan_oracle(
     if cfg.link_clearance:
         contact_record["link_clearance"] = True
     return preshape, contact_record
+
+
+def _backed_off(preshape, distance: float):
+    """``preshape`` (a :class:`~stages.planning.heuristic_preshape.HeuristicPreshape`) with its
+    palm ``distance`` m further back along its approach (palm -x)."""
+    if distance == 0.0:
+        return preshape
+    from dataclasses import replace
+
+    T = preshape.T_world_palm.copy()
+    T[:3, 3] -= distance * T[:3, 0]
+    return replace(preshape, T_world_palm=T)
 
 
 def _centre_of_mass(spawned) -> np.ndarray:
