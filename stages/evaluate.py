@@ -299,9 +299,11 @@ def _check_settings(out: Path, settings: dict[str, Any]) -> None:
                 f"{path}: schema {stored.get('schema')!r}, expected {SETTINGS_SCHEMA!r}"
             )
         old = stored.get("settings", {})
-        diff = [k for k in settings if old.get(k) != settings[k]]
+        # both ways: an opt-in setting is recorded only when on (``approach_sdf``)
+        keys = list(settings) + [k for k in old if k not in settings]
+        diff = [k for k in keys if old.get(k) != settings.get(k)]
         if diff:
-            parts = ", ".join(f"{k} {old.get(k)!r} -> {settings[k]!r}" for k in diff)
+            parts = ", ".join(f"{k} {old.get(k)!r} -> {settings.get(k)!r}" for k in diff)
             raise InputError(
                 f"{out} holds an evaluation with other settings ({parts}); use another --out"
             )

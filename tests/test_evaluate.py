@@ -252,6 +252,13 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
     evaluate.run(_config(out, dummy_models))
     with pytest.raises(InputError, match="other settings"):
         evaluate.run(_config(out, dummy_models, seed=1))
+    # an opt-in setting recorded only when on is compared too, in both directions
+    opted = tmp_path / "opted"
+    evaluate.run(_config(opted, dummy_models, approach_sdf=True))
+    with pytest.raises(InputError, match="approach_sdf True -> None"):
+        evaluate.run(_config(opted, dummy_models))
+    with pytest.raises(InputError, match="pool_score None -> 'weight'"):
+        evaluate.run(_config(out, dummy_models, pool_score="weight"))
 
 
 @pytest.mark.parametrize(
