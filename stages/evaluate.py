@@ -387,14 +387,16 @@ ORACLE = {
     "back_offs": (0.0, 0.015, 0.03, 0.045),
 }
 """The ``oracle`` method's :class:`stages.planning.oracle.OracleConfig`: of up to ``attempts``
-heuristic preshapes, the first ``ik_batch`` clear of the table and of self-collision go to the
-arm IK, and of the feasible ones the first ``choose`` get contact plans, the one that holds the
-most weight kept (set before any run: twice the contact-check budget of plan-preshape, and
-enough draws that most tall scenes have eight); Eq. 5 with the links kept off the true mesh and
-the mesh cut 15 mm above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): on the
-first oracle run without them, 21 of 42 closings ended with fewer than two skins on the object
-and distal links on it instead. Each draw is also tried backed off 1.5, 3 and 4.5 cm along its
-approach (set before any run): without it no side approach cleared the objects."""
+heuristic preshapes, those clear of the table and of self-collision go to the arm IK until
+``ik_batch`` are drawn (a draw's back-offs stay together, so a few more may go), and of the
+feasible ones the first ``choose`` get contact plans, the one that holds the most weight kept
+(set before any run: twice the contact-check budget of plan-preshape, and enough draws that most
+tall scenes have eight); Eq. 5 with the links kept off the true mesh and the mesh cut 15 mm
+above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): on the first oracle run
+without them, 21 of 42 closings ended with fewer than two skins on the object and distal links
+on it instead. Each draw is also tried backed off 1.5, 3 and 4.5 cm along its approach (set
+before any run): without it side approaches had their distal links in the object, and the
+tuna can, the jellos and the chain had no preshape at all."""
 
 
 def _plan_oracle(run: Path, task: SceneTask) -> None:

@@ -199,7 +199,7 @@ def _controller_sdf(cfg: ExecuteConfig, run_dir: Path, scene: dict, contact: dic
     None)``."""
     from stages.control.registry import get_controller
 
-    if not (get_controller(cfg.controller).needs_sdf or cfg.episode.squeeze.mode == "balanced"):
+    if not (get_controller(cfg.controller).needs_sdf or cfg.episode.squeeze.needs_sdf):
         return None, None
     source = contact.get("sdf", "none") if cfg.sdf == "plan" else cfg.sdf
     if source in (None, "none"):

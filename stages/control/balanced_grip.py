@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from stages.control.centroid_grip import CentroidGrip
-from stages.geometry.friction_cone import FRICTION_EDGES, pyramid_edges
+from stages.geometry.friction_cone import FRICTION_EDGES, pyramid_wrenches
 from stages.robot.joints import N_FINGERS
 
 GRIP_FRICTION = 0.8
@@ -73,13 +73,10 @@ def balanced_forces(
         return None
     centre = points[gripping].mean(axis=0)
     edges = FRICTION_EDGES
-    pyramids = [pyramid_edges(inward[f], mu, edges) for f in gripping]
-    n = len(gripping) * edges
-    A_eq = np.zeros((6, n))
-    for i, (f, pyramid) in enumerate(zip(gripping, pyramids, strict=True)):
-        cols = slice(i * edges, (i + 1) * edges)
-        A_eq[:3, cols] = pyramid.T
-        A_eq[3:, cols] = np.cross(points[f] - centre, pyramid).T
+    columns = [pyramid_wrenches(points[f], inward[f], mu, centre, edges) for f in gripping]
+    pyramids = [pyramid for pyramid, _ in columns]
+    A_eq = np.concatenate([wrenches for _, wrenches in columns], axis=1)  # (6, n)
+    n = A_eq.shape[1]
     A_ub = np.zeros((len(gripping), n))  # -N_i <= -1
     for i in range(len(gripping)):
         A_ub[i, i * edges : (i + 1) * edges] = -1.0
@@ -100,47 +97,28 @@ def balanced_forces(
 
 
 class BalancedGrip(CentroidGrip):
-    """The balanced grip's command at every control step: :class:`CentroidGrip`'s, with the
-    forces of :func:`balanced_forces` for the ``inward`` (4, 3) contact normals (palm frame)."""
+    """The balanced grip's command at every control step: :class:`CentroidGrip`'s (the same
+    arguments), with the forces of :func:`least_friction_forces` for the ``inward`` (4, 3) unit
+    contact normals (palm frame) fixed at the switch."""
 
-    def __init__(
-        self,
-        q_measured,
-        digits,
-        inward,
-        servo_torque,
-        rate_hz: float,
-        config,
-        kinematics=None,
-        effort_cap: float = 0.7,
-        joint_gains: tuple[np.ndarray, np.ndarray] | None = None,
-    ):
-        import torch
-
-        from stages.robot.kinematics import shared_hand_kinematics
-
-        kinematics = kinematics or shared_hand_kinematics()
-        q_t = torch.as_tensor(np.asarray(q_measured, float), dtype=kinematics.dtype)
-        points = kinematics.fingertips(q_t).points[0].numpy()  # (4, 3) palm
+    def __init__(self, *args, inward, **kwargs):
         inward = np.asarray(inward, float)
         self.inward = inward / np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-12)
         """(4, 3) unit inward contact normals, palm frame."""
-        found = least_friction_forces(points, self.inward, np.asarray(digits, bool))
-        self._fixed = None if found is None else found[0]
-        self.friction_used = None if found is None else found[1]
+        self._fixed: np.ndarray | None = None
+        self.friction_used: float | None = None
         """The friction the forces need (None: none within the planning friction)."""
-        self.balanced = self._fixed is not None
+        super().__init__(*args, **kwargs)
+
+    def _at_switch(self, points: np.ndarray) -> None:
+        found = least_friction_forces(points, self.inward, self.gripping)
+        if found is not None:
+            self._fixed, self.friction_used = found
+
+    @property
+    def balanced(self) -> bool:
         """Whether the forces are the programme's (False: the centroid grip's fallback)."""
-        super().__init__(
-            q_measured,
-            digits,
-            servo_torque,
-            rate_hz,
-            config,
-            kinematics,
-            effort_cap,
-            joint_gains,
-        )
+        return self._fixed is not None
 
     def unit_forces(self, points: np.ndarray) -> np.ndarray:
         if self._fixed is None:

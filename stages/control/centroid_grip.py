@@ -66,7 +66,9 @@ class CentroidGrip:
         effort_cap: N*m, the hand motors' torque cap.
 
     :meth:`command` (step k = 1, 2, ...: the squeeze's ``steps`` first, then the lift and the
-    hold) gives ``(q (16,) rad, torque (16,) N*m)``: the PD's targets and the feedforward torque.
+    hold) gives ``(q (16,) rad, torque (16,) N*m, (stiffness, damping) (16, 16) each)``: the PD's
+    targets, the feedforward torque and the PD's gains. A subclass changes the forces by
+    :meth:`unit_forces`, and may fix them at the switch in :meth:`_at_switch`.
     """
 
     def __init__(
@@ -94,8 +96,9 @@ class CentroidGrip:
         self.ramp_steps = max(1, round(cfg.duration * rate_hz))
         self.steps = self.ramp_steps + round(cfg.hold * rate_hz)
         self.stiffness = 0.0
+        self._at_switch(self._points(self.q_hold))
         if self.gripping.any():
-            forces, torque = self._forces(self.q_hold, 1.0)
+            forces, torque, _ = self._forces(self.q_hold, 1.0)
             mean_force = float(np.linalg.norm(forces[self.gripping], axis=1).mean())
             largest = float(np.abs(torque).max())
             self.stiffness = min(
@@ -103,10 +106,21 @@ class CentroidGrip:
                 cfg.cap_margin * effort_cap / max(largest, 1e-12),
             )
 
-    def _forces(self, q: np.ndarray, stiffness: float, gains: bool = False):
-        """(4, 3) N fingertip forces (palm frame; zero rows for tips that do not grip) and the
-        (16,) N*m joint torques ``sum_i J_i^T f_i`` at joints ``q`` for spring ``stiffness``
-        (with ``gains``, also the (16, 16) joint stiffness and damping)."""
+    def _at_switch(self, points: np.ndarray) -> None:
+        """Called once with the fingertip points (4, 3) m palm at the switch, before the forces
+        are sized (nothing to do here: the centroid pull follows the tips)."""
+
+    def _points(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) m, the fingertip points at joints ``q``, palm frame."""
+        import torch
+
+        q_t = torch.as_tensor(np.asarray(q, float), dtype=self.kinematics.dtype)
+        return self.kinematics.fingertips(q_t).points[0].numpy()
+
+    def _forces(self, q: np.ndarray, stiffness: float):
+        """(4, 3) N fingertip forces (palm frame; zero rows for tips that do not grip), the
+        (16,) N*m joint torques ``sum_i J_i^T f_i`` at joints ``q`` for spring ``stiffness``,
+        and the (16, 16) joint stiffness and damping."""
         import torch
 
         kin = self.kinematics
@@ -125,9 +139,7 @@ class CentroidGrip:
                 across = TANGENT_STIFFNESS * (np.eye(3) - np.outer(d, d))
                 K[s, s] += Jf.T @ across @ Jf
                 D[s, s] += TANGENT_DAMPING * Jf.T @ Jf
-        if gains:
-            return forces, torque, (K, D)
-        return forces, torque
+        return forces, torque, (K, D)
 
     def unit_forces(self, points: np.ndarray) -> np.ndarray:
         """(4, 3) fingertip forces (palm frame) at unit scale for fingertip points ``points``
@@ -146,5 +158,5 @@ class CentroidGrip:
         """``(q (16,) rad, torque (16,) N*m, (stiffness, damping) (16, 16) each)`` for control
         step ``k`` >= 1 from the joints measured at its start."""
         s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
-        _, grip, gains = self._forces(np.asarray(q_measured, float), self.stiffness, True)
+        _, grip, gains = self._forces(np.asarray(q_measured, float), self.stiffness)
         return self.q_hold.copy(), (1.0 - s) * self.start_torque + s * grip, gains

@@ -88,6 +88,17 @@ class SqueezeConfig:
     """Share of a joint's torque cap a target may use (ESTIMATE, set before any run: 20 % of
     the cap left for the integral correction; not tuned on an evaluation)."""
 
+    @property
+    def torque_grip(self) -> bool:
+        """Whether the squeeze drives the hand by torques on its joint PD (``centroid``,
+        ``balanced``) rather than by position targets."""
+        return self.mode in ("centroid", "balanced")
+
+    @property
+    def needs_sdf(self) -> bool:
+        """Whether the squeeze pushes along SDF^'s normals (``balanced``)."""
+        return self.mode == "balanced"
+
 
 def squeeze_offsets(config: SqueezeConfig | None = None) -> np.ndarray:
     """(16,) rad increments of the heuristic."""

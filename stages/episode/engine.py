@@ -352,8 +352,8 @@ def run_episode(
 
     # 4. squeeze, 5. gate, 6. lift, hold, judge
     t0 = time.perf_counter()
-    centroid = cfg.squeeze.mode in ("centroid", "balanced")
-    if centroid:  # the grip drives the hand by torques on the joint PD from here on
+    torque_grip = cfg.squeeze.torque_grip
+    if torque_grip:  # the grip drives the hand by torques on the joint PD from here on
         grip_args = (
             world.hand_joint_torques(),
             rate,
@@ -363,12 +363,12 @@ def run_episode(
             world.hand_pd_gains(),
         )
         q_switch = world.hand_joint_positions()
-        if cfg.squeeze.mode == "balanced":
+        if cfg.squeeze.needs_sdf:
             squeeze = BalancedGrip(
                 q_switch,
                 np.ones(4, bool),
-                _inward_normals(q_switch, T_world_palm, grip_sdf or sdf, kin),
                 *grip_args,
+                inward=_inward_normals(q_switch, T_world_palm, grip_sdf or sdf, kin),
             )
             result["grip_friction_needed"] = squeeze.friction_used
         else:
@@ -393,7 +393,7 @@ def run_episode(
         """The squeeze's command for its next step, from the BioTacs' last sample."""
         nonlocal step
         step += 1
-        if centroid:
+        if torque_grip:
             q_cmd, torque, gains = squeeze.command(step, world.hand_joint_positions())
             return q_cmd, None, (torque, gains)
         force = np.clip(world.tactile.tared(raw), 0.0, None) * newton_per_count

@@ -25,3 +25,14 @@ def pyramid_edges(normal: np.ndarray, mu: float, edges: int = FRICTION_EDGES) ->
     t2 = np.cross(normal, t1)
     angles = 2.0 * math.pi * np.arange(edges) / edges
     return normal + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+
+
+def pyramid_wrenches(
+    point: np.ndarray, normal: np.ndarray, mu: float, about: np.ndarray, edges: int = FRICTION_EDGES
+) -> tuple[np.ndarray, np.ndarray]:
+    """The friction pyramid's edges (edges, 3) at contact ``point`` (3,) m and the (6, edges)
+    wrenches they exert, force over moment about ``about`` (3,) m: the columns of a grasp
+    matrix, whose non-negative combinations are the contact's forces and their wrenches."""
+    pyramid = pyramid_edges(normal, mu, edges)
+    arm = np.asarray(point, float) - np.asarray(about, float)
+    return pyramid, np.concatenate([pyramid.T, np.cross(arm, pyramid).T])

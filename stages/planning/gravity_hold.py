@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stages.geometry.friction_cone import FRICTION_EDGES, pyramid_edges
+from stages.geometry.friction_cone import FRICTION_EDGES, pyramid_wrenches
 
 PLANNING_TORSION = 0.003
 """m, the torsional friction the planner assumes per unit normal force: the BioTac skin's
@@ -53,7 +53,6 @@ def liftable_weight(
     if not np.isfinite(centre_of_mass).all():
         return 0.0
     normals = normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-    arms = points - np.asarray(centre_of_mass, float)
     K = len(points)
     if K == 0:
         return 0.0
@@ -64,9 +63,9 @@ def liftable_weight(
     A_ub, b_ub = [], []
     for i in range(K):
         base = i * per
-        pyramid = pyramid_edges(normals[i], mu, edges)
-        A_eq[:3, base : base + edges] = pyramid.T
-        A_eq[3:, base : base + edges] = np.cross(arms[i], pyramid).T
+        _, A_eq[:, base : base + edges] = pyramid_wrenches(
+            points[i], normals[i], mu, centre_of_mass, edges
+        )
         A_eq[3:, base + edges] = normals[i]  # torsion about the normal, + and -
         A_eq[3:, base + edges + 1] = -normals[i]
         row = np.zeros(n_var)  # normal force N_i = sum of pyramid weights <= 1

@@ -71,12 +71,12 @@ def test_the_grip_keeps_its_forces_fixed_and_falls_back_to_the_centroid(kinemati
     tips = kinematics.fingertips(torch.as_tensor(HAND_OPEN, dtype=kinematics.dtype))
     pads = tips.normals[0].numpy()
     args = (np.zeros(16), 100.0, cfg, kinematics, 0.7, gains)
-    fixed = BalancedGrip(HAND_OPEN, np.ones(4, bool), -pads, *args)
+    fixed = BalancedGrip(HAND_OPEN, np.ones(4, bool), *args, inward=-pads)
     moved = HAND_OPEN + 0.05
     if fixed.balanced:
         np.testing.assert_allclose(fixed.forces(moved), fixed.forces(HAND_OPEN))
     one_side = np.tile(pads[0], (4, 1))
-    fallback = BalancedGrip(HAND_OPEN, np.ones(4, bool), one_side, *args)
+    fallback = BalancedGrip(HAND_OPEN, np.ones(4, bool), *args, inward=one_side)
     assert not fallback.balanced and fallback.friction_used is None
     points = tips.points[0].numpy()
     centroid = points.mean(axis=0) - points

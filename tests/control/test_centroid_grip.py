@@ -76,7 +76,7 @@ def test_the_torques_ramp_in_from_the_servos_and_the_pd_holds_the_switch_pose(ki
     _, last, _ = grip.command(grip.ramp_steps, HAND_OPEN)
     _, later, _ = grip.command(grip.steps + 50, HAND_OPEN)
     np.testing.assert_allclose(first, start, atol=0.01)  # smoothstep: barely moved at step 1
-    _, wanted = grip._forces(HAND_OPEN, grip.stiffness)
+    _, wanted, _ = grip._forces(HAND_OPEN, grip.stiffness)
     np.testing.assert_allclose(last, wanted)
     np.testing.assert_allclose(later, wanted)  # kept through the lift and the hold
     np.testing.assert_array_equal(q0, HAND_OPEN)
