@@ -299,7 +299,7 @@ def _execute(
     from stages.io.atomic import write_bytes
     from stages.io.episode import EPISODE_FILE, write_episode
     from stages.robot.kinematics import shared_robot_kinematics
-    from stages.sim.world import World
+    from stages.sim.worlds import make_world
 
     t_start = time.perf_counter()
     pre_path, con_path = str(run_dir / "preshape.json"), str(run_dir / "contact.json")
@@ -322,9 +322,11 @@ def _execute(
         from stages.models.bundle import hc_gate_for_run
 
         gate = hc_gate_for_run(run_dir, cfg.models)
-    episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if cfg.pictures else ())
+    # only PyBullet renders: a MuJoCo episode draws no grasp.png / tactile.png
+    pictures = cfg.pictures and sim.engine == "pybullet"
+    episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if pictures else ())
     kinematics = shared_robot_kinematics()
-    with World(sim, robot="full", seed=cfg.seed) as world:
+    with make_world(sim, robot="full", seed=cfg.seed) as world:
         _, spawned, check = rebuild_scene(world, scene, where=str(run_dir / "scene.json"))
         if not check.matches:
             log.warning("settled object differs from scene.json's truth: %s", check)
@@ -355,7 +357,7 @@ def _execute(
         },
     )
     files = [EPISODE_FILE]
-    if cfg.pictures and "closed" in episode.pictures:
+    if pictures and "closed" in episode.pictures:
         views = [episode.pictures[k] for k in ("closed", "lifted") if k in episode.pictures]
         write_bytes(run_dir / "grasp.png", png_bytes(np.concatenate(views, axis=0)))
         tips = result["fingertips_in_contact"]["tactile"]
@@ -369,7 +371,7 @@ def _execute(
         )
         files += ["grasp.png", "tactile.png"]
     result["files"] = files
-    if cfg.pictures:
+    if pictures:
         from stages.show import SHOW_FILE
 
         files.append(SHOW_FILE)  # drawn once outcome.json is written (_execute_once)

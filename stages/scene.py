@@ -25,7 +25,7 @@ import json
 import logging
 import math
 import shutil
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -220,7 +220,7 @@ def _run(config: SceneConfig) -> SceneResult:
             "settle_time": settle_time,
         },
         "extra": config.extra,
-        "physics": sim_config.record(),
+        "physics": replace(sim_config, engine="pybullet").record(),  # (only PyBullet renders)
     }
     scene_text = json.dumps(scene, indent=2) + "\n"
     _remove_downstream(run_dir, scene_text.encode("utf-8"))

@@ -1,8 +1,9 @@
 """Contact queries between the robot and the object's bodies: which links touch it, where each
 BioTac skin touches it and how hard.
 
-All from PyBullet's contact points of the last physics step (``getContactPoints``: position on
-the robot link, world frame, m; normal force, N). Finger order: index, middle, ring, thumb.
+All from the world's contact points of the last physics step
+(:meth:`stages.sim.world.World.contact_points`, or the MuJoCo world's: position, world frame, m;
+normal force, N; friction force vector, N). Finger order: index, middle, ring, thumb.
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from stages.robot.description import SKIN_LINKS
 
@@ -47,38 +47,22 @@ def skin_contact_state(world, bodies) -> SkinContacts:
     force = np.zeros(4)
     tangential = np.zeros(4)
     for f, skin in enumerate(SKIN_LINKS):
-        hits = [
-            hit
-            for body in bodies
-            for hit in p.getContactPoints(
-                world.robot, body, linkIndexA=world.link_index[skin], physicsClientId=world.client
-            )
-        ]
+        hits = world.contact_points(bodies, link=skin)
         if not hits:
             continue
         touching[f] = True
-        weights = np.array([max(hit[9], 0.0) for hit in hits])
-        where = np.array([hit[5] for hit in hits])
+        weights = np.array([max(hit.normal_force, 0.0) for hit in hits])
+        where = np.array([hit.position for hit in hits])
         total = weights.sum()
         points[f] = (weights[:, None] * where).sum(0) / total if total > 0 else where.mean(0)
         force[f] = float(weights.sum())
-        # getContactPoints: [10] lateral friction 1 (N) along [11], [12] along [13]
-        friction = sum(
-            hit[10] * np.asarray(hit[11]) + hit[12] * np.asarray(hit[13]) for hit in hits
-        )
-        tangential[f] = float(np.linalg.norm(friction))
+        tangential[f] = float(np.linalg.norm(sum(hit.friction for hit in hits)))
     return SkinContacts(touching, points, force, tangential)
 
 
 def links_touching(world, bodies) -> list[str]:
     """Names of the robot links touching any of ``bodies`` now (sorted)."""
-    names = {index: name for name, index in world.link_index.items()}
-    hit = {
-        names.get(c[3], str(c[3]))
-        for body in bodies
-        for c in p.getContactPoints(world.robot, body, physicsClientId=world.client)
-    }
-    return sorted(hit)
+    return sorted({hit.link for hit in world.contact_points(bodies)})
 
 
 def skin_contacts(world, bodies) -> list[bool]:
@@ -88,6 +72,4 @@ def skin_contacts(world, bodies) -> list[bool]:
 
 def touching(world, bodies) -> bool:
     """Any robot link touches any of ``bodies`` now."""
-    return any(
-        p.getContactPoints(world.robot, body, physicsClientId=world.client) for body in bodies
-    )
+    return bool(world.contact_points(bodies))

@@ -84,7 +84,7 @@ class EpisodeResult:
 class _ObjectPoseTrace:
     """The object frame's world pose at every control step, for the log's ``object_pose``.
 
-    Each step only reads the main body's base (centre-of-mass) pose from PyBullet; the rows,
+    Each step only reads the main body's base (centre-of-mass) pose from the engine; the rows,
     xyz m + quaternion xyzw of ``T_world_com @ inv(T_obj_com)`` (the object frame, as
     ``SpawnedObject.pose_world_obj``), are made in one batch by :meth:`rows`. A per-step
     conversion through scipy cost about 0.1 ms a step; the batch gives the same numbers (the
@@ -94,16 +94,12 @@ class _ObjectPoseTrace:
     def __init__(self, spawned):
         from stages.geometry.rigid import invert
 
-        self._client, self._body = spawned.client_id, spawned.body_ids[0]
+        self._spawned = spawned
         self._T_com_obj = invert(spawned.T_obj_com[0])
         self._samples: list[tuple[tuple[float, ...], tuple[float, ...]]] = []
 
     def sample(self) -> None:
-        import pybullet as p
-
-        self._samples.append(
-            p.getBasePositionAndOrientation(self._body, physicsClientId=self._client)
-        )
+        self._samples.append(self._spawned.base_pose(0))
 
     def rows(self) -> list[np.ndarray]:
         """(7,) float64 pose rows, one per :meth:`sample`."""

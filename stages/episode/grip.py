@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 
 from stages.episode.contacts import SkinContacts
 
@@ -19,17 +18,12 @@ GRAVITY = 9.81
 
 def object_mass(world, bodies) -> float:
     """kg, the summed mass of the object's bodies (every link)."""
-    total = 0.0
-    for body in bodies:
-        for link in range(-1, p.getNumJoints(body, physicsClientId=world.client)):
-            total += p.getDynamicsInfo(body, link, physicsClientId=world.client)[0]
-    return total
+    return world.object_mass(bodies)
 
 
 def object_friction(world, bodies) -> float:
-    """The object's lateral friction coefficient (its base link's; PyBullet multiplies it with
-    the skin's for a contact pair)."""
-    return float(p.getDynamicsInfo(bodies[0], -1, physicsClientId=world.client)[1])
+    """The object's lateral friction coefficient (the pair's is the skin's times this)."""
+    return world.object_friction(bodies)
 
 
 def grip_margin(normal_force: np.ndarray, friction: float, mass: float) -> float:
@@ -44,11 +38,7 @@ def table_load(world, bodies, mass: float) -> float:
     table's contact points on ``bodies`` / (``mass`` kg * g). 1 for an object resting on the
     table alone; above 1 when the hand presses it into the table, whose extra push then vanishes
     at lift-off, so the grip's net force acts on the object alone; 0 once it is off the table."""
-    force = sum(
-        max(c[9], 0.0)
-        for body in bodies
-        for c in p.getContactPoints(body, world.table, physicsClientId=world.client)
-    )
+    force = world.table_force(bodies)
     weight = mass * GRAVITY
     return float(force / weight) if weight > 0 else math.nan
 

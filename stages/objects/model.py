@@ -95,6 +95,11 @@ class SpawnedObject:
         )
         return to_matrix(pos, quat)
 
+    def base_pose(self, index: int = 0) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """The base (centre-of-mass) frame of ``body_ids[index]`` now: position (3,) m and
+        quaternion (x, y, z, w), as the engine reports them (the cheapest pose query)."""
+        return p.getBasePositionAndOrientation(self.body_ids[index], physicsClientId=self.client_id)
+
     def pose_world_obj(self) -> np.ndarray:
         """(4, 4) current pose of the object frame in the world, from the main body (for the
         chain: the object frame rigidly attached to its first link)."""

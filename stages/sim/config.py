@@ -24,6 +24,13 @@ give any subset; see :func:`load_sim_config`. Field layout::
     table            size, center_xy, top_z, lateral_friction, rgba
     object_contact   default (ContactParams), overrides (object name -> ContactOverride)
     object_xy
+    engine           "pybullet" (the default) or "mujoco" (``execute`` only)
+    mujoco           elliptic_cones, impratio, noslip_iterations, solver_iterations,
+                     contact_solref, contact_solimp, hand_servo_kp, hand_servo_kv
+                     (read only with engine = "mujoco")
+
+A record (:meth:`SimConfig.record`) names ``engine`` and ``mujoco`` only when the engine is
+MuJoCo, so the records of PyBullet runs are the same as before the MuJoCo backend existed.
 """
 
 from __future__ import annotations
@@ -291,6 +298,47 @@ class ObjectContactConfig:
         return params.softened(override.contact_stiffness, mass, override.damping_ratio)
 
 
+ENGINES = ("pybullet", "mujoco")
+"""Physics engines the episode engine can run on (:func:`stages.sim.worlds.make_world`)."""
+
+
+@dataclass(frozen=True)
+class MujocoConfig:
+    """MuJoCo's contact solver and the hand's servo there (:mod:`stages.sim.mujoco_world`).
+
+    Everything else (time step, frictions, effort caps, damping, motor inertia, table, objects)
+    is read from the same groups as PyBullet's, so the two engines run the same world. Sources:
+    ``shared/reference/grasp_physics_anchors.md`` (DexGraspBench's MuJoCo grasp test; the
+    Menagerie Allegro scene; the pinch measured here in both engines).
+    """
+
+    elliptic_cones: bool = True
+    """Elliptic friction cones (the Menagerie Allegro scene, DexGraspBench; a high
+    ``impratio`` needs them, google-deepmind/mujoco #786); False: pyramidal."""
+    impratio: float = _bounded(10.0, ge=1.0)
+    """Ratio of frictional to normal constraint impedance (DexGraspBench: 10; MuJoCo's
+    modelling guide's advice against slip)."""
+    noslip_iterations: int = _bounded(2, ge=0)
+    """Post-solver no-slip iterations (DexGraspBench: 2; with 0 the anchors' pinch slid 6-22 mm,
+    with 2 it held within 0.3 mm like PyBullet's)."""
+    solver_iterations: int = _bounded(100, ge=1)
+    """Main solver iterations (MuJoCo's default)."""
+    contact_solref: tuple[float, float] = _bounded((0.005, 1.0), gt=0.0)
+    """(time constant s, damping ratio) of every contact (DexGraspBench); MuJoCo raises a time
+    constant below two time steps to two time steps (6.7 ms at 1/300 s)."""
+    contact_solimp: tuple[float, float, float] = _bounded((0.5, 0.99, 1e-4), gt=0.0)
+    """(d0, d_width, width m) impedance of every contact (DexGraspBench)."""
+    hand_servo_kp: float = _bounded(20.0, gt=0.0)
+    """N*m/rad, the hand's position servo (when ``drive.hand_joint_pd`` is off): a stand-in for
+    PyBullet's stiff servo, which pushes with its whole cap at any error; at 20 N*m/rad the
+    0.7 N*m cap is reached 2 degrees past the target. ESTIMATE, set before any run: the
+    stiffest gain that is stable at 1/300 s with the motors' inertia (``drive.hand_armature``,
+    natural frequency 141 rad/s, 0.47 rad per step)."""
+    hand_servo_kv: float = _bounded(0.3, ge=0.0)
+    """N*m*s/rad, the servo's damping (about critical, 2 sqrt(kp J) = 0.28, for the motor
+    inertia 1e-3 kg*m^2)."""
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """The whole simulated world (see the module docstring for the layout)."""
@@ -305,6 +353,15 @@ class SimConfig:
     object_contact: ObjectContactConfig = field(default_factory=ObjectContactConfig)
     object_xy: tuple[float, float] = (0.62, 0.0)
     """m; the fixed test location of the object on the table, in front of the robot."""
+    engine: str = "pybullet"
+    """The physics engine of ``execute``'s episodes (:data:`ENGINES`); the scene, the camera
+    and data collection are PyBullet's whatever it says."""
+    mujoco: MujocoConfig = field(default_factory=MujocoConfig)
+    """MuJoCo's solver and hand servo (read only with ``engine = "mujoco"``)."""
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
 
     @property
     def steps_per_control(self) -> int:
@@ -316,8 +373,12 @@ class SimConfig:
 
     def record(self) -> dict[str, Any]:
         """Every value as a JSON-ready dict (tuples as lists, ``None`` as null); the inverse of
-        :meth:`from_record`."""
-        return _to_record(self)
+        :meth:`from_record`. ``engine`` and ``mujoco`` are left out for PyBullet (the records
+        of PyBullet runs stay what they were before the MuJoCo backend)."""
+        record = _to_record(self)
+        if self.engine == "pybullet":
+            del record["engine"], record["mujoco"]
+        return record
 
     @classmethod
     def from_record(cls, record: Mapping[str, Any], source: str = "physics record") -> SimConfig:
@@ -436,6 +497,10 @@ def _parse_value(hint, value, base, metadata, name: str, source: str, complete: 
 
 
 def _parse_scalar(hint, value, metadata, name: str, source: str):
+    if hint is str:
+        if not isinstance(value, str):
+            raise InputError(f"{source}: {name}: expected a name in quotes, got {_kind(value)}")
+        return value
     if hint is bool:
         if not isinstance(value, bool):
             raise InputError(f"{source}: {name}: expected true or false, got {_kind(value)}")

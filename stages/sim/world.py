@@ -64,6 +64,27 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
     )
 
 
+def hand_pd_gains(drive) -> tuple[np.ndarray, np.ndarray]:
+    """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's gains of a :class:`DriveConfig`
+    (Allegro order: index, middle, ring, thumb, joints 0-3 each)."""
+    kp = np.array(3 * list(drive.hand_pd_kp_finger) + list(drive.hand_pd_kp_thumb), float)
+    kd = np.array(3 * list(drive.hand_pd_kd_finger) + list(drive.hand_pd_kd_thumb), float)
+    return kp, kd
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """One contact point between a robot link and an object body in the last physics step:
+    ``link`` the robot link's name, ``position`` (3,) m world (PyBullet: on the link; MuJoCo:
+    between the surfaces), ``normal_force`` N, ``friction`` (3,) N world, the friction force
+    vector (PyBullet: its two lateral friction forces along their directions)."""
+
+    link: str
+    position: np.ndarray
+    normal_force: float
+    friction: np.ndarray
+
+
 @dataclass(frozen=True)
 class BodyPose:
     """Pose of a body's URDF/mesh frame: ``position`` (3,) m and ``quaternion`` (4,) xyzw."""
@@ -79,8 +100,11 @@ class BodyPose:
 
 
 class World:
-    """One simulated world. ``robot``: "full" (LBR4 + hand on the table), "hand" (the hand alone,
-    fixed at ``T_world_palm``) or None (table only). Close it with :meth:`close` or ``with``."""
+    """One simulated world on PyBullet. ``robot``: "full" (LBR4 + hand on the table), "hand"
+    (the hand alone, fixed at ``T_world_palm``) or None (table only). Close it with
+    :meth:`close` or ``with``."""
+
+    engine = "pybullet"
 
     def __init__(
         self,
@@ -216,10 +240,7 @@ class World:
 
     def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order)."""
-        d = self.config.drive
-        kp = np.array(3 * list(d.hand_pd_kp_finger) + list(d.hand_pd_kp_thumb), float)
-        kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
-        return kp, kd
+        return hand_pd_gains(self.config.drive)
 
     def use_hand_joint_pd(self) -> None:
         """Drive the hand by the Allegro's joint PD from now on (a no-op when it already is):
@@ -324,6 +345,47 @@ class World:
         position = model.resting_position(xy, self.config.table.top_z)
         contact = self.config.object_contact.for_object(model.name, model.mass)
         return model.spawn(self.client, position, yaw, visual=visual, contact=contact)
+
+    # ----------------------------------------------------------------------------- contacts
+
+    def contact_points(self, bodies, link: str | None = None) -> list[ContactPoint]:
+        """The contact points of the last physics step between the robot (or its link
+        ``link``) and any of ``bodies``, body by body in PyBullet's order."""
+        c = self.client
+        names = {index: name for name, index in self.link_index.items()}
+        extra = {} if link is None else {"linkIndexA": self.link_index[link]}
+        return [
+            ContactPoint(
+                names.get(hit[3], str(hit[3])),
+                np.asarray(hit[5]),
+                hit[9],
+                # getContactPoints: [10] lateral friction 1 (N) along [11], [12] along [13]
+                hit[10] * np.asarray(hit[11]) + hit[12] * np.asarray(hit[13]),
+            )
+            for body in bodies
+            for hit in p.getContactPoints(self.robot, body, physicsClientId=c, **extra)
+        ]
+
+    def table_force(self, bodies) -> float:
+        """N, the table's summed normal push on ``bodies`` in the last physics step."""
+        return sum(
+            max(hit[9], 0.0)
+            for body in bodies
+            for hit in p.getContactPoints(body, self.table, physicsClientId=self.client)
+        )
+
+    def object_mass(self, bodies) -> float:
+        """kg, the summed mass of ``bodies`` (every link)."""
+        total, c = 0.0, self.client
+        for body in bodies:
+            for link in range(-1, p.getNumJoints(body, physicsClientId=c)):
+                total += p.getDynamicsInfo(body, link, physicsClientId=c)[0]
+        return total
+
+    def object_friction(self, bodies) -> float:
+        """The object's lateral friction coefficient (its base link's; PyBullet multiplies it
+        with the skin's for a contact pair)."""
+        return float(p.getDynamicsInfo(bodies[0], -1, physicsClientId=self.client)[1])
 
     # ----------------------------------------------------------------------------- robot state
 

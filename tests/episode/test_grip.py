@@ -140,15 +140,16 @@ def test_table_load_is_the_tables_push_over_the_weight():
 
 def test_friction_use_sums_each_skins_friction_vectors(monkeypatch):
     """A skin's friction force is the length of its contact points' summed friction vectors
-    (Bullet's two lateral impulses per point along their directions), and its friction use is
-    that over mu times its normal force; fingers not touching have none."""
-    from types import SimpleNamespace
-
+    (PyBullet: its two lateral forces per point along their directions), and its friction use
+    is that over mu times its normal force; fingers not touching have none."""
     import stages.episode.contacts as contacts
+    import stages.sim.world as world_module
     from stages.robot.description import SKIN_LINKS
+    from stages.sim.world import World
 
     def point(position, normal_n, f1, d1, f2, d2):
-        # getContactPoints' layout: [5] position on A, [9] normal force, [10]-[13] friction
+        # getContactPoints' layout: [3] link A, [5] position on A, [9] normal force,
+        # [10]-[13] friction
         return (0, 0, 0, 0, 0, position, (0, 0, 0), (0, 0, 1), 0.0, normal_n, f1, d1, f2, d2)
 
     index_points = [
@@ -156,13 +157,13 @@ def test_friction_use_sums_each_skins_friction_vectors(monkeypatch):
         point((0.01, 0, 0), 3.0, -1.0, (1, 0, 0), 0.0, (0, 0, 1)),
     ]
 
-    def fake_contacts(robot, body, linkIndexA, physicsClientId):
+    def fake_contacts(robot, body, linkIndexA=None, physicsClientId=None):
         return index_points if linkIndexA == 0 else []
 
-    monkeypatch.setattr(contacts.p, "getContactPoints", fake_contacts)
-    world = SimpleNamespace(
-        robot=1, client=0, link_index={skin: k for k, skin in enumerate(SKIN_LINKS)}
-    )
+    monkeypatch.setattr(world_module.p, "getContactPoints", fake_contacts)
+    world = World.__new__(World)  # only what contact_points reads
+    world.robot, world.client = 1, 0
+    world.link_index = {skin: k for k, skin in enumerate(SKIN_LINKS)}
     state = contacts.skin_contact_state(world, [2])
     assert state.touching.tolist() == [True, False, False, False]
     assert state.normal_force[0] == pytest.approx(5.0)

@@ -20,6 +20,7 @@ from stages.sim.config import (
     ContactParams,
     DriveConfig,
     JointConfig,
+    MujocoConfig,
     ObjectContactConfig,
     PhysicsConfig,
     RobotContactConfig,
@@ -257,6 +258,11 @@ def test_changed_values_reach_pybullet(tmp_path):
 
 def test_the_record_holds_every_field():
     record = SimConfig().record()
+    # a PyBullet record leaves out the engine and MuJoCo's group (records as before them)
+    assert set(record) == {f.name for f in fields(SimConfig)} - {"engine", "mujoco"}
+    mujoco = replace(SimConfig(), engine="mujoco").record()
+    assert set(mujoco["mujoco"]) == {f.name for f in fields(MujocoConfig)}
+    record = {**record, "engine": mujoco["engine"], "mujoco": mujoco["mujoco"]}
     groups = {
         "physics": PhysicsConfig,
         "robot_contact": RobotContactConfig,

@@ -1,0 +1,23 @@
+"""The world of an episode on the engine its physics config names (``engine``).
+
+``execute`` builds its world here; the scene, the camera and data collection build PyBullet's
+:class:`stages.sim.world.World` directly (only PyBullet renders).
+"""
+
+from __future__ import annotations
+
+from stages.sim.config import SimConfig
+
+
+def make_world(config: SimConfig | None = None, **kwargs):
+    """A :class:`stages.sim.world.World` (``engine = "pybullet"``) or a
+    :class:`stages.sim.mujoco_world.MujocoWorld` (``"mujoco"``); ``kwargs`` as theirs
+    (``robot``, ``T_world_palm``, ``tactile``, ``seed``)."""
+    config = config or SimConfig()
+    if config.engine == "mujoco":
+        from stages.sim.mujoco_world import MujocoWorld
+
+        return MujocoWorld(config, **kwargs)
+    from stages.sim.world import World
+
+    return World(config, **kwargs)
