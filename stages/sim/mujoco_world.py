@@ -13,9 +13,10 @@ What MuJoCo does differently, and how it is set (:class:`stages.sim.config.Mujoc
 - **contact**: soft constraints with elliptic friction cones, ``impratio`` and no-slip
   iterations (DexGraspBench's MuJoCo grasp test); the BioTac skins have ``condim`` 6, i.e. a
   torsional friction of ``robot_contact.skin_spinning_friction`` m (the soft-finger disc) and
-  rolling friction, on top of sliding friction. A pair's coefficients are set as PyBullet's are
-  multiplied (skin 0.8 x object 1.0 = 0.8): the robot's and the table's geoms take priority over
-  the object's and carry the pair's product (one object per world);
+  rolling friction, on top of sliding friction. A pair's coefficients are Bullet's combination
+  of the two surfaces' (:func:`combined_friction`: skin 0.8 x object 1.0 = 0.8; torsion
+  0.003 x 1.0 + 0.001 x 0.8 = 3.8 mm): the robot's and the table's geoms take priority over
+  the object's and carry the pair's values (one object per world);
 - **the arm** follows its commands exactly (its joints are given the commanded positions and
   velocities every physics step, linearly within each 10 ms control period, with a large motor
   inertia so that contact forces do not move it): MuJoCo has no kinematic joints, and
@@ -67,6 +68,15 @@ ARM_ARMATURE = 1.0e4
 step (a stand-in for a kinematic joint; no physical value)."""
 SKIN_PRIORITY, ROBOT_PRIORITY = 2, 1
 """Geom priorities: a contact takes the higher-priority geom's friction and solver settings."""
+
+
+def combined_friction(a, b) -> list[float]:
+    """A contact pair's (sliding, torsional m, rolling m) friction from its two surfaces' own
+    ``(mu, spinning, rolling)`` as Bullet combines them (``btManifoldResult::
+    calculateCombined*``): mu_a mu_b, s_a mu_b + s_b mu_a, r_a mu_b + r_b mu_a; MuJoCo takes a
+    pair's values from the geom of higher priority, which carries these."""
+    (mu_a, s_a, r_a), (mu_b, s_b, r_b) = a, b
+    return [mu_a * mu_b, s_a * mu_b + s_b * mu_a, r_a * mu_b + r_b * mu_a]
 
 
 def _wxyz(quaternion_xyzw) -> np.ndarray:
@@ -307,26 +317,26 @@ class MujocoWorld:
 
     def _set_contacts(self, spec, object_friction, spinning, rolling, solref) -> None:
         """Every robot and table geom's friction for a pair with an object of lateral friction
-        ``object_friction`` (spinning, rolling m), and every geom's solver settings (``solref``
-        (2,): the object's compliant contact; None: the config's)."""
+        ``object_friction`` (spinning, rolling m; :func:`combined_friction`), and every geom's
+        solver settings (``solref`` (2,): the object's compliant contact; None: the config's)."""
         rc, mc = self.config.robot_contact, self.config.mujoco
         solref = list(mc.contact_solref) if solref is None else list(solref)
         solimp = list(mc.contact_solimp) + [0.5, 2.0]
+        obj = (object_friction, spinning, rolling)
+        skin = (rc.skin_lateral_friction, rc.skin_spinning_friction, rc.skin_rolling_friction)
         skin_bodies = set(SKIN_LINKS)
         for geom in spec.geoms:
             geom.solref, geom.solimp = solref, solimp
             body = geom.parent.name if geom.parent is not None else ""
             if geom.name == "table":
                 geom.priority, geom.condim = ROBOT_PRIORITY, 6
-                mu = self.config.table.lateral_friction * object_friction
-                geom.friction = [mu, spinning, rolling]
+                geom.friction = combined_friction((self.config.table.lateral_friction, 0, 0), obj)
             elif body in skin_bodies:
                 geom.priority, geom.condim = SKIN_PRIORITY, 6
-                mu = rc.skin_lateral_friction * object_friction
-                geom.friction = [mu, rc.skin_spinning_friction, rc.skin_rolling_friction]
+                geom.friction = combined_friction(skin, obj)
             elif not body.startswith("object"):
                 geom.priority, geom.condim = ROBOT_PRIORITY, 3
-                geom.friction = [rc.link_lateral_friction * object_friction, 0.0, 0.0]
+                geom.friction = combined_friction((rc.link_lateral_friction, 0, 0), obj)
 
     def _index(self, robot) -> None:
         m = self.model

@@ -87,12 +87,16 @@ def pinch(
     """Pinch a box of ``mass`` kg and ``box_size`` (3,) m full extents between two pads
     pressing with ``normal_force`` N each, its centre of mass ``com_offset`` m along +y from
     its centre; see the module docstring. ``pad``: ``skin`` (the capsule, axis vertical) or
-    ``tip`` (a sphere of the skin's radius)."""
+    ``tip`` (a sphere of the skin's radius). The engine is ``config.engine``'s (MuJoCo:
+    :func:`_pinch_mujoco`, the same rig with :mod:`stages.sim.mujoco_world`'s contact)."""
     from stages.sim.world import World, apply_skin_contact
 
     cfg = config or SimConfig()
     if pad not in ("skin", "tip"):
         raise ValueError(f"pad must be 'skin' or 'tip', not {pad!r}")
+    timing = (press_time, gravity_ramp, hold_time, creep_window)
+    if cfg.engine == "mujoco":
+        return _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing)
     world = World(cfg, robot=None)
     c = world.client
     dt = cfg.physics.time_step
@@ -177,6 +181,96 @@ def pinch(
         )
     finally:
         world.close()
+
+
+def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) -> PinchResult:
+    """:func:`pinch` on MuJoCo: the same pads, box, forces and sequence; contact, cones and
+    solver as :class:`stages.sim.mujoco_world.MujocoWorld` sets them."""
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    from stages.sim.mujoco_world import SKIN_PRIORITY, combined_friction
+
+    press_time, gravity_ramp, hold_time, creep_window = timing
+    rc, obj, mc = cfg.robot_contact, cfg.object_contact.default, cfg.mujoco
+    half = np.asarray(box_size, float) / 2
+    a, b, c = 2 * half
+    inertia = mass / 12 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+    gap = half[0] + SKIN_RADIUS + 0.001
+    skin = (rc.skin_lateral_friction, rc.skin_spinning_friction, rc.skin_rolling_friction)
+    own = (obj.lateral_friction, obj.spinning_friction, obj.rolling_friction)
+    friction = " ".join(f"{v:.10g}" for v in combined_friction(skin, own))
+    shape = (
+        f'type="capsule" size="{SKIN_RADIUS} {SKIN_LENGTH / 2}"'
+        if pad == "skin"
+        else f'type="sphere" size="{SKIN_RADIUS}"'
+    )
+    solref = " ".join(map(str, mc.contact_solref))
+    solimp = " ".join(map(str, (*mc.contact_solimp, 0.5, 2.0)))
+    pads = "".join(
+        f'<body name="pad{k}" pos="{x} 0 0.6"><joint type="slide" axis="{ax} 0 0"/>'
+        f'<inertial pos="0 0 0" mass="{PAD_MASS}" diaginertia="1e-6 1e-6 1e-6"/>'
+        f'<geom {shape} friction="{friction}" condim="6" priority="{SKIN_PRIORITY}"'
+        f' solref="{solref}" solimp="{solimp}"/></body>'
+        for k, x, ax in ((0, -gap, 1), (1, gap, -1))
+    )
+    xml = (
+        f'<mujoco><option timestep="{cfg.physics.time_step!r}" gravity="0 0 0"'
+        f' integrator="implicitfast" cone="{"elliptic" if mc.elliptic_cones else "pyramidal"}"'
+        f' impratio="{mc.impratio}" noslip_iterations="{mc.noslip_iterations}"'
+        f' iterations="{mc.solver_iterations}"/><worldbody>'
+        f'<body name="box" pos="0 0 0.6"><freejoint/>'
+        f'<inertial pos="0 {com_offset} 0" mass="{mass}"'
+        f' diaginertia="{inertia[0]} {inertia[1]} {inertia[2]}"/>'
+        f'<geom type="box" size="{half[0]} {half[1]} {half[2]}"'
+        f' friction="{" ".join(map(str, own))}" condim="6"'
+        f' solref="{solref}" solimp="{solimp}"/></body>{pads}'
+        f"</worldbody></mujoco>"
+    )
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    box = m.body("box").id
+    pad_dofs = [m.jnt_dofadr[m.body_jntadr[m.body(f"pad{k}").id]] for k in (0, 1)]
+    dt, g = cfg.physics.time_step, cfg.physics.gravity
+
+    def step(force: float, gravity: float) -> None:
+        m.opt.gravity[2] = gravity
+        d.qfrc_applied[pad_dofs] = force
+        mujoco.mj_step(m, d)
+
+    def height_and_roll() -> tuple[float, float]:
+        w, x, y, z = d.xquat[box]
+        return float(d.xipos[box][2]), float(Rotation.from_quat([x, y, z, w]).as_euler("xyz")[0])
+
+    n_press = max(1, round(press_time / dt))
+    for k in range(1, n_press + 1):
+        step(normal_force * min(1.0, 2.0 * k / n_press), 0.0)
+    z0, roll0 = height_and_roll()
+    n_ramp = max(1, round(gravity_ramp / dt))
+    for k in range(1, n_ramp + 1):
+        step(normal_force, g * k / n_ramp)
+    n_hold = round(hold_time / dt)
+    n_window = min(n_hold, round(creep_window / dt))
+    z_window = None
+    for k in range(n_hold):
+        if k == n_hold - n_window:
+            z_window = height_and_roll()[0]
+        step(normal_force, g)
+    z1, roll1 = height_and_roll()
+    forces, f6 = [0.0, 0.0], np.zeros(6)
+    pad_bodies = {m.body(f"pad{k}").id: k for k in (0, 1)}
+    for i in range(d.ncon):
+        b1, b2 = (int(m.geom_bodyid[g_]) for g_ in (d.contact[i].geom1, d.contact[i].geom2))
+        for mine, other in ((b1, b2), (b2, b1)):
+            if mine in pad_bodies and other == box:
+                mujoco.mj_contactForce(m, d, i, f6)
+                forces[pad_bodies[mine]] += float(f6[0])
+    return PinchResult(
+        drop_m=float(z0 - z1),
+        creep_m=float((z1 if z_window is None else z_window) - z1),
+        turn_deg=abs(math.degrees(roll1 - roll0)),
+        normal_force_n=(forces[0], forces[1]),
+    )
 
 
 def _com_height_and_roll(client: int, body: int) -> tuple[float, float]:

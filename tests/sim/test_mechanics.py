@@ -1,5 +1,6 @@
 """The physics config's skin contact against answers known on paper (Coulomb friction, the
-soft-finger torsional limit, creep), on the two-pad pinch rig :mod:`stages.sim.pinch_rig`."""
+soft-finger torsional limit, creep), on the two-pad pinch rig :mod:`stages.sim.pinch_rig`, in
+both engines (the same tests for PyBullet and MuJoCo, issue 14 item 8)."""
 
 from dataclasses import replace
 
@@ -11,8 +12,11 @@ from stages.sim.pinch_rig import pair_friction, pinch
 G = 9.81
 
 
-def _config(skin_friction: float) -> SimConfig:
-    cfg = SimConfig()
+ENGINES = pytest.mark.parametrize("engine", ["pybullet", "mujoco"])
+
+
+def _config(skin_friction: float = 0.8, engine: str = "pybullet") -> SimConfig:
+    cfg = replace(SimConfig(), engine=engine)
     return replace(
         cfg, robot_contact=replace(cfg.robot_contact, skin_lateral_friction=skin_friction)
     )
@@ -24,24 +28,28 @@ def test_pair_friction_is_bullets_combination():
     assert s == pytest.approx(0.003 * 1.0 + 0.001 * 0.8)
 
 
+@ENGINES
 @pytest.mark.parametrize("mass", [0.1, 0.4])
 @pytest.mark.parametrize("skin_friction", [0.5, 0.8])
-def test_pinch_holds_at_coulomb_and_slips_20_percent_below(mass, skin_friction):
-    cfg = _config(skin_friction)
+def test_pinch_holds_at_coulomb_and_slips_20_percent_below(mass, skin_friction, engine):
+    cfg = _config(skin_friction, engine)
     mu, _ = pair_friction(cfg)
     at_limit = mass * G / (2 * mu)  # N per pad where mu * 2N = m g
     held = pinch(mass, 1.05 * at_limit, cfg)
     assert held.held, held
-    assert sum(held.normal_force_n) == pytest.approx(2 * 1.05 * at_limit, rel=0.02)
+    # MuJoCo's soft contact reports up to 2.2 % more than the pads' push at the last step
+    tolerance = 0.02 if engine == "pybullet" else 0.04
+    assert sum(held.normal_force_n) == pytest.approx(2 * 1.05 * at_limit, rel=tolerance)
     slipped = pinch(mass, 0.8 * at_limit, cfg)
     assert slipped.drop_m > 0.05, slipped
 
 
+@ENGINES
 @pytest.mark.parametrize("mass", [0.1, 0.3])
-def test_point_pad_turns_once_gravity_torque_exceeds_the_torsional_limit(mass):
+def test_point_pad_turns_once_gravity_torque_exceeds_the_torsional_limit(mass, engine):
     """A rod pinched at its middle by two point pads, its centre of mass d off the pinch axis:
     it stays while m g d < 2 s N and turns above (the lateral friction has a margin of 3)."""
-    cfg = SimConfig()
+    cfg = _config(engine=engine)
     mu, s = pair_friction(cfg)
     normal = 3 * mass * G / (2 * mu)
     limit_offset = 2 * s * normal / (mass * G)  # m, where m g d = 2 s N
@@ -52,9 +60,10 @@ def test_point_pad_turns_once_gravity_torque_exceeds_the_torsional_limit(mass):
     assert above.turn_deg > 20.0, above
 
 
-def test_skin_pad_resists_at_least_a_point_pads_torque():
+@ENGINES
+def test_skin_pad_resists_at_least_a_point_pads_torque(engine):
     """The skin's capsule touches along a line, so it holds at least what a point pad holds."""
-    cfg = SimConfig()
+    cfg = _config(engine=engine)
     mu, s = pair_friction(cfg)
     mass = 0.2
     normal = 3 * mass * G / (2 * mu)
@@ -63,8 +72,9 @@ def test_skin_pad_resists_at_least_a_point_pads_torque():
     assert result.held, result
 
 
-def test_held_box_creeps_less_than_2_mm_over_5_s():
-    cfg = SimConfig()
+@ENGINES
+def test_held_box_creeps_less_than_2_mm_over_5_s(engine):
+    cfg = _config(engine=engine)
     mu, _ = pair_friction(cfg)
     mass = 0.35
     result = pinch(mass, 1.5 * mass * G / (2 * mu), cfg, hold_time=5.0, creep_window=5.0)
