@@ -48,6 +48,10 @@ class CollectConfig:
     """Trials per written chunk."""
     physics: Path | None = None
     """Physics config file (TOML / YAML); None: the defaults. Recorded in the file."""
+    back_offs: tuple[float, ...] = (0.0,)
+    """m; each heuristic preshape is also tried this much further back along its approach
+    (:attr:`stages.collection.trial.TrialConfig.back_offs`); recorded in the file when it is
+    not the default (0.0,), so files collected before it resume."""
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,8 @@ class TrialSpec:
     seed: int
     physics: str | None = None
     """Physics config file of the world (None: defaults)."""
+    back_offs: tuple[float, ...] = (0.0,)
+    """m, the trial's preshape back-offs."""
 
 
 def trial_specs(
@@ -68,6 +74,7 @@ def trial_specs(
     start: int,
     count: int,
     physics: str | None = None,
+    back_offs: tuple[float, ...] = (0.0,),
 ):
     """Specs of trials ``start .. start + count - 1`` (deterministic in ``seed``)."""
     order = np.random.default_rng([seed, 0]).permutation(len(names))
@@ -83,6 +90,7 @@ def trial_specs(
                 float(rng.uniform(-math.pi, math.pi)),
                 int(rng.integers(1 << 31)),
                 physics,
+                tuple(back_offs),
             )
         )
     return specs
@@ -92,7 +100,7 @@ def run_spec(spec: TrialSpec) -> dict:
     """Run one trial (importable by pool workers and Ray)."""
     import torch
 
-    from stages.collection.trial import run_trial
+    from stages.collection.trial import TrialConfig, run_trial
     from stages.sim.config import load_sim_config
 
     # one thread per worker: the small batched linear algebra here is 10-70x slower when torch
@@ -100,7 +108,8 @@ def run_spec(spec: TrialSpec) -> dict:
     torch.set_num_threads(1)
     try:
         sim = load_sim_config(None if spec.physics is None else Path(spec.physics))
-        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed, sim=sim)
+        trial = TrialConfig(back_offs=tuple(spec.back_offs))
+        record = run_trial(spec.object_set, spec.object_name, spec.yaw, spec.seed, trial, sim=sim)
     except VtgraspError as err:  # e.g. a broken mesh in the set: counted, collection goes on
         record = {
             "status": "error",
@@ -110,6 +119,15 @@ def run_spec(spec: TrialSpec) -> dict:
         }
     record["trial_index"] = spec.index
     return record
+
+
+def _file_settings(config: CollectConfig) -> dict[str, str]:
+    """What the file records of the collection (and a resume must match): every setting but
+    the run-only ones, ``back_offs`` only when it is not the default."""
+    settings = {k: str(v) for k, v in asdict(config).items() if k not in RUN_ONLY_SETTINGS}
+    if tuple(config.back_offs) == (0.0,):
+        del settings["back_offs"]
+    return settings
 
 
 def _execution_record(config: CollectConfig) -> dict:
@@ -136,6 +154,9 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
 
     if config.grasps < 1:
         raise InputError(f"--grasps must be at least 1, got {config.grasps}")
+    backs = tuple(config.back_offs)
+    if not backs or not all(math.isfinite(b) and 0.0 <= b <= 0.2 for b in backs):
+        raise InputError(f"--back-offs must be metres in [0, 0.2], got {config.back_offs}")
     from stages.runtime.parallel import EXECUTORS
 
     if config.executor not in EXECUTORS:  # before the writer creates the file
@@ -144,6 +165,11 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         )
     names = list(load_object_set(config.objects))
     execution = _execution_record(config)
+    if execution["physics"].get("engine", "pybullet") != "pybullet":
+        raise InputError(
+            f"{config.physics}: collection runs on PyBullet (its camera sees the scene); "
+            'engine = "mujoco" is for execute and evaluate'
+        )
     # locks the file (a live writer is refused, a killed one's lock taken over), refuses a
     # damaged or foreign file or other execution settings before changing anything, and drops
     # the rows of an interrupted chunk
@@ -151,7 +177,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         config.out,
         config.objects,
         config.seed,
-        {k: str(v) for k, v in asdict(config).items() if k not in RUN_ONLY_SETTINGS},
+        _file_settings(config),
         config.resume,
         execution=execution,
     )
@@ -178,6 +204,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
                 writer.trials_done,
                 config.chunk,
                 None if config.physics is None else str(config.physics),
+                backs,
             )
             records = executor.map(specs)
             kept, grasps = [], writer.n_grasps

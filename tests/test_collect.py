@@ -100,6 +100,47 @@ def test_resume_with_another_seed_is_refused(straight, capsys):
     assert "seed" in capsys.readouterr().err
 
 
+def test_back_offs_are_recorded_only_when_given_and_bad_ones_refused(tmp_path, capsys):
+    from stages.collect import CollectConfig, _file_settings
+
+    plain = _file_settings(CollectConfig("train", 10, tmp_path / "a.h5"))
+    assert "back_offs" not in plain  # files collected before the option resume
+    backed = _file_settings(CollectConfig("train", 10, tmp_path / "a.h5", back_offs=(0.0, 0.03)))
+    assert backed["back_offs"] == "(0.0, 0.03)"
+    for bad in ("0,x", "0,-0.01", "0,nan"):
+        argv = ["collect", "--objects", "train", "--grasps", "1", "--out", str(tmp_path / "b.h5")]
+        assert main([*argv, "--back-offs", bad]) == 2
+        assert "--back-offs" in capsys.readouterr().err
+    assert not (tmp_path / "b.h5").exists()
+
+
+def test_collection_on_mujoco_is_refused(tmp_path, capsys):
+    from stages.resources import data_path
+
+    out = tmp_path / "m.h5"
+    argv = ["collect", "--objects", "train", "--grasps", "1", "--out", str(out)]
+    assert main([*argv, "--physics", str(data_path("physics", "mujoco.toml"))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "PyBullet" in err[0]
+    assert not out.exists()
+
+
+def test_a_side_draw_backed_off_clears_the_object(monkeypatch):
+    """A side draw whose distal links are in the object at Lu's standoff: without back-offs
+    the trial takes a later draw, with them it keeps the side approach, backed off."""
+    import stages.collection.trial as trial
+    from stages.planning.heuristic_preshape import HeuristicConfig
+
+    side_only = HeuristicConfig(top_probability=0.0)
+    records = {}
+    for backs in ((0.0,), (0.0, 0.015, 0.03, 0.045)):
+        cfg = trial.TrialConfig(heuristic=side_only, back_offs=backs)
+        records[backs] = trial.run_trial("ycb-like", "cheezeit", 0.0, seed=0, config=cfg)
+    plain, backed = records.values()
+    assert plain["status"] == "no_preshape"
+    assert backed["status"] == "ok" and backed["approach"] == "side"
+
+
 def test_a_trial_that_sees_no_object_is_recorded_not_raised(monkeypatch, tmp_path):
     import stages.perception.perceive as perceive_module
     from stages.errors import PerceptionFailure

@@ -35,11 +35,22 @@ def collect_command(
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
+    back_offs: str = typer.Option(
+        "0",
+        "--back-offs",
+        help="m, comma list: each heuristic preshape is also tried this much further back "
+        "along its approach, in order (e.g. 0,0.015,0.03,0.045; default 0: Lu's standoffs).",
+    ),
 ) -> None:
     """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A), each
     executed by the episode engine as `vtgrasp execute --controller b5` would."""
     from stages import collect
+    from stages.errors import InputError
 
+    try:
+        backs = tuple(float(v) for v in back_offs.split(","))
+    except ValueError:
+        raise InputError(f"--back-offs must be a comma list of metres, got {back_offs!r}") from None
     config = CollectConfig(
         objects=objects,
         grasps=grasps,
@@ -51,6 +62,7 @@ def collect_command(
         resume=resume,
         chunk=chunk,
         physics=physics,
+        back_offs=backs,
     )
     start = time.perf_counter()
     columns = (

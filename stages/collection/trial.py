@@ -19,7 +19,7 @@ import numpy as np
 
 from stages.episode.config import EpisodeConfig
 from stages.errors import PerceptionFailure
-from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
+from stages.planning.heuristic_preshape import HeuristicConfig, backed_off, sample_preshape
 
 log = logging.getLogger(__name__)
 
@@ -36,9 +36,13 @@ class TrialConfig:
     preshape_attempts: int = 64
     """Heuristic preshapes drawn; those that keep the hand above the table go to IK."""
     ik_batch: int = 16
-    """At most this many of them are solved for (one batched IK)."""
+    """At most this many of them (each with its back-offs) are solved for (batched IK)."""
     clearance: float = 0.004
     """m; the preshape must keep the robot this far from the table and the object."""
+    back_offs: tuple[float, ...] = (0.0,)
+    """m; each drawn preshape is also tried backed off this far along its approach, in this
+    order (the first feasible is used). ``(0.0,)``: Lu et al.'s standoffs only, where side
+    draws seldom clear the object (their distal links are in it at the 3 cm standoff)."""
     heuristic: HeuristicConfig = field(default_factory=HeuristicConfig)
     episode: EpisodeConfig = field(
         default_factory=lambda: EpisodeConfig(controller=COLLECTION_CONTROLLER)
@@ -120,8 +124,12 @@ def run_trial(
         # them; the first reachable one clear of the table and object is used
         table_floor = sim.table.top_z + cfg.clearance
         drawn = [
-            sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
-            for _ in range(cfg.preshape_attempts)
+            backed_off(preshape, back)
+            for preshape in (
+                sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
+                for _ in range(cfg.preshape_attempts)
+            )
+            for back in cfg.back_offs
         ]
         lowest = lowest_link_origins(
             kin.hand,
@@ -130,7 +138,7 @@ def run_trial(
         )
         candidates = []
         for candidate, z in zip(drawn, lowest, strict=True):
-            if len(candidates) == cfg.ik_batch:
+            if len(candidates) == cfg.ik_batch * len(cfg.back_offs):
                 break
             if z >= table_floor and self_collision.check(candidate.q_hand).free:
                 candidates.append(candidate)

@@ -297,9 +297,12 @@ def _header(rows: list[dict], meta: dict[str, Any]) -> list[str]:
     ]
     for key, value in (meta.get("settings") or {}).items():
         lines.append(f"- {key}: `{value}`")
+    physics = (meta.get("settings") or {}).get("physics")
+    engine = physics.get("engine", "pybullet") if isinstance(physics, dict) else "pybullet"
+    engine_name = {"pybullet": "PyBullet", "mujoco": "MuJoCo"}.get(engine, engine)
     lines += [
         "",
-        "Simulation (PyBullet) results; paper columns are the real-robot numbers of "
+        f"Simulation ({engine_name}) results; paper columns are the real-robot numbers of "
         "Matak & Hermans (RA-L 2022) §V. Success counts every attempt, plans that could "
         "not be executed included.",
         "",

@@ -58,6 +58,17 @@ class HeuristicPreshape:
     face: int  # 4 = top, 0..3 = +x, -x, +y, -y side of the box
 
 
+def backed_off(preshape: HeuristicPreshape, distance: float) -> HeuristicPreshape:
+    """``preshape`` with its palm ``distance`` m further back along its approach (palm -x)."""
+    if distance == 0.0:
+        return preshape
+    from dataclasses import replace
+
+    T = preshape.T_world_palm.copy()
+    T[:3, 3] -= distance * T[:3, 0]
+    return replace(preshape, T_world_palm=T)
+
+
 def _frame(normal_in: np.ndarray, finger_dir: np.ndarray) -> np.ndarray:
     """Rotation (3, 3) with palm +x = ``normal_in`` and +z = ``finger_dir`` (orthogonalised)."""
     x = normal_in / np.linalg.norm(normal_in)

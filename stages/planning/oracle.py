@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from stages.planning.heuristic_preshape import HeuristicConfig, sample_preshape
+from stages.planning.heuristic_preshape import HeuristicConfig, backed_off, sample_preshape
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ def plan_oracle(
             if not self_collision.check(drawn.q_hand).free:
                 continue
             for back in cfg.back_offs:
-                c = _backed_off(drawn, back)
+                c = backed_off(drawn, back)
                 if kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm) >= table_z + cfg.clearance:
                     candidates.append(c)
             if len(candidates) >= cfg.ik_batch:
@@ -180,18 +180,6 @@ def plan_oracle(
     if cfg.link_clearance:
         contact_record["link_clearance"] = True
     return preshape, contact_record
-
-
-def _backed_off(preshape, distance: float):
-    """``preshape`` (a :class:`~stages.planning.heuristic_preshape.HeuristicPreshape`) with its
-    palm ``distance`` m further back along its approach (palm -x)."""
-    if distance == 0.0:
-        return preshape
-    from dataclasses import replace
-
-    T = preshape.T_world_palm.copy()
-    T[:3, 3] -= distance * T[:3, 0]
-    return replace(preshape, T_world_palm=T)
 
 
 def _centre_of_mass(spawned) -> np.ndarray:

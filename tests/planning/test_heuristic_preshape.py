@@ -10,6 +10,7 @@ from stages.planning.heuristic_preshape import (
     SIDE_STANDOFF,
     TOP_STANDOFF,
     HeuristicConfig,
+    backed_off,
     sample_preshape,
 )
 from stages.robot.description import hand_joint_limits
@@ -56,3 +57,15 @@ def test_deterministic_for_a_seed():
     b = sample_preshape(T_box, size, np.random.default_rng(5))
     np.testing.assert_array_equal(a.T_world_palm, b.T_world_palm)
     np.testing.assert_array_equal(a.q_hand, b.q_hand)
+
+
+def test_a_backed_off_preshape_stands_further_back_along_its_approach():
+    T_box, size = _box()
+    pre = sample_preshape(T_box, size, np.random.default_rng(3))
+    assert backed_off(pre, 0.0) is pre
+    back = backed_off(pre, 0.03)
+    np.testing.assert_array_equal(back.T_world_palm[:3, :3], pre.T_world_palm[:3, :3])
+    step = back.T_world_palm[:3, 3] - pre.T_world_palm[:3, 3]
+    np.testing.assert_allclose(step, -0.03 * pre.T_world_palm[:3, 0], atol=1e-12)  # palm -x
+    np.testing.assert_array_equal(back.q_hand, pre.q_hand)
+    assert (back.approach, back.face) == (pre.approach, pre.face)
