@@ -72,8 +72,10 @@ demo: $(STAMP) ## the whole pipeline on one object with the shipped checkpoints 
 	$(VTG) demo --object mustard --yaw 30 --out $(OUT)/demo
 
 # ---------------------------------------------------------------- data, checkpoints, experiments
-GRASPS  ?= 2000
-DATA    ?= $(OUT)/train/grasps.h5
+GRASPS  ?= 13831
+DATA    ?= $(OUT)/dataset/grasps.h5
+# m: each heuristic preshape also tried backed off along its approach (collect --back-offs)
+BACK_OFFS ?= 0,0.015,0.03,0.045
 CKPT    ?= data/checkpoints
 WORKERS ?= 2
 AE_EPOCHS  ?= 12
@@ -84,7 +86,7 @@ YCB        ?= ../shared/ycb
 .PHONY: dataset
 dataset: $(STAMP) ## collect (or resume) GRASPS grasps on the train set -> $(DATA)
 	$(VTG) collect --objects train --grasps $(GRASPS) --seed 0 --workers $(WORKERS) \
-	  --out $(DATA) $$(test -f $(DATA) && echo --resume)
+	  --back-offs $(BACK_OFFS) --out $(DATA) $$(test -f $(DATA) && echo --resume)
 
 .PHONY: checkpoints
 checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes)
@@ -100,7 +102,8 @@ SMOKE := $(OUT)/smoke
 .PHONY: smoke
 smoke: $(STAMP) ## tiny end-to-end run: collect 12 -> train 1 epoch -> plan -> execute -> evaluate (CI)
 	rm -rf $(SMOKE)
-	$(VTG) collect --objects train --grasps 12 --seed 0 --workers $(WORKERS) --out $(SMOKE)/grasps.h5
+	$(VTG) collect --objects train --grasps 12 --seed 0 --workers $(WORKERS) \
+	  --back-offs $(BACK_OFFS) --out $(SMOKE)/grasps.h5
 	$(VTG) train-autoencoder --data $(SMOKE)/grasps.h5 --out $(SMOKE)/models/autoencoder.pt \
 	  --epochs 1 --val-fraction 0.3
 	$(VTG) train-classifiers --data $(SMOKE)/grasps.h5 --autoencoder $(SMOKE)/models/autoencoder.pt \

@@ -121,12 +121,16 @@ def run_spec(spec: TrialSpec) -> dict:
     return record
 
 
-def _file_settings(config: CollectConfig) -> dict[str, str]:
+def _file_settings(config: CollectConfig, set_size: int | None = None) -> dict[str, str]:
     """What the file records of the collection (and a resume must match): every setting but
-    the run-only ones, ``back_offs`` only when it is not the default."""
+    the run-only ones, ``back_offs`` only when it is not the default, and the object set's
+    size (``set_size``, when given: the trial schedule draws from the whole set, so a set that
+    grew would change the objects of a resumed file's later trials)."""
     settings = {k: str(v) for k, v in asdict(config).items() if k not in RUN_ONLY_SETTINGS}
     if tuple(config.back_offs) == (0.0,):
         del settings["back_offs"]
+    if set_size is not None:
+        settings["set_size"] = str(set_size)
     return settings
 
 
@@ -177,7 +181,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         config.out,
         config.objects,
         config.seed,
-        _file_settings(config),
+        _file_settings(config, len(names)),
         config.resume,
         execution=execution,
     )

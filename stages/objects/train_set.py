@@ -14,6 +14,11 @@ Two families, indexed in this order:
    range of the YCB envelope densities (reference ``biotac_ycb_contact_facts.md`` §2: 83-930
    kg/m³). A draw whose sizes fall within ``min_difference`` of a ycb-like box or cylinder on
    every axis is redrawn, so no training primitive duplicates a test object.
+3. ``tall_JJJJ`` and ``low_JJJJ`` (box and cylinder alternating with J): the shapes the
+   paper's two test categories have and the ranges above lack: tall (14-26 cm high, 4-10 cm
+   across, up to 1.2 kg, the YCB bottles and boxes' range: ``biotac_ycb_contact_facts.md``
+   §2) and low profile (2-6 cm high, 6-14 cm across: cans, gelatin boxes), with the same
+   densities and the same redraw rule against the ycb-like boxes and cylinders.
 
 Everything is a pure function of (index, seed): each object draws from its own generator,
 ``numpy.random.default_rng([seed, index])``, so objects do not depend on each other.
@@ -66,6 +71,17 @@ class TrainSetConfig:
     density: tuple[float, float] = (150.0, 900.0)
     mass: tuple[float, float] = (0.02, 0.6)
     """Masses are clipped to this range; 0.6 kg is where the probe needed >= 0.7 N·m joints."""
+    tall: int = 500
+    """Number of tall shapes (after the primitives)."""
+    tall_height: tuple[float, float] = (0.14, 0.26)
+    tall_width: tuple[float, float] = (0.04, 0.10)
+    """Box sides across / cylinder diameter."""
+    low: int = 500
+    """Number of low-profile shapes (after the tall ones)."""
+    low_height: tuple[float, float] = (0.02, 0.06)
+    low_width: tuple[float, float] = (0.06, 0.14)
+    large_mass: tuple[float, float] = (0.02, 1.2)
+    """Mass range of the tall and low shapes (the heaviest ycb-like object is 1.13 kg)."""
     min_difference: float = 0.006
     """m; a primitive this close to a ycb-like box/cylinder on every axis is redrawn."""
     blob_voxel_fraction: float = 1.0 / 80.0
@@ -89,12 +105,14 @@ def train_names(config: TrainSetConfig = DEFAULT_TRAIN) -> list[str]:
     """Names of the whole train set, in index order (independent of the seed)."""
     blobs = [f"blob_{path.stem}" for path in blob_files()]
     prims = [f"{PRIMITIVE_KINDS[j % 4]}_{j:04d}" for j in range(config.primitives)]
-    return blobs + prims
+    tall = [f"tall_{j:04d}" for j in range(config.tall)]
+    low = [f"low_{j:04d}" for j in range(config.low)]
+    return blobs + prims + tall + low
 
 
 def train_size(config: TrainSetConfig = DEFAULT_TRAIN) -> int:
     """Number of training objects."""
-    return len(blob_files()) + config.primitives
+    return len(blob_files()) + config.primitives + config.tall + config.low
 
 
 def train_object(
@@ -108,8 +126,9 @@ def train_object(
         except ValueError:
             raise InputError(
                 f"unknown object {index!r} in set {SET_NAME}: expected blob_000..blob_"
-                f"{len(blob_files()) - 1:03d} or <box|cylinder|sphere|capsule>_JJJJ "
-                f"(J < {config.primitives})"
+                f"{len(blob_files()) - 1:03d}, <box|cylinder|sphere|capsule>_JJJJ "
+                f"(J < {config.primitives}), tall_JJJJ (J < {config.tall}) or low_JJJJ "
+                f"(J < {config.low})"
             ) from None
     if not 0 <= index < len(names):
         raise InputError(f"train object index {index} out of range 0..{len(names) - 1}")
@@ -119,7 +138,13 @@ def train_object(
     n_blobs = len(blob_files())
     if index < n_blobs:
         return _blob(names[index], blob_files()[index], rng, config, seed)
-    return _primitive(names[index], index - n_blobs, rng, config, seed)
+    if index < n_blobs + config.primitives:
+        return _primitive(names[index], index - n_blobs, rng, config, seed)
+    j = index - n_blobs - config.primitives
+    family = "tall" if j < config.tall else "low"
+    return _primitive(
+        names[index], j if family == "tall" else j - config.tall, rng, config, seed, family
+    )
 
 
 # ------------------------------------------------------------------------------ blobs
@@ -186,7 +211,19 @@ def _near_test_object(kind: str, dims: tuple[float, ...], tol: float) -> bool:
     return any(all(abs(a - b) < tol for a, b in zip(key, ref, strict=True)) for ref in table)
 
 
-def _draw_dims(kind: str, rng: np.random.Generator, config: TrainSetConfig) -> tuple[float, ...]:
+def _draw_dims(
+    kind: str, rng: np.random.Generator, config: TrainSetConfig, family: str = "primitive"
+) -> tuple[float, ...]:
+    if family != "primitive":  # tall or low: a box (x, y, height) or a cylinder (d, height)
+        width, height = (
+            (config.tall_width, config.tall_height)
+            if family == "tall"
+            else (config.low_width, config.low_height)
+        )
+        h = float(rng.uniform(*height))
+        if kind == "box":
+            return float(rng.uniform(*width)), float(rng.uniform(*width)), h
+        return float(rng.uniform(*width)), h
     if kind == "box":
         return tuple(float(v) for v in rng.uniform(*config.box_side, size=3))
     if kind == "cylinder":
@@ -202,11 +239,18 @@ def _draw_dims(kind: str, rng: np.random.Generator, config: TrainSetConfig) -> t
 
 
 def _primitive(
-    name: str, j: int, rng: np.random.Generator, config: TrainSetConfig, seed: int
+    name: str,
+    j: int,
+    rng: np.random.Generator,
+    config: TrainSetConfig,
+    seed: int,
+    family: str = "primitive",
 ) -> ObjectModel:
-    kind = PRIMITIVE_KINDS[j % 4]
+    """Shape ``j`` of a family: ``primitive`` (kinds cycling box, cylinder, sphere, capsule),
+    ``tall`` or ``low`` (box and cylinder alternating)."""
+    kind = PRIMITIVE_KINDS[j % 4] if family == "primitive" else ("box", "cylinder")[j % 2]
     for _ in range(100):
-        dims = _draw_dims(kind, rng, config)
+        dims = _draw_dims(kind, rng, config, family)
         if not _near_test_object(kind, dims, config.min_difference):
             break
     else:
@@ -214,7 +258,8 @@ def _primitive(
     collision, surface = _primitive_geometry(kind, dims)
     volume = surface.volume
     density = float(rng.uniform(*config.density))
-    mass = float(np.clip(density * volume, *config.mass))
+    masses = config.mass if family == "primitive" else config.large_mass
+    mass = float(np.clip(density * volume, *masses))
     return RigidObject(
         name,
         SET_NAME,
@@ -224,6 +269,7 @@ def _primitive(
         rgba=tuple(rng.uniform(0.2, 0.9, 3)) + (1.0,),
         meta={
             "source": "parametric",
+            "family": family,
             "kind": kind,
             "seed": seed,
             "density_kg_m3": density,

@@ -24,7 +24,8 @@ N_BLOBS = len(blob_files())
 
 def test_names_count_and_disjoint_from_test_set():
     names = train_names()
-    assert len(names) == train_size() == N_BLOBS + DEFAULT_TRAIN.primitives
+    n = N_BLOBS + DEFAULT_TRAIN.primitives + DEFAULT_TRAIN.tall + DEFAULT_TRAIN.low
+    assert len(names) == train_size() == n >= 2000
     assert len(set(names)) == len(names)
     assert N_BLOBS == 1000  # pybullet 3.2.7 ships random_urdfs/000..999
     assert names[0] == "blob_000" and names[N_BLOBS] == "box_0000"
@@ -119,6 +120,27 @@ def test_train_objects_settle(index, world, simulate):
     assert np.all(np.isfinite(bounds)) and bounds[0, 2] > -2e-3
     assert np.abs(bounds[:, :2]).max() < 0.3  # no explosion: it stays near where it was put
     assert spawned.speed() < 0.02
+
+
+def test_tall_and_low_shapes_in_their_ranges_and_not_test_objects():
+    from stages.objects.train_set import _near_test_object
+
+    c = DEFAULT_TRAIN
+    start = N_BLOBS + c.primitives
+    for j in list(range(0, c.tall, 37)) + list(range(c.tall, c.tall + c.low, 37)):
+        model = train_object(start + j, seed=3)
+        family = "tall" if j < c.tall else "low"
+        assert model.name == f"{family}_{j if family == 'tall' else j - c.tall:04d}"
+        assert model.meta["family"] == family and model.meta["kind"] in ("box", "cylinder")
+        width, height = (
+            (c.tall_width, c.tall_height) if family == "tall" else (c.low_width, c.low_height)
+        )
+        sx, sy, sz = model.extents
+        assert height[0] - 1e-6 <= sz <= height[1] + 1e-6
+        assert width[0] - 1e-6 <= min(sx, sy) and max(sx, sy) <= width[1] + 1e-6
+        assert c.large_mass[0] <= model.mass <= c.large_mass[1]
+        dims = tuple(float(v) for v in model.meta["dims_m"].split(","))
+        assert not _near_test_object(model.meta["kind"], dims, c.min_difference)
 
 
 def test_bad_train_requests_raise_input_error():
