@@ -491,7 +491,7 @@ class MujocoWorld:
             ids,
             (),
             tuple(b.T_obj_com for b in bodies),
-            _hulls_com(model, bodies),
+            _hulls_com(bodies),
         )
         object.__setattr__(spawned, "world", self)  # (a frozen dataclass)
         self.spawned = spawned
@@ -733,7 +733,7 @@ class MujocoWorld:
         return t
 
 
-def _hulls_com(model, bodies: list[_ObjectBody]) -> tuple[np.ndarray, ...]:
+def _hulls_com(bodies: list[_ObjectBody]) -> tuple[np.ndarray, ...]:
     """Per body, (N, 3) points in its COM frame whose convex hull is its collision geometry."""
     hulls = []
     for body in bodies:
