@@ -116,3 +116,29 @@ def tiny_models(tmp_path_factory, synthetic_grasps) -> Path:
         )
     )
     return folder
+
+
+@pytest.fixture(scope="session")
+def pringles_oracle_run(tmp_path_factory) -> Path:
+    """A run folder: a pringles scene with an oracle top grasp (heuristic preshape, IK, Eq. 5 on
+    the true mesh); tests copy it before executing."""
+    from stages import scene
+    from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, write_json_file
+    from stages.objects.registry import get_object
+    from stages.planning.oracle import OracleConfig, plan_oracle
+    from stages.sim.world import World
+
+    run = tmp_path_factory.mktemp("pringles")
+    scene.run(scene.SceneConfig(object="pringles", run=run, noise=False))
+    model = get_object("ycb-like", "pringles")
+    with World(robot="full", seed=0) as world:
+        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
+        spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
+        world.settle(spawned.body_id)
+        preshape, contact = plan_oracle(
+            world, spawned, model, seed=1, config=OracleConfig(approach="top")
+        )
+    assert preshape["status"] == "ok" and contact["status"] == "converged"
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
+    write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
+    return run

@@ -7,7 +7,6 @@ import shutil
 
 import numpy as np
 import pytest
-import torch
 
 from stages import execute
 from stages.episode.config import EpisodeConfig
@@ -71,29 +70,9 @@ def test_missing_or_foreign_inputs_are_input_errors(tmp_path):
         execute.run(_config(run, controller="b9"))
 
 
-@pytest.fixture(scope="module")
-def planned_run(tmp_path_factory):
-    """A pringles scene with an oracle top grasp (heuristic preshape, IK, Eq. 5, true mesh)."""
-    from stages import scene
-    from stages.objects.registry import get_object
-    from stages.planning.oracle import OracleConfig, plan_oracle
-    from stages.sim.world import World
-
-    torch.set_num_threads(1)
-    run = tmp_path_factory.mktemp("pringles")
-    scene.run(scene.SceneConfig(object="pringles", run=run, noise=False))
-    model = get_object("ycb-like", "pringles")
-    with World(robot="full", seed=0) as world:
-        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-        spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
-        world.settle(spawned.body_id)
-        preshape, contact = plan_oracle(
-            world, spawned, model, seed=1, config=OracleConfig(approach="top")
-        )
-    assert preshape["status"] == "ok" and contact["status"] == "converged"
-    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
-    write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
-    return run
+@pytest.fixture
+def planned_run(pringles_oracle_run):
+    return pringles_oracle_run
 
 
 def _copy(run, tmp_path, name):

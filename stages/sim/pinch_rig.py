@@ -99,7 +99,6 @@ def pinch(
         return _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing)
     world = World(cfg, robot=None)
     c = world.client
-    dt = cfg.physics.time_step
     try:
         centre = np.array([0.0, 0.0, 0.6])
         half = np.asarray(box_size, float) / 2
@@ -151,36 +150,42 @@ def pinch(
                 p.setJointMotorControl2(rig, link, p.TORQUE_CONTROL, force=force, physicsClientId=c)
             p.stepSimulation(physicsClientId=c)
 
-        g = cfg.physics.gravity
-        n_press = max(1, round(press_time / dt))
-        for k in range(1, n_press + 1):
-            step(normal_force * min(1.0, 2.0 * k / n_press), 0.0)  # ramp, then settle
-        z0, roll0 = _com_height_and_roll(c, box)
-        n_ramp = max(1, round(gravity_ramp / dt))
-        for k in range(1, n_ramp + 1):
-            step(normal_force, g * k / n_ramp)
-        n_hold = round(hold_time / dt)
-        n_window = min(n_hold, round(creep_window / dt))
-        z_window = None
-        for k in range(n_hold):
-            if k == n_hold - n_window:
-                z_window = _com_height_and_roll(c, box)[0]
-            step(normal_force, g)
-        z1, roll1 = _com_height_and_roll(c, box)
-        if z_window is None:
-            z_window = z1
+        drop, creep, turn = _sequence(
+            step, lambda: _com_height_and_roll(c, box), normal_force, cfg, timing
+        )
         forces = tuple(
             float(sum(cp[9] for cp in p.getContactPoints(rig, box, link, -1, physicsClientId=c)))
             for link in (0, 1)
         )
-        return PinchResult(
-            drop_m=float(z0 - z1),
-            creep_m=float(z_window - z1),
-            turn_deg=abs(math.degrees(roll1 - roll0)),
-            normal_force_n=forces,
-        )
+        return PinchResult(drop, creep, turn, forces)
     finally:
         world.close()
+
+
+def _sequence(step, height_and_roll, normal_force: float, cfg, timing) -> tuple[float, ...]:
+    """The pinch's sequence on either engine: ``step(force N, gravity m/s^2)`` one physics step,
+    ``height_and_roll()`` the box's (COM height m, roll rad). Returns (drop m, creep m, turn
+    deg) as :class:`PinchResult` defines them."""
+    press_time, gravity_ramp, hold_time, creep_window = timing
+    dt, g = cfg.physics.time_step, cfg.physics.gravity
+    n_press = max(1, round(press_time / dt))
+    for k in range(1, n_press + 1):
+        step(normal_force * min(1.0, 2.0 * k / n_press), 0.0)  # ramp, then settle
+    z0, roll0 = height_and_roll()
+    n_ramp = max(1, round(gravity_ramp / dt))
+    for k in range(1, n_ramp + 1):
+        step(normal_force, g * k / n_ramp)
+    n_hold = round(hold_time / dt)
+    n_window = min(n_hold, round(creep_window / dt))
+    z_window = None
+    for k in range(n_hold):
+        if k == n_hold - n_window:
+            z_window = height_and_roll()[0]
+        step(normal_force, g)
+    z1, roll1 = height_and_roll()
+    if z_window is None:
+        z_window = z1
+    return float(z0 - z1), float(z_window - z1), abs(math.degrees(roll1 - roll0))
 
 
 def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) -> PinchResult:
@@ -191,7 +196,6 @@ def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) ->
 
     from stages.sim.mujoco_world import SKIN_PRIORITY, combined_friction
 
-    press_time, gravity_ramp, hold_time, creep_window = timing
     rc, obj, mc = cfg.robot_contact, cfg.object_contact.default, cfg.mujoco
     half = np.asarray(box_size, float) / 2
     a, b, c = 2 * half
@@ -231,7 +235,6 @@ def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) ->
     d = mujoco.MjData(m)
     box = m.body("box").id
     pad_dofs = [m.jnt_dofadr[m.body_jntadr[m.body(f"pad{k}").id]] for k in (0, 1)]
-    dt, g = cfg.physics.time_step, cfg.physics.gravity
 
     def step(force: float, gravity: float) -> None:
         m.opt.gravity[2] = gravity
@@ -242,21 +245,7 @@ def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) ->
         w, x, y, z = d.xquat[box]
         return float(d.xipos[box][2]), float(Rotation.from_quat([x, y, z, w]).as_euler("xyz")[0])
 
-    n_press = max(1, round(press_time / dt))
-    for k in range(1, n_press + 1):
-        step(normal_force * min(1.0, 2.0 * k / n_press), 0.0)
-    z0, roll0 = height_and_roll()
-    n_ramp = max(1, round(gravity_ramp / dt))
-    for k in range(1, n_ramp + 1):
-        step(normal_force, g * k / n_ramp)
-    n_hold = round(hold_time / dt)
-    n_window = min(n_hold, round(creep_window / dt))
-    z_window = None
-    for k in range(n_hold):
-        if k == n_hold - n_window:
-            z_window = height_and_roll()[0]
-        step(normal_force, g)
-    z1, roll1 = height_and_roll()
+    drop, creep, turn = _sequence(step, height_and_roll, normal_force, cfg, timing)
     forces, f6 = [0.0, 0.0], np.zeros(6)
     pad_bodies = {m.body(f"pad{k}").id: k for k in (0, 1)}
     for i in range(d.ncon):
@@ -265,12 +254,7 @@ def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) ->
             if mine in pad_bodies and other == box:
                 mujoco.mj_contactForce(m, d, i, f6)
                 forces[pad_bodies[mine]] += float(f6[0])
-    return PinchResult(
-        drop_m=float(z0 - z1),
-        creep_m=float((z1 if z_window is None else z_window) - z1),
-        turn_deg=abs(math.degrees(roll1 - roll0)),
-        normal_force_n=(forces[0], forces[1]),
-    )
+    return PinchResult(drop, creep, turn, (forces[0], forces[1]))
 
 
 def _com_height_and_roll(client: int, body: int) -> tuple[float, float]:

@@ -133,30 +133,7 @@ def test_a_skin_pressed_on_the_table_is_felt_by_its_biotac():
     pytest.fail("the index skin never reached the table")
 
 
-@pytest.fixture(scope="module")
-def pringles_run(tmp_path_factory):
-    """A pringles scene with an oracle top grasp (heuristic preshape, IK, Eq. 5, true mesh)."""
-    from stages import scene
-    from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, write_json_file
-    from stages.planning.oracle import OracleConfig, plan_oracle
-
-    run = tmp_path_factory.mktemp("pringles")
-    scene.run(scene.SceneConfig(object="pringles", run=run, noise=False))
-    model = get_object("ycb-like", "pringles")
-    with World(robot="full", seed=0) as world:
-        world.reset_joints(q_hand=None, q_arm=np.zeros(7))
-        spawned = model.spawn(world.client, model.resting_position(world.config.object_xy), 0.0)
-        world.settle(spawned.body_id)
-        preshape, contact = plan_oracle(
-            world, spawned, model, seed=1, config=OracleConfig(approach="top")
-        )
-    assert preshape["status"] == "ok"
-    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
-    write_json_file(run / "contact.json", CONTACT_SCHEMA, contact)
-    return run
-
-
-def test_execute_runs_the_episode_on_mujoco(pringles_run, tmp_path):
+def test_execute_runs_the_episode_on_mujoco(pringles_oracle_run, tmp_path):
     """The same plan, on MuJoCo: the good top grasp of the 205 g can holds, the engine is
     recorded, no picture is drawn (only PyBullet renders), and a rerun is bit for bit the same."""
     from stages import execute
@@ -166,7 +143,7 @@ def test_execute_runs_the_episode_on_mujoco(pringles_run, tmp_path):
     outcomes = []
     for name in ("a", "b"):
         run = tmp_path / name
-        shutil.copytree(pringles_run, run)
+        shutil.copytree(pringles_oracle_run, run)
         cfg = execute.ExecuteConfig(
             run=run, episode=EpisodeConfig(controller="ours"), hc=False, physics=physics
         )
