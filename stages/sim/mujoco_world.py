@@ -58,7 +58,7 @@ from stages.robot.description import (
 )
 from stages.sim.config import SimConfig
 from stages.sim.tactile import BioTacArray, BioTacConfig
-from stages.sim.world import BodyPose, ContactPoint, hand_pd_gains
+from stages.sim.world import BodyPose, ContactPoint, HandCommands, hand_pd_gains
 
 if TYPE_CHECKING:
     from stages.objects.model import ObjectModel
@@ -194,7 +194,7 @@ class MujocoObject(SpawnedObject):
         raise NotImplementedError("objects cannot be removed from a MuJoCo world")
 
 
-class MujocoWorld:
+class MujocoWorld(HandCommands):
     """One simulated world on MuJoCo, with :class:`stages.sim.world.World`'s interface for the
     episode engine. ``robot``: "full" (LBR4 + hand on the table), "hand" (the hand alone, fixed
     at ``T_world_palm``) or None (table only)."""
@@ -226,11 +226,6 @@ class MujocoWorld:
         self.tactile: BioTacArray | None = None
         self.spawned: MujocoObject | None = None
         self._object_friction = 1.0
-        self._joint_pd = False
-        self._hand_target: np.ndarray | None = None
-        self._hand_torque: np.ndarray | None = None
-        self._hand_stiffness: np.ndarray | None = None
-        self._hand_damping: np.ndarray | None = None
         self._arm_from = self._arm_to = None
         self._arm_step = 0
         self.spec = self._make_spec(robot, T_world_palm)
@@ -630,24 +625,12 @@ class MujocoWorld:
         """As :meth:`stages.sim.world.World.command`: hand (16,) and arm (7,) position targets,
         rad; ``hand_efforts`` (16,) N*m lower caps; with the joint PD a feedforward torque
         (16,) N*m and full gain matrices (16, 16)."""
-        if (hand_torque is not None or hand_gains is not None) and not self._joint_pd:
-            raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
+        self._refuse_torque_without_pd(hand_torque, hand_gains)
         if q_hand is not None:
-            self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
-            self._hand_stiffness, self._hand_damping = (
-                (None, None)
-                if hand_gains is None
-                else (np.asarray(hand_gains[0], float), np.asarray(hand_gains[1], float))
-            )
-            caps = (
-                self.hand_efforts
-                if hand_efforts is None
-                else np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
-            )
+            caps = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
             if not np.array_equal(caps, self._hand_caps):
                 self._hand_caps = caps
                 self.model.actuator_forcerange[self._hand_act] = np.stack([-caps, caps], 1)
-            self._hand_target = np.asarray(q_hand, float).copy()
             if not self._joint_pd:
                 self.data.ctrl[self._hand_act] = self._hand_target
         if q_arm is not None and len(self._arm_q):
@@ -691,14 +674,9 @@ class MujocoWorld:
         """The joint PD's torques for the next physics step (clipped to the caps by the
         actuators' force range)."""
         d = self.data
-        q, dq = d.qpos[self._hand_q], d.qvel[self._hand_v]
-        if self._hand_stiffness is None:
-            torque = self._kp * (self._hand_target - q) - self._kd * dq
-        else:
-            torque = self._hand_stiffness @ (self._hand_target - q) - self._hand_damping @ dq
-        if self._hand_torque is not None:
-            torque = torque + self._hand_torque
-        d.ctrl[self._hand_act] = np.clip(torque, -self._hand_caps, self._hand_caps)
+        d.ctrl[self._hand_act] = self._pd_torque(
+            d.qpos[self._hand_q], d.qvel[self._hand_v], self._hand_caps
+        )
 
     def physics_step(self) -> None:
         """One physics step; the BioTacs integrate their skin forces."""

@@ -72,6 +72,48 @@ def hand_pd_gains(drive) -> tuple[np.ndarray, np.ndarray]:
     return kp, kd
 
 
+class HandCommands:
+    """The hand's command state shared by both engines' worlds: the position target (16,) rad,
+    the feedforward torque (16,) N*m and full gain matrices (16, 16) of a joint-PD command, and
+    the effort caps (16,) N*m in force (``hand_efforts`` must hold the configured caps)."""
+
+    _hand_target: np.ndarray | None = None
+    _hand_torque: np.ndarray | None = None
+    _hand_stiffness: np.ndarray | None = None
+    _hand_damping: np.ndarray | None = None
+    _joint_pd: bool = False
+
+    def _store_hand_command(self, q_hand, hand_efforts, hand_torque, hand_gains) -> np.ndarray:
+        """Keep a hand command (see :meth:`World.command`); returns the caps (16,) N*m it
+        runs under."""
+        self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
+        self._hand_stiffness, self._hand_damping = (
+            (None, None)
+            if hand_gains is None
+            else (np.asarray(hand_gains[0], float), np.asarray(hand_gains[1], float))
+        )
+        self._hand_target = np.asarray(q_hand, float).copy()
+        if hand_efforts is None:
+            return self.hand_efforts
+        return np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
+
+    def _refuse_torque_without_pd(self, hand_torque, hand_gains) -> None:
+        if (hand_torque is not None or hand_gains is not None) and not self._joint_pd:
+            raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
+
+    def _pd_torque(self, q: np.ndarray, dq: np.ndarray, caps: np.ndarray) -> np.ndarray:
+        """(16,) N*m, the joint PD's torque at joints ``q`` (16,) rad and rates ``dq`` (16,)
+        rad/s: ``kp (target - q) - kd dq`` (or the command's full gains), plus its feedforward
+        torque, clipped to ``caps`` (16,)."""
+        if self._hand_stiffness is None:
+            torque = self._kp * (self._hand_target - q) - self._kd * dq
+        else:
+            torque = self._hand_stiffness @ (self._hand_target - q) - self._hand_damping @ dq
+        if self._hand_torque is not None:
+            torque = torque + self._hand_torque
+        return np.clip(torque, -caps, caps)
+
+
 @dataclass(frozen=True)
 class ContactPoint:
     """One contact point between a robot link and an object body in the last physics step:
@@ -99,7 +141,7 @@ class BodyPose:
         return T
 
 
-class World:
+class World(HandCommands):
     """One simulated world on PyBullet. ``robot``: "full" (LBR4 + hand on the table), "hand"
     (the hand alone, fixed at ``T_world_palm``) or None (table only). Close it with
     :meth:`close` or ``with``."""
@@ -129,11 +171,6 @@ class World:
         self.joint_index: dict[str, int] = {}
         self.link_index: dict[str, int] = {}
         self.tactile: BioTacArray | None = None
-        self._hand_target: np.ndarray | None = None
-        self._hand_torque: np.ndarray | None = None
-        self._hand_stiffness: np.ndarray | None = None
-        self._hand_damping: np.ndarray | None = None
-        self._joint_pd = False
         self.time = 0.0
         if robot is not None:
             self._load_robot(robot, T_world_palm, tactile, seed)
@@ -294,13 +331,7 @@ class World:
         states = p.getJointStates(self.robot, self.hand_joints, physicsClientId=c)
         q = np.fromiter((s[0] for s in states), float, 16)
         dq = np.fromiter((s[1] for s in states), float, 16)
-        if self._hand_stiffness is None:
-            torque = self._kp * (self._hand_target - q) - self._kd * dq
-        else:
-            torque = self._hand_stiffness @ (self._hand_target - q) - self._hand_damping @ dq
-        if self._hand_torque is not None:
-            torque = torque + self._hand_torque
-        torque = np.clip(torque, -self._hand_caps, self._hand_caps)
+        torque = self._pd_torque(q, dq, self._hand_caps)
         p.setJointMotorControlArray(
             self.robot,
             self.hand_joints,
@@ -414,21 +445,9 @@ class World:
         (16, 16) N*m/rad and N*m*s/rad, replace its diagonal gains for this command (None: the
         configured gains)."""
         d, c = self.config.drive, self.client
-        if (hand_torque is not None or hand_gains is not None) and not self._joint_pd:
-            raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
+        self._refuse_torque_without_pd(hand_torque, hand_gains)
         if q_hand is not None:
-            self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
-            self._hand_stiffness, self._hand_damping = (
-                (None, None)
-                if hand_gains is None
-                else (np.asarray(hand_gains[0], float), np.asarray(hand_gains[1], float))
-            )
-            efforts = (
-                self.hand_efforts
-                if hand_efforts is None
-                else np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
-            )
-            self._hand_target = np.asarray(q_hand, float).copy()
+            efforts = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
             self._hand_caps = efforts
             if not self._joint_pd:  # (the joint PD sets its torques at every physics step)
                 p.setJointMotorControlArray(
