@@ -76,9 +76,19 @@ class TrainClassifiersConfig:
     seed: int = 0
     split_seed: int | None = None
     """Seed of the split by object; None: ``seed`` (the autoencoder's split for the same seed)."""
+    train_grasps: int | None = None
+    """Train on the first this many grasps (file order, i.e. the order they were collected)
+    of the training objects only; the validation objects stay those of the whole file, so runs
+    at several sizes form a learning curve on the same unseen objects. None: all."""
     restart: bool = False
 
     def resolved(self) -> dict:
+        record = self._resolved()
+        if self.train_grasps is not None:  # (checkpoints trained on all rows keep their key)
+            record["train_grasps"] = self.train_grasps
+        return record
+
+    def _resolved(self) -> dict:
         return {
             "epochs": self.epochs,
             "classifier_batch": self.classifier_batch,
@@ -250,6 +260,10 @@ def run(
     latent_dim = encoder.latent_dim
     split_seed = config.seed if config.split_seed is None else config.split_seed
     train_all, val_all = split_by_object(table.names, config.val_fraction, split_seed)
+    if config.train_grasps is not None:
+        if config.train_grasps < 1:
+            raise InputError(f"--train-grasps must be at least 1, got {config.train_grasps}")
+        train_all = train_all[: config.train_grasps]  # sorted rows: the first collected
     keep = table.reachable
     subsets = {
         "classifier": (train_all[keep[train_all]], val_all[keep[val_all]]),

@@ -98,6 +98,12 @@ def train_classifiers_command(
         "--split-seed",
         help="Seed of the split by object (default: --seed).",
     ),
+    train_grasps: int = typer.Option(
+        None,
+        "--train-grasps",
+        help="Train on the first N grasps of the training objects only (the validation "
+        "objects stay the whole file's: a learning curve).",
+    ),
     restart: bool = typer.Option(
         default(TrainClassifiersConfig, "restart"),
         "--restart",
@@ -113,6 +119,7 @@ def train_classifiers_command(
         val_fraction=val_fraction,
         seed=seed,
         split_seed=split_seed,
+        train_grasps=train_grasps,
         restart=restart,
     )
     bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))

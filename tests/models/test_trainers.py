@@ -74,6 +74,42 @@ def test_classifiers_learn_the_separable_toy_set(tiny_models):
     assert len(lower) == 14 and all(lo <= hi for lo, hi in zip(lower, upper, strict=True))
 
 
+def test_a_learning_curve_point_trains_on_the_first_grasps_and_keeps_the_validation(
+    tmp_path, synthetic_grasps, tiny_models
+):
+    """--train-grasps N: the first N training rows, the same validation objects and rows."""
+    import torch
+
+    from stages import train_classifiers
+
+    def split(n):
+        cfg = train_classifiers.TrainClassifiersConfig(
+            data=synthetic_grasps,
+            autoencoder=tiny_models / "autoencoder.pt",
+            out=tmp_path / f"c{n}.pt",
+            epochs=1,
+            val_fraction=0.25,
+            train_grasps=n,
+        )
+        train_classifiers.run(cfg)
+        return torch.load(tmp_path / f"c{n}.pt", weights_only=False)
+
+    full, part = split(None), split(10)
+    assert part["config"]["train_grasps"] == 10 and "train_grasps" not in full["config"]
+    a, b = full["split"], part["split"]
+    assert b["g_rows"][0] == 10 and b["g_rows"][1] == a["g_rows"][1]
+    assert b["val_objects"] == a["val_objects"] and b["train_objects"] <= a["train_objects"]
+    with pytest.raises(InputError, match="--train-grasps"):
+        train_classifiers.run(
+            train_classifiers.TrainClassifiersConfig(
+                data=synthetic_grasps,
+                autoencoder=tiny_models / "autoencoder.pt",
+                out=tmp_path / "bad.pt",
+                train_grasps=0,
+            )
+        )
+
+
 def test_classifiers_refuse_unfinished_autoencoder(tmp_path, synthetic_grasps):
     class Stop(Exception):
         pass
