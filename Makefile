@@ -98,6 +98,17 @@ checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) 
 	$(if $(wildcard $(YCB)),$(VTG) eval-sdf --model $(CKPT)/pointsdf.pt --objects $(YCB) \
 	  --out $(CKPT)/pointsdf.ycb.json)
 
+CURVES      ?= $(OUT)/curves
+CURVE_SIZES ?= 1000 3000 7000 14000
+.PHONY: curves
+curves: $(STAMP) ## learning curve: h_p, h_c on the first N grasps of $(DATA), same unseen objects -> $(CURVES)/curves.json
+	$(VTG) train-autoencoder --data $(DATA) --out $(CURVES)/autoencoder.pt --epochs $(AE_EPOCHS)
+	for n in $(CURVE_SIZES); do \
+	  $(VTG) train-classifiers --data $(DATA) --autoencoder $(CURVES)/autoencoder.pt \
+	    --out $(CURVES)/n$$n/classifiers.pt --epochs $(CLF_EPOCHS) --train-grasps $$n || exit 1; \
+	done
+	$(PY) -m stages.evaluation.learning_curve $(CURVES)
+
 SMOKE := $(OUT)/smoke
 .PHONY: smoke
 smoke: $(STAMP) ## tiny end-to-end run: collect 12 -> train 1 epoch -> plan -> execute -> evaluate (CI)
