@@ -58,7 +58,7 @@ from stages.robot.description import (
 )
 from stages.sim.config import SimConfig
 from stages.sim.tactile import BioTacArray, BioTacConfig
-from stages.sim.world import BodyPose, ContactPoint, HandCommands, hand_pd_gains
+from stages.sim.world import BodyPose, ContactPoint, HandCommands
 
 if TYPE_CHECKING:
     from stages.objects.model import ObjectModel
@@ -191,7 +191,8 @@ class MujocoObject(SpawnedObject):
         return float(np.linalg.norm(self.world.data.qvel[v + 3 : v + 6]))
 
     def remove(self) -> None:
-        raise NotImplementedError("objects cannot be removed from a MuJoCo world")
+        """Delete the object from its world (bodies, meshes, joints between them, exclusions)."""
+        self.world._remove_object(self)
 
 
 class MujocoWorld(HandCommands):
@@ -228,6 +229,8 @@ class MujocoWorld(HandCommands):
         self._object_friction = 1.0
         self._arm_from = self._arm_to = None
         self._arm_step = 0
+        self._steps_per_control = self.config.steps_per_control
+        self._dt = self.config.physics.time_step
         self.spec = self._make_spec(robot, T_world_palm)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -235,9 +238,8 @@ class MujocoWorld(HandCommands):
         self._runtime_parameters()
         if robot is not None:
             skins = [self.link_index[n] for n in SKIN_LINKS]
-            self.tactile = BioTacArray(
-                None, None, skins, self.config.physics.time_step, tactile, seed=seed
-            )
+            self.tactile = BioTacArray(None, None, skins, self._dt, tactile, seed=seed)
+            self._skin_finger = {body: k for k, body in enumerate(skins)}
             if self.config.drive.hand_joint_pd:
                 self.use_hand_joint_pd()
         self.forward()
@@ -494,6 +496,27 @@ class MujocoWorld(HandCommands):
         self.forward()
         return spawned
 
+    def _remove_object(self, spawned: MujocoObject) -> None:
+        """Delete ``spawned``'s bodies and everything added with them from the spec, recompile
+        (the robot's state kept); the world can then hold another object."""
+        spec = self.spec
+        names = {self.model.body(b).name for b in spawned.body_ids}
+        for equality in list(spec.equalities):
+            if equality.name1 in names or equality.name2 in names:
+                spec.delete(equality)
+        for exclude in list(spec.excludes):
+            if exclude.bodyname1 in names or exclude.bodyname2 in names:
+                spec.delete(exclude)
+        for name in names:
+            spec.delete(spec.body(name))
+        for mesh in list(spec.meshes):
+            if mesh.name.startswith("object_"):
+                spec.delete(mesh)
+        self.model, self.data = spec.recompile(self.model, self.data)
+        self.spawned = None
+        self._runtime_parameters()
+        self.forward()
+
     def _add_part(self, body, part, T_com_obj: np.ndarray, name: str) -> None:
         """One collision piece of an object (object frame) as geoms of ``body`` (COM frame)."""
         mj = self._mj
@@ -568,7 +591,7 @@ class MujocoWorld(HandCommands):
     def _skin_normal_forces(self) -> np.ndarray:
         """(4,) N: normal force on each skin from bodies other than the robot."""
         mj, m, d = self._mj, self.model, self.data
-        skins = {b: k for k, b in enumerate(self.tactile.skin_links)}
+        skins = self._skin_finger
         forces, force = np.zeros(len(skins)), np.zeros(6)
         for i in range(d.ncon):
             c = d.contact[i]
@@ -584,10 +607,6 @@ class MujocoWorld(HandCommands):
     @property
     def hand_joint_pd(self) -> bool:
         return self._joint_pd
-
-    def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains."""
-        return hand_pd_gains(self.config.drive)
 
     def use_hand_joint_pd(self) -> None:
         """Drive the hand by the Allegro's joint PD from now on (torques computed every physics
@@ -662,8 +681,7 @@ class MujocoWorld(HandCommands):
         the last command to the new one over one control period."""
         if self._arm_to is None or not len(self._arm_q):
             return
-        n, d = self.config.steps_per_control, self.data
-        dt = self.config.physics.time_step
+        n, d, dt = self._steps_per_control, self.data, self._dt
         k = min(self._arm_step, n)
         d.qpos[self._arm_q] = self._arm_from + (self._arm_to - self._arm_from) * (k / n)
         moving = self._arm_step < n
@@ -685,20 +703,20 @@ class MujocoWorld(HandCommands):
             if self._joint_pd and self._hand_target is not None:
                 self._drive_hand()
         self._mj.mj_step(self.model, self.data)
-        self.time += self.config.physics.time_step
+        self.time += self._dt
         if self.tactile is not None:
             self.tactile.physics_step(self._skin_normal_forces())
 
     def control_step(self) -> np.ndarray | None:
         """One 10 ms control period; returns the (4,) raw P_DC sample at its end."""
-        for _ in range(self.config.steps_per_control):
+        for _ in range(self._steps_per_control):
             self.physics_step()
         return None if self.tactile is None else self.tactile.sample()
 
     def settle(self, body: int, max_time: float = 3.0, speed: float = 2e-3) -> float:
         """Step until the spawned object rests (as :meth:`stages.sim.world.World.settle`);
         ``body``: its main body id. Returns the simulated time taken."""
-        dt, still, t = self.config.physics.time_step, 0.0, 0.0
+        dt, still, t = self._dt, 0.0, 0.0
         obj = self.spawned
         index = obj.body_ids.index(body) if obj is not None else 0
         while t < max_time:

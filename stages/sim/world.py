@@ -64,14 +64,6 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
     )
 
 
-def hand_pd_gains(drive) -> tuple[np.ndarray, np.ndarray]:
-    """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's gains of a :class:`DriveConfig`
-    (Allegro order: index, middle, ring, thumb, joints 0-3 each)."""
-    kp = np.array(3 * list(drive.hand_pd_kp_finger) + list(drive.hand_pd_kp_thumb), float)
-    kd = np.array(3 * list(drive.hand_pd_kd_finger) + list(drive.hand_pd_kd_thumb), float)
-    return kp, kd
-
-
 class HandCommands:
     """The hand's command state shared by both engines' worlds: the position target (16,) rad,
     the feedforward torque (16,) N*m and full gain matrices (16, 16) of a joint-PD command, and
@@ -82,6 +74,14 @@ class HandCommands:
     _hand_stiffness: np.ndarray | None = None
     _hand_damping: np.ndarray | None = None
     _joint_pd: bool = False
+
+    def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order:
+        index, middle, ring, thumb, joints 0-3 each)."""
+        d = self.config.drive
+        kp = np.array(3 * list(d.hand_pd_kp_finger) + list(d.hand_pd_kp_thumb), float)
+        kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
+        return kp, kd
 
     def _store_hand_command(self, q_hand, hand_efforts, hand_torque, hand_gains) -> np.ndarray:
         """Keep a hand command (see :meth:`World.command`); returns the caps (16,) N*m it
@@ -274,10 +274,6 @@ class World(HandCommands):
         """Whether the hand is driven by the joint PD (from the config, or since
         :meth:`use_hand_joint_pd`)."""
         return self._joint_pd
-
-    def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order)."""
-        return hand_pd_gains(self.config.drive)
 
     def use_hand_joint_pd(self) -> None:
         """Drive the hand by the Allegro's joint PD from now on (a no-op when it already is):

@@ -64,6 +64,20 @@ def test_a_resting_object_is_carried_by_the_table(name):
         assert abs(spawned.bounds_world()[0, 2] - world.config.table.top_z) < 5e-4
 
 
+def test_a_removed_object_makes_room_for_another():
+    with MujocoWorld(MUJOCO, robot="full") as world:
+        chain, _ = place_object(world, get_object("ycb-like", "chain"), 0.0)
+        chain.remove()
+        assert world.spawned is None
+        assert not any(
+            world.model.body(i).name.startswith("object") for i in range(world.model.nbody)
+        )
+        spawned, _ = place_object(world, get_object("ycb-like", "tuna_can"), 0.0)
+        world.control_step()
+        mass = object_mass(world, spawned.body_ids)
+        assert table_load(world, spawned.body_ids, mass) == pytest.approx(1.0, abs=0.02)
+
+
 @pytest.mark.parametrize("ratio, slides", [(0.8, False), (1.2, True)])
 def test_a_pushed_box_slides_only_past_coulomb(ratio, slides):
     """Table 0.5 x object 1.0: a sideways push below mu m g leaves the box resting, 20 % above
