@@ -78,9 +78,12 @@ DATA    ?= $(OUT)/dataset/grasps.h5
 BACK_OFFS ?= 0,0.015,0.03,0.045
 CKPT    ?= data/checkpoints
 WORKERS ?= 2
-AE_EPOCHS  ?= 12
+# epochs for the paper-scale DATA on one CPU core each (a budget, README "Training at paper
+# scale"): 8 autoencoder epochs see 9x the grids the 12 epochs on 1,005 rows saw, 30 PointSDF
+# epochs 7x the views of 60; Lu et al. trained 90 epochs on a GPU
+AE_EPOCHS  ?= 8
 CLF_EPOCHS ?= 90
-SDF_EPOCHS ?= 60
+SDF_EPOCHS ?= 30
 YCB        ?= ../shared/ycb
 
 .PHONY: dataset
@@ -88,11 +91,16 @@ dataset: $(STAMP) ## collect (or resume) GRASPS grasps on the train set -> $(DAT
 	$(VTG) collect --objects train --grasps $(GRASPS) --seed 0 --workers $(WORKERS) \
 	  --back-offs $(BACK_OFFS) --out $(DATA) $$(test -f $(DATA) && echo --resume)
 
-.PHONY: checkpoints
-checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes)
+.PHONY: checkpoints checkpoints-classifiers checkpoints-sdf
+checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes; the two chains side by side)
+	$(MAKE) --no-print-directory -j$(WORKERS) checkpoints-classifiers checkpoints-sdf
+
+checkpoints-classifiers: $(STAMP) ## the autoencoder, then h_p, h_c and the MDNs -> $(CKPT)
 	$(VTG) train-autoencoder --data $(DATA) --out $(CKPT)/autoencoder.pt --epochs $(AE_EPOCHS)
 	$(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
 	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
+
+checkpoints-sdf: $(STAMP) ## PointSDF and its real-YCB evaluation -> $(CKPT)
 	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS) \
 	  $(if $(wildcard $(YCB)),--eval-objects $(YCB))
 	$(if $(wildcard $(YCB)),$(VTG) eval-sdf --model $(CKPT)/pointsdf.pt --objects $(YCB) \
@@ -101,10 +109,11 @@ checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) 
 CURVES      ?= $(OUT)/curves
 CURVE_SIZES ?= 1000 3000 7000 14000
 .PHONY: curves
+# the autoencoder is $(CKPT)'s (trained on the training objects' grids of the whole file, no
+# labels): the curve varies the labelled grasps the classifiers learn from
 curves: $(STAMP) ## learning curve: h_p, h_c on the first N grasps of $(DATA), same unseen objects -> $(CURVES)/curves.json
-	$(VTG) train-autoencoder --data $(DATA) --out $(CURVES)/autoencoder.pt --epochs $(AE_EPOCHS)
 	for n in $(CURVE_SIZES); do \
-	  $(VTG) train-classifiers --data $(DATA) --autoencoder $(CURVES)/autoencoder.pt \
+	  $(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
 	    --out $(CURVES)/n$$n/classifiers.pt --epochs $(CLF_EPOCHS) --train-grasps $$n || exit 1; \
 	done
 	$(PY) -m stages.evaluation.learning_curve $(CURVES)

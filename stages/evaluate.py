@@ -17,7 +17,9 @@ row of the table above but B4's (e.g. ``true-mesh``: an oracle, or a models fold
 h_c. By default (``hc_threshold = 0``) h_c is evaluated on every grasp of ours, B3 and B4 and
 recorded, but never stops a lift: the paper built its precision-recall curve that way ("we
 didn't filter out any grasps based on the estimated probability of success", §V-D). A positive
-threshold makes it a gate (rejected grasps: status ``rejected``).
+threshold makes it a gate (rejected grasps: status ``rejected``). With ``regrasp = N`` a
+rejected grasp is replanned and tried again up to N times (:mod:`stages.regrasp`; only with a
+gate), and its row is the last attempt's (``attempts`` counts them).
 
 Seeds. Scene ``(object, yaw)`` gets ``scene_seed`` from ``(seed, crc32(object), yaw in
 millidegrees)``, so it does not depend on which other scenes are evaluated; all its stages and
@@ -61,6 +63,7 @@ from stages.evaluation.experiments import (
     TIMING_FILE,
     SceneTask,
     category_of,
+    episode_done,
     scene_seed,
     yaw_label,
     yaws,
@@ -123,6 +126,9 @@ class EvaluateConfig:
     """SDF^ of the contact plans and controller of every method but B4."""
     hc_threshold: float = 0.0
     """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
+    regrasp: int = 0
+    """After an h_c rejection, replan and try again up to this many times (beyond the paper;
+    :mod:`stages.regrasp`); the row is the last attempt's."""
     squeeze: str = "normal"
     """The squeeze of every method: ``normal``, ``joints`` (the paper's increments) or ``force``
     (:mod:`stages.control.squeeze`), or ``centroid`` / ``balanced``
@@ -185,6 +191,7 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "prefer_opposed": config.prefer_opposed,
         **({"approach_sdf": True} if config.approach_sdf else {}),
         **({"pool_score": config.pool_score} if config.pool_score != "opposition" else {}),
+        **({"regrasp": config.regrasp} if config.regrasp else {}),
     }
 
 
@@ -240,6 +247,10 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
         )
     if not (isinstance(config.hc_threshold, int | float) and 0.0 <= config.hc_threshold <= 1.0):
         raise InputError(f"--hc-threshold must be in [0, 1], got {config.hc_threshold}")
+    if not (isinstance(config.regrasp, int) and config.regrasp >= 0):
+        raise InputError(f"--regrasp must be 0 or more, got {config.regrasp}")
+    if config.regrasp and config.hc_threshold == 0.0:
+        raise InputError("--regrasp needs the h_c gate: give --hc-threshold above 0")
     if config.object_names:
         names = list(config.object_names)
     elif config.experiment == "contact":
@@ -279,6 +290,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     pool_score=config.pool_score,
                     contact_sdf=config.contact_sdf,
                     hc_threshold=float(config.hc_threshold),
+                    regrasp=config.regrasp,
                     squeeze=config.squeeze,
                     pictures=config.pictures,
                     physics=None if config.physics is None else str(Path(config.physics).resolve()),
@@ -444,24 +456,29 @@ def _execute(run: Path, task: SceneTask, method: str) -> None:
     from stages.control.squeeze import SqueezeConfig
     from stages.episode.config import EpisodeConfig
 
-    if (run / "outcome.json").is_file():
+    if episode_done(run, task.regrasp):
         return
     episode = EpisodeConfig(
         controller=METHODS[method].controller,
         hc_threshold=task.hc_threshold,
         squeeze=SqueezeConfig(mode=task.squeeze),
     )
-    execute.run(
-        execute.ExecuteConfig(
-            run=run,
-            episode=episode,
-            seed=task.scene_seed,
-            sdf="plan",
-            models=Path(task.models),
-            physics=None if task.physics is None else Path(task.physics),
-            pictures=task.pictures,
-        )
+    config = execute.ExecuteConfig(
+        run=run,
+        episode=episode,
+        seed=task.scene_seed,
+        sdf="plan",
+        models=Path(task.models),
+        physics=None if task.physics is None else Path(task.physics),
+        pictures=task.pictures,
+        regrasp=task.regrasp,
     )
+    if not (run / "outcome.json").is_file():
+        execute.run(config)
+    else:  # the first attempt was rejected and its regrasps did not finish (interrupted)
+        from stages.regrasp import regrasp
+
+        regrasp(config.validate(), json.loads((run / "outcome.json").read_text()))
 
 
 def run_method(task: SceneTask, method: str) -> None:
@@ -501,7 +518,7 @@ def run_scene(task: SceneTask) -> list[dict[str, Any]]:
     rows = []
     for method in task.methods:
         run = task.method_dir(method)
-        if not (run / "outcome.json").is_file():
+        if not episode_done(run, task.regrasp):
             try:
                 run_method(task, method)
                 (run / ERROR_FILE).unlink(missing_ok=True)

@@ -14,7 +14,13 @@ reason (``preshape.json``'s ``candidates``). Methods:
   the candidate checks; ``paper_faithful`` drops both (the paper's objective), and a chosen
   preshape whose robot then touches the table is recorded as ``table_collision``: the paper's
   "could not be executed";
-- ``b3`` (baseline B3): samples of the positives-only MDN g_pos, in draw order, no optimisation.
+- ``b3`` (baseline B3): samples of the positives-only MDN g_pos, in draw order, no optimisation;
+- ``heuristic`` (beyond the paper's baselines, issue 16): Lu et al.'s geometric preshape of data
+  collection (:mod:`stages.planning.heuristic_preshape`: top or side of the perceived bounding
+  box, random offsets, spin and proximal joints), each draw also backed off along its approach
+  as ``make dataset`` collects (:data:`HEURISTIC_BACK_OFFS`), tried in draw order. The models
+  only score the draws for the record (h_p, g); they choose nothing. This is the preshape the
+  learned models were trained to improve on.
 
 Expected failures are statuses in ``preshape.json`` (exit 0): ``no_preshape`` (no candidate
 passed), ``no_path`` (no arm path to any passing candidate), ``table_collision``.
@@ -34,7 +40,7 @@ import torch
 
 from stages.episode.config import LIFT_HEIGHT
 from stages.errors import InputError
-from stages.io.grasp_dataset import palm_pose_vector
+from stages.io.grasp_dataset import PRESHAPE_JOINT_INDICES, palm_pose_vector
 from stages.io.manifest import write_manifest
 from stages.io.run_files import (
     PRESHAPE_FILE,
@@ -46,7 +52,12 @@ from stages.io.run_files import (
 
 log = logging.getLogger(__name__)
 
-METHODS = ("ours", "b3")
+METHODS = ("ours", "b3", "heuristic")
+
+HEURISTIC_BACK_OFFS = (0.0, 0.015, 0.03, 0.045)
+"""m; each heuristic draw is tried at these distances back along its approach, nearest first:
+the back-offs of ``make dataset`` (``collect --back-offs``), so ``heuristic`` plans the
+preshapes the training labels come from."""
 
 
 @dataclass
@@ -60,7 +71,8 @@ class PlanPreshapeConfig:
     method: str = "ours"
     seed: int = 0
     samples: int = 32
-    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``). With 16 draws and 8
+    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``; ``heuristic``: draws
+    of the geometric sampler, each with its back-offs). With 16 draws and 8
     candidates, 8 of 54 ycb-like survey scenes (all tall objects, whose best-scored preshapes
     are often out of the arm's reach) got none; 32 and 32 planned 7 of those 8."""
     max_iterations: int = 60
@@ -160,28 +172,53 @@ class _Ranked:
     optimiser: dict | None
 
 
+def heuristic_draws(
+    T_world_object: np.ndarray, size: np.ndarray, samples: int, seed: int
+) -> np.ndarray:
+    """(samples * len(HEURISTIC_BACK_OFFS), 14) preshapes of Lu's geometric sampler on the
+    perceived box ``(T_world_object, size)`` (world frame, m), each draw followed by its
+    back-offs: palm pose in the perceived object frame (xyz m + URDF rpy rad) and the 8
+    proximal joints (rad; the distal joints are filled in as for every method)."""
+    from stages.planning.heuristic_preshape import backed_off, sample_preshape
+
+    rng = np.random.default_rng(seed)
+    T_object_world = np.linalg.inv(T_world_object)
+    rows = []
+    for _ in range(samples):
+        drawn = sample_preshape(T_world_object, size, rng)
+        for back in HEURISTIC_BACK_OFFS:
+            c = backed_off(drawn, back)
+            pose = palm_pose_vector(T_object_world @ c.T_world_palm)
+            rows.append(np.concatenate([pose, c.q_hand[list(PRESHAPE_JOINT_INDICES)]]))
+    return np.asarray(rows)
+
+
 def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_object, kin):
-    """Step 1: draw from the prior (g for ours, g_pos for B3) and optimise (ours)."""
+    """Step 1: draw from the prior (g for ours, g_pos for B3; Lu's geometric sampler for the
+    heuristic) and optimise (ours)."""
     from stages.planning import preshape_optimiser as po
     from stages.sim.world import World
 
     latent = models.encode(voxels)
     size_t = torch.as_tensor(size, dtype=torch.float32)[None]
     lower, upper = models.lower, models.upper
-    prior = models.g if config.method == "ours" else models.g_pos
-    generator = torch.Generator().manual_seed(config.seed)
-    x0 = (
-        prior.sample(
-            latent,
-            size_t,
-            config.samples,
-            generator=generator,
-            lower=torch.as_tensor(lower, dtype=torch.float32),
-            upper=torch.as_tensor(upper, dtype=torch.float32),
-        )[0]
-        .double()
-        .numpy()
-    )
+    if config.method == "heuristic":
+        x0 = heuristic_draws(T_world_object, size, config.samples, config.seed)
+    else:
+        prior = models.g if config.method == "ours" else models.g_pos
+        generator = torch.Generator().manual_seed(config.seed)
+        x0 = (
+            prior.sample(
+                latent,
+                size_t,
+                config.samples,
+                generator=generator,
+                lower=torch.as_tensor(lower, dtype=torch.float32),
+                upper=torch.as_tensor(upper, dtype=torch.float32),
+            )[0]
+            .double()
+            .numpy()
+        )
     table_z = World.default_table_top()
     weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
     objective = po.PreshapeObjective(
@@ -201,7 +238,7 @@ def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_ob
         }
         order = np.argsort(-result.total, kind="stable")
         return _Ranked(result.x, result.total, result.terms, order, optimiser)
-    terms = po.evaluate(objective, x0)  # B3: the draws as they come, no optimisation
+    terms = po.evaluate(objective, x0)  # B3, heuristic: the draws as they come, no optimising
     return _Ranked(x0, terms["total"], terms, np.arange(len(x0)), None)
 
 
@@ -279,6 +316,23 @@ def _chosen_record(chosen, ranked: _Ranked, T_object_palm, T_world_palm, q_arms)
     }
 
 
+def replan_config(record: dict, run: Path, models: Path | None, seed: int) -> PlanPreshapeConfig:
+    """The config that plans another preshape as ``record`` (a ``preshape.json``) was planned:
+    its method, objective and selection settings, into run folder ``run`` with ``seed``."""
+    return PlanPreshapeConfig(
+        run=run,
+        models=models,
+        method=record.get("method", "ours"),
+        seed=seed,
+        paper_faithful=bool(record.get("paper_faithful", False)),
+        contact_checks=int(record.get("contact_checks", PlanPreshapeConfig.contact_checks)),
+        opposition=bool(record.get("opposition_check", False)),
+        prefer_opposed=int(record.get("prefer_opposed", PlanPreshapeConfig.prefer_opposed)),
+        approach_sdf=bool(record.get("approach_sdf", False)),
+        pool_score=record.get("pool_score", "opposition"),
+    )
+
+
 def run(config: PlanPreshapeConfig) -> dict:
     """Plan and write ``preshape.json`` into the run folder; returns its record."""
     from stages.models.bundle import POINTSDF_FILE, default_models_dir, load_planning_models
@@ -344,6 +398,7 @@ def run(config: PlanPreshapeConfig) -> dict:
     record["approach_sdf"] = approach_sdf = _approach_sdf(config, models_dir)
     if config.pool_score != "opposition":
         record["pool_score"] = config.pool_score
+    record["prefer_opposed"] = config.prefer_opposed if budget else 1
     record["opposition_check"] = bool(budget and config.opposition)
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 

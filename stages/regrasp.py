@@ -3,11 +3,12 @@
 The paper's controller rejects a grasp whose closed hand h_c scores below the threshold and
 stops there. With ``regrasp = N``, a rejected attempt is followed by up to N new attempts,
 each in its own run folder ``DIR/regrasp-k/`` holding a copy of the scene: a new preshape
-(``plan-preshape`` with seed ``seed + k``: new MDN draws, so a different optimum), a new contact
-plan on the same SDF^ source, and a fresh execution with the same settings (the world is
-rebuilt from the scene, as if the hand had opened and backed off). It stops at the first
-attempt that is not rejected. ``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json``
-stays the first attempt's.
+(``plan-preshape`` with seed ``seed + k`` and the first attempt's method and settings, as its
+``preshape.json`` records them: new draws, so a different optimum), a new contact plan on the
+same SDF^ source, and a fresh execution with the same settings (the world is rebuilt from the
+scene, as if the hand had opened and backed off). It stops at the first attempt that is not
+rejected. ``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json`` stays the first
+attempt's. A first preshape that no plan-preshape method made (the oracle's) is not replanned.
 """
 
 from __future__ import annotations
@@ -18,9 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from stages.io.atomic import write_text
-from stages.io.run_files import SCENE_FILES, read_contact
-
-REGRASP_FILE = "regrasp.json"
+from stages.io.run_files import REGRASP_FILE, SCENE_FILES, read_contact, read_preshape
 
 
 def regrasp(config, first_outcome: dict) -> list[dict]:
@@ -38,6 +37,7 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
 
     run = Path(config.run)
     sdf_source = read_contact(run).get("sdf") or "pointsdf"
+    first_preshape = read_preshape(run)
     history = [
         {
             "attempt": 0,
@@ -48,7 +48,8 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
         }
     ]
     outcome = first_outcome
-    for k in range(1, config.regrasp + 1):
+    replannable = first_preshape.get("method", "ours") in plan_preshape.METHODS
+    for k in range(1, config.regrasp + 1 if replannable else 1):
         if outcome["status"] != "rejected":
             break
         folder = run / f"regrasp-{k}"
@@ -58,7 +59,7 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
                 shutil.copy2(run / name, folder / name)
         seed = config.seed + k
         pre = plan_preshape.run(
-            plan_preshape.PlanPreshapeConfig(run=folder, models=config.models, seed=seed)
+            plan_preshape.replan_config(first_preshape, folder, config.models, seed)
         )
         con = plan_contact.run(
             plan_contact.PlanContactConfig(

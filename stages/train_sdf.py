@@ -5,9 +5,9 @@ in ``attrs["object_set"]`` and its settled true pose ``T_world_object_true`` (4,
 one fixed set of PointSDF labels from the true mesh (:func:`~stages.models.sdf_labels.
 make_sdf_labels`: 3072 queries in the view's normalised frame), drawn from a generator seeded by
 ``(seed, row)`` only, so a row's labels do not depend on the other rows. Building them costs
-0.1-1 s per row (meshing a blob dominates; 0.25 s on average), so they are cached next to the
-checkpoint in ``<stem>.labels.npz`` (keyed by the dataset's sha256, the seed and the row count)
-and reused by a resumed or repeated run.
+0.1-1 s per row (meshing a blob dominates, so each object's mesh is built once), so they are
+cached next to the checkpoint in ``<stem>.labels.npz`` (keyed by the dataset's sha256, the seed
+and the row count) and reused by a resumed or repeated run.
 
 Split. Validation rows are those of a share ``val_fraction`` of the *objects*
 (:func:`~stages.io.splits.split_by_object`), so validation measures unseen shapes.
@@ -326,8 +326,11 @@ def build_views(
             return cached
     start = time.perf_counter()
     examples = []
+    meshes: dict[str, object] = {}  # each object's mesh built once (4-5 views per object)
     for i, (name, cloud, T) in enumerate(zip(names, clouds, poses, strict=True)):
-        mesh = get_object(object_set, name).surface_mesh()
+        if name not in meshes:
+            meshes[name] = get_object(object_set, name).surface_mesh()
+        mesh = meshes[name]
         try:
             examples.append(make_sdf_labels(cloud, mesh, np.random.default_rng([seed, 1, i]), T))
         except InputError as err:

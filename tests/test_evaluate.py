@@ -9,13 +9,14 @@ models find no preshape).
 from __future__ import annotations
 
 import json
+import shutil
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from stages import evaluate
+from stages import evaluate, execute
 from stages.errors import InputError
 from stages.evaluation.report import FIGURES, render_report, write_report
 from stages.evaluation.results import COLUMN_NAMES, read_results, write_results
@@ -29,6 +30,9 @@ from stages.io.run_files import (
 )
 
 # ------------------------------------------------------------------------------------ fakes
+
+EXECUTE_RUN = execute.run
+"""The real ``execute.run`` (validate, one attempt, regrasps), before a fake replaces it."""
 
 
 @pytest.fixture
@@ -73,30 +77,26 @@ def fake_stages(monkeypatch):
     def fake_preshape(config):
         calls[f"preshape:{config.method}"] += 1
         status = "ok" if config.method == "ours" else "no_preshape"  # B3 never finds one here
-        write_json_file(
-            Path(config.run) / PRESHAPE_FILE,
-            PRESHAPE_SCHEMA,
-            {
-                "status": status,
-                "method": config.method,
-                "seed": config.seed,
-                "palm_pose": [0.0] * 6,
-                "timing": {"total": 1.5},
-            },
-        )
+        record = {
+            "status": status,
+            "method": config.method,
+            "seed": config.seed,
+            "palm_pose": [0.0] * 6,
+            "timing": {"total": 1.5},
+        }
+        write_json_file(Path(config.run) / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
+        return record
 
     def fake_contact(config):
         calls[f"contact:{config.sdf}"] += 1
-        write_json_file(
-            Path(config.run) / CONTACT_FILE,
-            CONTACT_SCHEMA,
-            {
-                "status": "converged",
-                "sdf": config.sdf,
-                "q_target": [0.1] * 16,
-                "timing": {"total": 0.5},
-            },
-        )
+        record = {
+            "status": "converged",
+            "sdf": config.sdf,
+            "q_target": [0.1] * 16,
+            "timing": {"total": 0.5},
+        }
+        write_json_file(Path(config.run) / CONTACT_FILE, CONTACT_SCHEMA, record)
+        return record
 
     def fake_execute(config):
         calls[f"execute:{config.controller}"] += 1
@@ -245,6 +245,51 @@ def test_resume_skips_finished_episodes_and_retries_errors(tmp_path, dummy_model
     assert by_method["b3"]["outcome_status"] == "not_executed"
     assert by_method["b4"]["contact_sdf"] == "visible-mesh"
     assert "| B3 |" in (out / "report.md").read_text()
+
+
+def test_the_heuristic_plans_its_own_preshape_and_contacts(tmp_path, dummy_models, fake_stages):
+    out = tmp_path / "eval"
+    evaluate.run(_config(out, dummy_models, methods=("ours", "heuristic")))
+    rows = {r["method"]: r for r in read_results(out / "results.csv")}
+    assert rows["heuristic"]["preshape_method"] == "heuristic"
+    assert rows["heuristic"]["controller"] == "ours" and rows["heuristic"]["attempts"] == 1
+    assert fake_stages["preshape:heuristic"] == 1 and fake_stages["contact:true-mesh"] == 2
+    assert "| HEURISTIC |" in (out / "report.md").read_text()
+
+
+def test_regrasp_rows_are_the_last_attempts_and_resume_an_interrupted_regrasp(
+    tmp_path, dummy_models, fake_stages, monkeypatch
+):
+    monkeypatch.setattr(execute, "run", EXECUTE_RUN)  # the real one: it calls the regrasps
+    attempts = []
+
+    def attempt(config):  # rejected first, lifted on the second replanned attempt
+        attempts.append(config.run.name)
+        status = "lifted" if config.run.name == "regrasp-2" else "rejected"
+        outcome = {"status": status, "success": status == "lifted", "hc_probability": 0.3}
+        write_json_file(config.run / "outcome.json", execute.OUTCOME_SCHEMA, outcome)
+        return outcome
+
+    monkeypatch.setattr(execute, "execute_once", attempt)
+    out = tmp_path / "eval"
+    with pytest.raises(InputError, match="needs the h_c gate"):
+        evaluate.run(_config(out, dummy_models, methods=("ours",), regrasp=2))
+    config = _config(out, dummy_models, methods=("ours",), regrasp=2, hc_threshold=0.5)
+    (row,) = evaluate.run(config).rows
+    assert attempts == ["ours", "regrasp-1", "regrasp-2"]
+    assert row["attempts"] == 3 and row["success"] and row["outcome_status"] == "lifted"
+    assert row["run"] == "runs/spam/yaw000/ours/regrasp-2"
+    assert fake_stages["preshape:ours"] == 3  # the shared plan, then one per regrasp
+    assert json.loads((out / "evaluation.json").read_text())["settings"]["regrasp"] == 2
+
+    # killed after the first attempt: the rerun does the regrasps, not the first attempt again
+    ours = out / "runs" / "spam" / "yaw000" / "ours"
+    for name in ("regrasp.json", "regrasp-1", "regrasp-2"):
+        path = ours / name
+        path.unlink() if path.is_file() else shutil.rmtree(path)
+    attempts.clear()
+    (row,) = evaluate.run(config).rows
+    assert attempts == ["regrasp-1", "regrasp-2"] and row["attempts"] == 3
 
 
 def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, fake_stages):

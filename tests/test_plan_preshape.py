@@ -99,6 +99,80 @@ def test_b3_samples_without_optimising(tiny_models, scene_run, tmp_path, monkeyp
     assert record["method"] == "b3" and record["optimiser"] is None
 
 
+def test_heuristic_draws_are_lus_bounding_box_preshapes_with_the_datasets_back_offs(scene_run):
+    from stages.io.run_files import read_scene
+    from stages.planning.heuristic_preshape import SIDE_STANDOFF, TOP_STANDOFF
+
+    perception = read_scene(scene_run)["perception"]
+    T, size = np.array(perception["T_world_object"]), np.array(perception["size"])
+    x = plan_preshape.heuristic_draws(T, size, samples=20, seed=3)
+    backs = plan_preshape.HEURISTIC_BACK_OFFS
+    assert x.shape == (20 * len(backs), 14)
+    assert np.array_equal(x, plan_preshape.heuristic_draws(T, size, samples=20, seed=3))
+    assert not np.array_equal(x, plan_preshape.heuristic_draws(T, size, samples=20, seed=4))
+    T_object_palm = po.pose_matrix(torch.as_tensor(x[:, :6])).numpy()
+    approach = T_object_palm[:, :3, 0]  # palm +x, in the object frame
+    for k in range(20):  # each draw, then the same palm further back along its approach
+        rows = T_object_palm[k * len(backs) : (k + 1) * len(backs), :3, 3]
+        steps = np.linalg.norm(np.diff(rows, axis=0), axis=1)
+        assert np.allclose(steps, np.diff(backs), atol=1e-9)
+        assert np.allclose(x[k * len(backs) : (k + 1) * len(backs), 6:], x[k * len(backs), 6:])
+    # the nearest of each draw: the palm face about its standoff from the box's top or side face
+    first = T_object_palm[:: len(backs)]
+    top = approach[:: len(backs), 2] < -0.99
+    assert top.any() and (~top).any()
+    gap_top = first[top, 2, 3] - size[2] / 2
+    assert (np.abs(gap_top - TOP_STANDOFF - 0.0113) < 0.011).all()
+    assert (
+        np.abs(first[~top][:, :2, 3]).max(axis=1) >= size[:2].min() / 2 + SIDE_STANDOFF - 0.01
+    ).all()
+
+
+def test_heuristic_plans_in_draw_order_without_optimising(
+    tiny_models, scene_run, tmp_path, monkeypatch
+):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the heuristic must not optimise")
+
+    monkeypatch.setattr(po, "optimise", forbidden)
+    run = tmp_path / "heuristic"
+    shutil.copytree(scene_run, run)
+    record = plan_preshape.run(
+        plan_preshape.PlanPreshapeConfig(
+            run=run, models=tiny_models, method="heuristic", samples=4, candidates=8
+        )
+    )
+    assert record["method"] == "heuristic" and record["optimiser"] is None
+    assert [c["sample"] for c in record["candidates"]] == list(range(len(record["candidates"])))
+    assert record["contact_checks"] == 0 and record["prefer_opposed"] == 1
+    if record["status"] == "ok":
+        drawn = plan_preshape.heuristic_draws(
+            np.array(json.loads((run / "scene.json").read_text())["perception"]["T_world_object"]),
+            np.array(json.loads((run / "scene.json").read_text())["perception"]["size"]),
+            4,
+            0,
+        )
+        chosen = record["candidates"][-1]["sample"]
+        assert np.allclose(record["preshape_joints"], drawn[chosen, 6:])
+
+
+def test_replanning_repeats_the_records_method_and_settings(tmp_path):
+    record = {
+        "method": "b3",
+        "paper_faithful": True,
+        "contact_checks": 0,
+        "prefer_opposed": 1,
+        "approach_sdf": True,
+        "pool_score": "weight",
+    }
+    config = plan_preshape.replan_config(record, tmp_path, None, 7)
+    assert (config.method, config.seed, config.paper_faithful) == ("b3", 7, True)
+    assert (config.contact_checks, config.prefer_opposed) == (0, 1)
+    assert config.approach_sdf and config.pool_score == "weight"
+    older = plan_preshape.replan_config({"method": "ours"}, tmp_path, None, 1)
+    assert older.prefer_opposed == plan_preshape.PlanPreshapeConfig.prefer_opposed
+
+
 def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
     with pytest.raises(InputError, match="scene"):
         plan_preshape.run(

@@ -8,8 +8,11 @@ from stages import execute, plan_contact, plan_preshape
 from stages.regrasp import regrasp
 
 
-def _run_folder(tmp_path):
+def _run_folder(tmp_path, method="ours"):
     (tmp_path / "scene.json").write_text("{}")
+    (tmp_path / "preshape.json").write_text(
+        json.dumps({"schema": "vtgrasp.preshape/1", "method": method, "status": "ok"})
+    )
     (tmp_path / "contact.json").write_text(
         json.dumps({"schema": "vtgrasp.contact/1", "sdf": "pointsdf", "status": "converged"})
     )
@@ -20,6 +23,7 @@ def test_retries_until_an_attempt_is_not_rejected(tmp_path, monkeypatch):
     run = _run_folder(tmp_path)
     seeds = []
     monkeypatch.setattr(plan_preshape, "run", lambda c: seeds.append(c.seed) or {"status": "ok"})
+
     monkeypatch.setattr(plan_contact, "run", lambda c: {"status": "converged"})
     statuses = iter(["rejected", "lifted", "rejected"])
 
@@ -46,3 +50,26 @@ def test_no_retry_after_a_lift(tmp_path, monkeypatch):
     monkeypatch.setattr(execute, "execute_once", never)
     history = regrasp(execute.ExecuteConfig(run=run, regrasp=3), {"status": "lifted"})
     assert len(history) == 1
+
+
+def test_a_regrasp_replans_with_the_first_attempts_method(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path, method="heuristic")
+    methods = []
+    monkeypatch.setattr(
+        plan_preshape, "run", lambda c: methods.append(c.method) or {"status": "ok"}
+    )
+    monkeypatch.setattr(plan_contact, "run", lambda c: {"status": "converged"})
+    monkeypatch.setattr(execute, "execute_once", lambda c: {"status": "rejected"})
+    history = regrasp(execute.ExecuteConfig(run=run, regrasp=2), {"status": "rejected"})
+    assert methods == ["heuristic", "heuristic"] and len(history) == 3
+
+
+def test_an_oracle_preshape_is_not_replanned(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path, method="oracle")
+
+    def never(config):
+        raise AssertionError("no plan-preshape method made the oracle's preshape")
+
+    monkeypatch.setattr(plan_preshape, "run", never)
+    history = regrasp(execute.ExecuteConfig(run=run, regrasp=2), {"status": "rejected"})
+    assert len(history) == 1 and (run / "regrasp.json").is_file()

@@ -86,6 +86,13 @@ def evaluate_command(
         help="Lift only if h_c >= this (default 0: h_c recorded, never gating, as the paper's "
         "experiments; execute gates at 0.5).",
     ),
+    regrasp: int = typer.Option(
+        default(EvaluateConfig, "regrasp"),
+        "--regrasp",
+        min=0,
+        help="Beyond the paper: after an h_c rejection, replan and try again up to N times "
+        "(needs --hc-threshold above 0); the row is the last attempt's.",
+    ),
     squeeze: str = typer.Option(
         default(EvaluateConfig, "squeeze"),
         "--squeeze",
@@ -119,6 +126,7 @@ def evaluate_command(
         pool_score=pool_score,
         contact_sdf=contact_sdf,
         hc_threshold=hc_threshold,
+        regrasp=regrasp,
         squeeze=squeeze,
         pictures=not no_pictures,
         physics=physics,
@@ -139,6 +147,7 @@ def evaluate_command(
         ("--pool-score", None if pool_score == "opposition" else pool_score),
         ("--contact-sdf", contact_sdf),
         ("--hc-threshold", hc_threshold),
+        ("--regrasp", regrasp or None),
         ("--squeeze", squeeze),
         ("--physics", physics),
         ("--out", out),

@@ -10,7 +10,11 @@ import typer
 def plan_preshape_command(
     run: Path = typer.Option(..., "--run", help="Run folder written by vtgrasp scene."),
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
-    method: str = typer.Option("ours", "--method", help="ours (MDN + L-BFGS-B) or b3."),
+    method: str = typer.Option(
+        "ours",
+        "--method",
+        help="ours (MDN + L-BFGS-B), b3 (g_pos draws) or heuristic (Lu's bounding-box preshapes).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Random seed (MDN draws, IK, RRT-Connect)."),
     samples: int = typer.Option(32, "--samples", min=1, help="MDN draws (optimiser starts)."),
     paper_faithful: bool = typer.Option(

@@ -7,11 +7,14 @@ the seed of each scene, and the folder layout of an evaluation.
 
 from __future__ import annotations
 
+import json
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from stages.io.run_files import REGRASP_FILE
 
 EXPERIMENTS = ("grasping", "contact")
 DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
@@ -51,13 +54,29 @@ class SceneTask:
     prefer_opposed: int = 1
     approach_sdf: bool = False
     pool_score: str = "opposition"
+    regrasp: int = 0
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method
 
     def done(self) -> bool:
-        """Every method folder has its outcome.json."""
-        return all((self.method_dir(m) / "outcome.json").is_file() for m in self.methods)
+        """Every method's episode is finished (:func:`episode_done`)."""
+        return all(episode_done(self.method_dir(m), self.regrasp) for m in self.methods)
+
+
+def episode_done(run: Path, regrasp: int = 0) -> bool:
+    """The method folder ``run`` holds its ``outcome.json`` and, when the first attempt was
+    rejected and ``regrasp`` attempts may follow, the ``regrasp.json`` written after them."""
+    outcome = Path(run) / "outcome.json"
+    if not outcome.is_file():
+        return False
+    if not regrasp or (Path(run) / REGRASP_FILE).is_file():
+        return True
+    try:
+        status = json.loads(outcome.read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        return False
+    return status != "rejected"
 
 
 def yaws(poses: int) -> list[float]:

@@ -9,6 +9,7 @@ reads. Adding a method is one line in :data:`METHODS`.
 | ``b3`` | positives-only MDN samples | PointSDF (own) | ours | on |
 | ``b4`` | ours (shared) | visible-surface mesh (own) | ours, on that SDF | on |
 | ``b5`` | ours (shared) | PointSDF (shared) | the plan open loop | off |
+| ``heuristic`` | Lu's bounding-box heuristic, perceived box | PointSDF (own) | ours | on |
 | ``oracle`` | heuristic, true object | true mesh, best of 8 | ours | on |
 
 Whether h_c is evaluated follows the controller's registry entry (``hc_default``,
@@ -25,7 +26,8 @@ class Method:
     """One method as stages.
 
     Attributes:
-        preshape: ``shared`` (ours', planned once per scene), a plan-preshape method (``b3``)
+        preshape: ``shared`` (ours', planned once per scene), a plan-preshape method (``b3``,
+            ``heuristic``)
             or ``oracle`` (:func:`stages.planning.oracle.plan_oracle` on the true object, which
             plans the contacts too).
         contact: ``shared`` (ours' plan on the main SDF), ``main`` (own plan on the main SDF),
@@ -58,6 +60,13 @@ METHODS: dict[str, Method] = {
     "b3": Method("b3", "main", "ours", "preshape from the positives-only MDN, no optimising"),
     "b4": Method("shared", "visible-mesh", "ours", "contacts on the visible surface only"),
     "b5": Method("shared", "shared", "b5", "ours' plans executed open loop"),
+    "heuristic": Method(
+        "heuristic",
+        "main",
+        "ours",
+        "beyond the paper's baselines: Lu's bounding-box preshape (the data collection's), "
+        "PointSDF contacts, pi",
+    ),
     "oracle": Method(
         "oracle",
         "oracle",

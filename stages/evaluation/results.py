@@ -38,7 +38,10 @@ Columns (:data:`COLUMNS`; empty cell = not applicable / unknown):
 | ``hc_probability`` | float | h_c(q after squeeze), when the gate was on |
 | ``hc_threshold`` | float | the gate's threshold (0: recorded, never rejects) |
 | ``t_scene_s``, ``t_preshape_s``, ``t_contact_s``, ``t_execute_s`` | float | wall seconds |
-| ``run`` | str | the episode's run folder, relative to the evaluation folder |
+| ``run`` | str | the episode's run folder, relative to the evaluation folder (with regrasps: |
+| | | the last attempt's) |
+| ``attempts`` | int | grasps tried: 1, or more with ``--regrasp`` (the row is the last one's; |
+| | | optional when read: tables written before it lack it) |
 """
 
 from __future__ import annotations
@@ -91,8 +94,11 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("t_contact_s", float),
     ("t_execute_s", float),
     ("run", str),
+    ("attempts", int),
 )
 COLUMN_NAMES = tuple(name for name, _ in COLUMNS)
+OPTIONAL_COLUMNS = ("attempts",)
+"""Columns added after tables were committed (``docs/results``): read as empty when absent."""
 NOT_EXECUTED = ("not_executed", "error")
 """Outcome statuses of episodes whose hand never closed on the object."""
 
@@ -146,7 +152,8 @@ def read_results(path: str | Path) -> list[dict[str, Any]]:
         raise InputError(f"results table not found: {path}")
     with open(path, newline="", encoding="utf-8") as handle:
         reader = csv.DictReader(handle)
-        missing = [name for name in COLUMN_NAMES if name not in (reader.fieldnames or [])]
+        present = reader.fieldnames or []
+        missing = [n for n in COLUMN_NAMES if n not in present and n not in OPTIONAL_COLUMNS]
         if missing:
             raise InputError(f"{path}: missing columns {', '.join(missing)}")
         kinds = dict(COLUMNS)

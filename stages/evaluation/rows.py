@@ -1,4 +1,7 @@
-"""One results row per episode, read from the files in its run folder (any may be missing)."""
+"""One results row per episode, read from the files in its run folder (any may be missing).
+
+With regrasps (``regrasp.json``), the row is the last attempt's: its plans and outcome, from
+its ``regrasp-k`` folder, and ``attempts`` counts the attempts."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ from typing import Any
 
 from stages.evaluation.experiments import ERROR_FILE, SHARED, TIMING_FILE, SceneTask
 from stages.evaluation.methods import METHODS
+from stages.io.run_files import REGRASP_FILE
 
 
 def _read(path: Path) -> dict[str, Any] | None:
@@ -52,8 +56,11 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
     """The results row of one episode, from the files in its run folder (any may be missing)."""
     run = task.method_dir(method)
     pipeline = METHODS[method]
-    preshape, contact = _read(run / "preshape.json"), _read(run / "contact.json")
-    outcome, error = _read(run / "outcome.json"), _read(run / ERROR_FILE)
+    error = _read(run / ERROR_FILE)
+    attempts = _attempts(run)
+    last = Path(attempts[-1]["run"]) if len(attempts) > 1 else run
+    preshape, contact = _read(last / "preshape.json"), _read(last / "contact.json")
+    outcome = _read(last / "outcome.json")
     timing = _read(Path(task.folder) / SHARED / TIMING_FILE) or {}
     row: dict[str, Any] = {
         "experiment": task.experiment,
@@ -73,7 +80,7 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         "t_scene_s": timing.get("scene"),
         "t_preshape_s": _total_time(preshape),
         "t_contact_s": _total_time(contact),
-        "run": str(run.relative_to(task.out)) if run.is_relative_to(task.out) else str(run),
+        "run": str(last.relative_to(task.out)) if last.is_relative_to(task.out) else str(last),
     }
     if outcome is None:
         message = (error or {}).get("message") or "no outcome.json"
@@ -97,8 +104,20 @@ def episode_row(task: SceneTask, method: str) -> dict[str, Any]:
         hc_probability=outcome.get("hc_probability"),
         hc_threshold=outcome.get("hc_threshold", task.hc_threshold) if pipeline.hc else None,
         t_execute_s=_total_time(outcome),
+        attempts=max(1, len(attempts)),
     )
     return row
+
+
+def _attempts(run: Path) -> list[dict[str, Any]]:
+    """The attempts ``regrasp.json`` lists (each with its ``run`` folder), or [] without it."""
+    record = _read(run / REGRASP_FILE) or {}
+    attempts = record.get("attempts")
+    if not isinstance(attempts, list) or not all(
+        isinstance(a, dict) and isinstance(a.get("run"), str) for a in attempts
+    ):
+        return []
+    return attempts
 
 
 def error_rows(task: SceneTask, message: str) -> list[dict[str, Any]]:

@@ -52,6 +52,8 @@ CONTACT_SCHEMA = "vtgrasp.contact/1"
 SCENE_FILE = "scene.json"
 PRESHAPE_FILE = "preshape.json"
 CONTACT_FILE = "contact.json"
+REGRASP_FILE = "regrasp.json"
+"""The attempts of an h_c-rejected grasp and its regrasps (:mod:`stages.regrasp`)."""
 SCENE_FILES = (SCENE_FILE, "rgb.png", "depth.png", "cloud.ply", "voxels.npy", "voxels_full.npy")
 """What ``vtgrasp scene`` writes into a run folder (each with its manifest where it has one)."""
 PLAN_FILES = (PRESHAPE_FILE, CONTACT_FILE)

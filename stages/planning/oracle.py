@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from stages.io.grasp_dataset import PRESHAPE_JOINT_INDICES
 from stages.planning.heuristic_preshape import HeuristicConfig, backed_off, sample_preshape
 
 
@@ -157,7 +158,7 @@ def plan_oracle(
         "approach": chosen.approach,
         "T_world_palm": chosen.T_world_palm.tolist(),
         "T_object_palm": T_object_palm.tolist(),
-        "preshape_joints": chosen.q_hand[[0, 1, 4, 5, 8, 9, 12, 13]].tolist(),
+        "preshape_joints": chosen.q_hand[list(PRESHAPE_JOINT_INDICES)].tolist(),
         "q_hand": chosen.q_hand.tolist(),
         "q_arm": np.asarray(q_arm).tolist(),
         "arm_path": np.asarray(arm_path).tolist(),
