@@ -280,6 +280,8 @@ def test_regrasp_rows_are_the_last_attempts_and_resume_an_interrupted_regrasp(
     assert row["attempts"] == 3 and row["success"] and row["outcome_status"] == "lifted"
     assert row["run"] == "runs/spam/yaw000/ours/regrasp-2"
     assert fake_stages["preshape:ours"] == 3  # the shared plan, then one per regrasp
+    report = (out / "report.md").read_text()
+    assert "## Regrasps after an h_c rejection" in report and "| ours | 1 | 1 | 1/1" in report
     assert json.loads((out / "evaluation.json").read_text())["settings"]["regrasp"] == 2
 
     # killed after the first attempt: the rerun does the regrasps, not the first attempt again

@@ -527,6 +527,43 @@ def _hc_section(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _regrasp_section(rows: list[dict]) -> list[str]:
+    """Per method, how the h_c gate's regrasps went (only when an episode regrasped)."""
+    if not any((r.get("attempts") or 1) > 1 for r in rows):
+        return []
+    body = []
+    for m in _methods(rows):
+        mine = _select(rows, method=m)
+        again = [r for r in mine if (r.get("attempts") or 1) > 1]
+        body.append(
+            [
+                method_label(m),
+                str(len(mine)),
+                str(len(again)),
+                _fraction(sum(bool(r.get("success")) for r in again), len(again)),
+                str(sum(r.get("outcome_status") == "rejected" for r in mine)),
+                f"{np.mean([r.get('attempts') or 1 for r in mine]):.2f}",
+            ]
+        )
+    return [
+        "## Regrasps after an h_c rejection",
+        "",
+        "Each row of the tables above is the last attempt's. 'regrasped': episodes whose first "
+        "grasp h_c rejected; 'rejected at the end': no attempt passed the gate.",
+        "",
+    ] + _table(
+        [
+            "method",
+            "episodes",
+            "regrasped",
+            "success of the regrasped",
+            "rejected at the end",
+            "mean attempts",
+        ],
+        body,
+    )
+
+
 def _timing_section(rows: list[dict]) -> list[str]:
     keys = ("t_scene_s", "t_preshape_s", "t_contact_s", "t_execute_s")
     body = []
@@ -599,6 +636,7 @@ def render_report(
             "failed lifted grasps.)",
             "",
         ]
+    lines += _regrasp_section(rows)
     sheets = figures.get("sheets") or {}
     if sheets:
         lines += ["## Every episode at a glance", ""]
