@@ -18,9 +18,10 @@ reason (``preshape.json``'s ``candidates``). Methods:
 - ``heuristic`` (beyond the paper's baselines, issue 16): Lu et al.'s geometric preshape of data
   collection (:mod:`stages.planning.heuristic_preshape`: top or side of the perceived bounding
   box, random offsets, spin and proximal joints), each draw also backed off along its approach
-  as ``make dataset`` collects (:data:`HEURISTIC_BACK_OFFS`), tried in draw order. The models
-  only score the draws for the record (h_p, g); they choose nothing. This is the preshape the
-  learned models were trained to improve on.
+  as ``make dataset`` collects (:data:`HEURISTIC_BACK_OFFS`); those whose hand stays above the
+  table (as collection pre-filters them) are tried in draw order. The models only score the
+  draws for the record (h_p, g); they choose nothing. This is the preshape the learned models
+  were trained to improve on.
 
 Expected failures are statuses in ``preshape.json`` (exit 0): ``no_preshape`` (no candidate
 passed), ``no_path`` (no arm path to any passing candidate), ``table_collision``.
@@ -54,6 +55,11 @@ log = logging.getLogger(__name__)
 
 METHODS = ("ours", "b3", "heuristic")
 
+HEURISTIC_DRAWS = 64
+"""Draws of ``heuristic`` (data collection's ``preshape_attempts``)."""
+HEURISTIC_CANDIDATES = 64
+"""Candidates of ``heuristic`` tried for IK and the other checks, in place of ``candidates``:
+data collection's ``ik_batch`` (16 draws) times its 4 back-offs."""
 HEURISTIC_BACK_OFFS = (0.0, 0.015, 0.03, 0.045)
 """m; each heuristic draw is tried at these distances back along its approach, nearest first:
 the back-offs of ``make dataset`` (``collect --back-offs``), so ``heuristic`` plans the
@@ -71,8 +77,8 @@ class PlanPreshapeConfig:
     method: str = "ours"
     seed: int = 0
     samples: int = 32
-    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``; ``heuristic``: draws
-    of the geometric sampler, each with its back-offs). With 16 draws and 8
+    """Preshapes drawn from the MDN (starts of the optimiser for ``ours``; ``heuristic`` draws
+    :data:`HEURISTIC_DRAWS`, as collection does). With 16 draws and 8
     candidates, 8 of 54 ycb-like survey scenes (all tall objects, whose best-scored preshapes
     are often out of the arm's reach) got none; 32 and 32 planned 7 of those 8."""
     max_iterations: int = 60
@@ -173,24 +179,43 @@ class _Ranked:
 
 
 def heuristic_draws(
-    T_world_object: np.ndarray, size: np.ndarray, samples: int, seed: int
+    T_world_object: np.ndarray,
+    size: np.ndarray,
+    seed: int,
+    hand_kin,
+    table_floor: float,
+    draws: int = HEURISTIC_DRAWS,
 ) -> np.ndarray:
-    """(samples * len(HEURISTIC_BACK_OFFS), 14) preshapes of Lu's geometric sampler on the
-    perceived box ``(T_world_object, size)`` (world frame, m), each draw followed by its
-    back-offs: palm pose in the perceived object frame (xyz m + URDF rpy rad) and the 8
-    proximal joints (rad; the distal joints are filled in as for every method)."""
+    """(M, 14) preshapes of Lu's geometric sampler on the perceived box ``(T_world_object,
+    size)`` (world frame, m), as data collection draws them (:mod:`stages.collection.trial`):
+    ``draws`` draws, each followed by its back-offs (:data:`HEURISTIC_BACK_OFFS`), of which the
+    M whose lowest hand link origin (``hand_kin``: :class:`~stages.robot.kinematics.
+    HandKinematics`) stays above ``table_floor`` (m, world z) are kept, in draw order. Rows:
+    palm pose in the perceived object frame (xyz m + URDF rpy rad) and the 8 proximal joints
+    (rad; the distal joints are filled in as for every method)."""
     from stages.planning.heuristic_preshape import backed_off, sample_preshape
 
     rng = np.random.default_rng(seed)
+    drawn = [
+        backed_off(preshape, back)
+        for preshape in (sample_preshape(T_world_object, size, rng) for _ in range(draws))
+        for back in HEURISTIC_BACK_OFFS
+    ]
+    lowest = hand_kin.lowest_link_origins(
+        np.stack([c.q_hand for c in drawn]), np.stack([c.T_world_palm for c in drawn])
+    )
     T_object_world = np.linalg.inv(T_world_object)
-    rows = []
-    for _ in range(samples):
-        drawn = sample_preshape(T_world_object, size, rng)
-        for back in HEURISTIC_BACK_OFFS:
-            c = backed_off(drawn, back)
-            pose = palm_pose_vector(T_object_world @ c.T_world_palm)
-            rows.append(np.concatenate([pose, c.q_hand[list(PRESHAPE_JOINT_INDICES)]]))
-    return np.asarray(rows)
+    rows = [
+        np.concatenate(
+            [
+                palm_pose_vector(T_object_world @ c.T_world_palm),
+                c.q_hand[list(PRESHAPE_JOINT_INDICES)],
+            ]
+        )
+        for c, z in zip(drawn, lowest, strict=True)
+        if z >= table_floor
+    ]
+    return np.asarray(rows).reshape(-1, 14)
 
 
 def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_object, kin):
@@ -202,8 +227,11 @@ def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_ob
     latent = models.encode(voxels)
     size_t = torch.as_tensor(size, dtype=torch.float32)[None]
     lower, upper = models.lower, models.upper
+    table_z = World.default_table_top()
     if config.method == "heuristic":
-        x0 = heuristic_draws(T_world_object, size, config.samples, config.seed)
+        x0 = heuristic_draws(
+            T_world_object, size, config.seed, kin.hand, table_z + config.clearance
+        )
     else:
         prior = models.g if config.method == "ours" else models.g_pos
         generator = torch.Generator().manual_seed(config.seed)
@@ -219,7 +247,6 @@ def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_ob
             .double()
             .numpy()
         )
-    table_z = World.default_table_top()
     weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
     objective = po.PreshapeObjective(
         models.h_p,
@@ -378,7 +405,8 @@ def run(config: PlanPreshapeConfig) -> dict:
 
     # 2. the first candidate that passes every check (preshape_candidates) and has an arm path
     t2 = time.perf_counter()
-    order = ranked.order[: config.candidates]
+    limit = HEURISTIC_CANDIDATES if config.method == "heuristic" else config.candidates
+    order = ranked.order[:limit]
     T_object_palm = po.pose_matrix(torch.as_tensor(x[order, :6])).numpy()
     T_world_palm = T_world_object @ T_object_palm
     q_hands = po.hand_joints(torch.as_tensor(x[order, 6:])).numpy()

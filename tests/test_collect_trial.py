@@ -23,7 +23,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from stages.collection.trial import _first_feasible, lowest_link_origins, run_trial
+from stages.collection.trial import _first_feasible, run_trial
 from stages.robot.arm_ik import ArmIK
 from stages.robot.kinematics import shared_robot_kinematics
 from stages.robot.lift import LIFT_HEIGHT, plan_lift
@@ -159,7 +159,7 @@ def test_lowest_link_origins_equal_the_one_hand_values():
     T = np.tile(np.eye(4), (12, 1, 1))
     T[:, :3, 3] = rng.uniform(-0.5, 0.5, (12, 3))
     T[:, :3, :3] = Rotation.random(12, random_state=1).as_matrix()
-    got = lowest_link_origins(hand, q, T)
+    got = hand.lowest_link_origins(q, T)
     want = [hand.lowest_link_origin(qi, Ti) for qi, Ti in zip(q, T, strict=True)]
     assert got.tolist() == want
 

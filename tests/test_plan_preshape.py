@@ -102,30 +102,38 @@ def test_b3_samples_without_optimising(tiny_models, scene_run, tmp_path, monkeyp
 def test_heuristic_draws_are_lus_bounding_box_preshapes_with_the_datasets_back_offs(scene_run):
     from stages.io.run_files import read_scene
     from stages.planning.heuristic_preshape import SIDE_STANDOFF, TOP_STANDOFF
+    from stages.robot.kinematics import shared_robot_kinematics
 
+    hand = shared_robot_kinematics().hand
     perception = read_scene(scene_run)["perception"]
     T, size = np.array(perception["T_world_object"]), np.array(perception["size"])
-    x = plan_preshape.heuristic_draws(T, size, samples=20, seed=3)
     backs = plan_preshape.HEURISTIC_BACK_OFFS
-    assert x.shape == (20 * len(backs), 14)
-    assert np.array_equal(x, plan_preshape.heuristic_draws(T, size, samples=20, seed=3))
-    assert not np.array_equal(x, plan_preshape.heuristic_draws(T, size, samples=20, seed=4))
-    T_object_palm = po.pose_matrix(torch.as_tensor(x[:, :6])).numpy()
+    every = plan_preshape.heuristic_draws(T, size, 3, hand, -np.inf, draws=20)
+    assert every.shape == (20 * len(backs), 14)
+    assert np.array_equal(every, plan_preshape.heuristic_draws(T, size, 3, hand, -np.inf, 20))
+    assert not np.array_equal(every, plan_preshape.heuristic_draws(T, size, 4, hand, -np.inf, 20))
+    T_object_palm = po.pose_matrix(torch.as_tensor(every[:, :6])).numpy()
     approach = T_object_palm[:, :3, 0]  # palm +x, in the object frame
     for k in range(20):  # each draw, then the same palm further back along its approach
-        rows = T_object_palm[k * len(backs) : (k + 1) * len(backs), :3, 3]
-        steps = np.linalg.norm(np.diff(rows, axis=0), axis=1)
+        rows = slice(k * len(backs), (k + 1) * len(backs))
+        steps = np.linalg.norm(np.diff(T_object_palm[rows, :3, 3], axis=0), axis=1)
         assert np.allclose(steps, np.diff(backs), atol=1e-9)
-        assert np.allclose(x[k * len(backs) : (k + 1) * len(backs), 6:], x[k * len(backs), 6:])
+        assert np.allclose(every[rows, 6:], every[k * len(backs), 6:])
     # the nearest of each draw: the palm face about its standoff from the box's top or side face
     first = T_object_palm[:: len(backs)]
     top = approach[:: len(backs), 2] < -0.99
     assert top.any() and (~top).any()
     gap_top = first[top, 2, 3] - size[2] / 2
     assert (np.abs(gap_top - TOP_STANDOFF - 0.0113) < 0.011).all()
-    assert (
-        np.abs(first[~top][:, :2, 3]).max(axis=1) >= size[:2].min() / 2 + SIDE_STANDOFF - 0.01
-    ).all()
+    lateral = np.abs(first[~top][:, :2, 3]).max(axis=1)
+    assert (lateral >= size[:2].min() / 2 + SIDE_STANDOFF - 0.01).all()
+    # the table pre-filter keeps, in order, the rows whose hand stays above the floor
+    T_world_palm = T @ T_object_palm
+    q = po.hand_joints(torch.as_tensor(every[:, 6:])).numpy()
+    floor = float(np.median(hand.lowest_link_origins(q, T_world_palm)))
+    kept = plan_preshape.heuristic_draws(T, size, 3, hand, floor, draws=20)
+    assert 0 < len(kept) < len(every)
+    assert all(any(np.allclose(row, e, atol=1e-9) for e in every) for row in kept)
 
 
 def test_heuristic_plans_in_draw_order_without_optimising(
@@ -138,22 +146,12 @@ def test_heuristic_plans_in_draw_order_without_optimising(
     run = tmp_path / "heuristic"
     shutil.copytree(scene_run, run)
     record = plan_preshape.run(
-        plan_preshape.PlanPreshapeConfig(
-            run=run, models=tiny_models, method="heuristic", samples=4, candidates=8
-        )
+        plan_preshape.PlanPreshapeConfig(run=run, models=tiny_models, method="heuristic")
     )
     assert record["method"] == "heuristic" and record["optimiser"] is None
     assert [c["sample"] for c in record["candidates"]] == list(range(len(record["candidates"])))
     assert record["contact_checks"] == 0 and record["prefer_opposed"] == 1
-    if record["status"] == "ok":
-        drawn = plan_preshape.heuristic_draws(
-            np.array(json.loads((run / "scene.json").read_text())["perception"]["T_world_object"]),
-            np.array(json.loads((run / "scene.json").read_text())["perception"]["size"]),
-            4,
-            0,
-        )
-        chosen = record["candidates"][-1]["sample"]
-        assert np.allclose(record["preshape_joints"], drawn[chosen, 6:])
+    assert record["status"] == "ok"  # the cheezeit box: a top or side preshape in reach
 
 
 def test_replanning_repeats_the_records_method_and_settings(tmp_path):

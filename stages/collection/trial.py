@@ -131,8 +131,7 @@ def run_trial(
             )
             for back in cfg.back_offs
         ]
-        lowest = lowest_link_origins(
-            kin.hand,
+        lowest = kin.hand.lowest_link_origins(
             np.stack([c.q_hand for c in drawn]),
             np.stack([c.T_world_palm for c in drawn]),
         )
@@ -253,22 +252,6 @@ def _first_feasible(candidates, ik, seed: int, lift_reachable, clear):
             if lift_ok and clear(chunk[k], solutions.q_arm[k]):
                 return chunk[k], solutions.q_arm[k]
     return None, None
-
-
-def lowest_link_origins(hand_kin, q_hand: np.ndarray, T_world_palm: np.ndarray) -> np.ndarray:
-    """(B,) the lowest world z (m) of the hand's link origins for each of B hands at joints
-    ``q_hand`` (B, 16) rad with palms at ``T_world_palm`` (B, 4, 4): ``HandKinematics.
-    lowest_link_origin`` of each, from one batched FK (the same numbers)."""
-    import torch
-
-    poses = hand_kin.link_poses(torch.as_tensor(np.asarray(q_hand, dtype=float)))
-    origins = np.stack([pose[:, :3, 3].detach().cpu().numpy() for pose in poses.values()], axis=1)
-    return np.array(
-        [
-            float((o @ T[:3, :3].T + T[:3, 3])[:, 2].min())
-            for o, T in zip(origins, np.asarray(T_world_palm, dtype=float), strict=True)
-        ]
-    )
 
 
 def _finish(record: dict, t0: float) -> dict:

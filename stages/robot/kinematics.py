@@ -207,6 +207,18 @@ class HandKinematics:
         origins = np.stack([pose[0, :3, 3].detach().cpu().numpy() for pose in poses.values()])
         return float((origins @ T[:3, :3].T + T[:3, 3])[:, 2].min())
 
+    def lowest_link_origins(self, q_hand, T_world_palm) -> np.ndarray:
+        """(B,) :meth:`lowest_link_origin` of B hands at joints ``q_hand`` (B, 16) rad with
+        palms at ``T_world_palm`` (B, 4, 4), from one batched FK (the same numbers)."""
+        poses = self.link_poses(torch.as_tensor(np.asarray(q_hand, dtype=float)))
+        origins = np.stack([pose[:, :3, 3].detach().cpu().numpy() for pose in poses.values()], 1)
+        return np.array(
+            [
+                float((o @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+                for o, T in zip(origins, np.asarray(T_world_palm, dtype=float), strict=True)
+            ]
+        )
+
     def fingertip_frames(self, q: torch.Tensor) -> torch.Tensor:
         """Poses of the four surface frames in the palm frame, (B, 4, 4, 4), from one
         vectorised FK pass (:meth:`link_frames`) and each frame's fixed offset on its link_3."""
