@@ -45,7 +45,12 @@ from torch import nn
 
 from stages.errors import InputError
 from stages.geometry.sdf import DistanceQuery, as_query_points
-from stages.models.sdf_labels import CLOUD_POINTS, SDF_TANH_GAIN, normalise_cloud
+from stages.models.sdf_labels import (
+    CLOUD_POINTS,
+    SDF_TANH_GAIN,
+    UNIFORM_HALF_EXTENT,
+    normalise_cloud,
+)
 
 log = logging.getLogger(__name__)
 
@@ -144,6 +149,26 @@ class PointSDF(nn.Module):
         return self.decode(self.encode(clouds), queries)
 
 
+def _outside_label_box(
+    q_norm: np.ndarray, d_norm: np.ndarray, gradients: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (N,) and gradients (N, 3) raised to at least the distance of each normalised
+    query ``q_norm`` (N, 3) to the label box ``[-UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT]^3``
+    (0 inside it); where the bound decides, its gradient replaces the network's. Normalised
+    units in and out (gradients are scale-free)."""
+    excess = np.abs(q_norm) - UNIFORM_HALF_EXTENT
+    outside = np.maximum(excess, 0.0)
+    d_box = np.linalg.norm(outside, axis=1)
+    raise_ = (d_box > 0.0) & (d_box > d_norm)
+    if not raise_.any():
+        return d_norm, gradients
+    d_norm, gradients = d_norm.copy(), gradients.copy()
+    rows = np.flatnonzero(raise_)
+    d_norm[rows] = d_box[rows]
+    gradients[rows] = np.sign(q_norm[rows]) * outside[rows] / d_box[rows, None]
+    return d_norm, gradients
+
+
 class PointSDFField:
     """A trained :class:`PointSDF` and one observed cloud as a world-frame ``SignedDistance``.
 
@@ -153,7 +178,12 @@ class PointSDFField:
     scale (``d_metres = d_norm / scale``). Gradients are d(d_metres)/d(p_world) by autograd
     through the whole chain, so they are exact derivatives of the returned values; because the
     map is an isotropic scaling, they equal the normalised-frame gradients. The network is only
-    trained inside about ``[-0.6, 0.6]^3`` normalised units; far outside it values extrapolate.
+    trained inside the label box ``[-0.6, 0.6]^3`` normalised units (every training query and
+    the object lie in it: the recipe's uniform block covers the hidden back), and outside it
+    the extrapolated values can cross zero: on a 3.3 cm tuna can Eq. 5 put three fingertips on
+    such a phantom surface 5-7 cm beside and above the can (normalised y -1.1, z 0.7). Outside
+    the box every returned distance is therefore at least the point's distance to the box (a
+    true lower bound of the object's SDF there), with that bound's gradient where it decides.
 
     Attributes:
         cloud: (1000, 3) the normalised input cloud the cached ``feature`` (1, F) was encoded from.
@@ -217,8 +247,10 @@ class PointSDFField:
             inside = np.abs(z) < Z_CLAMP  # the clamp passes no gradient, as in autograd
             d_norm = np.clip(z, -Z_CLAMP, Z_CLAMP) / self._gain
             # d(d_m)/dp = d(d_norm)/dz * dz/dq * scale / scale
+            grad = np.where(inside[:, None], dz_dq / self._gain, 0.0)
+            d_norm, grad = _outside_label_box(q.astype(float), d_norm, grad)
             values[start:stop] = d_norm / self.frame.scale
-            gradients[start:stop] = np.where(inside[:, None], dz_dq / self._gain, 0.0)
+            gradients[start:stop] = grad
         return DistanceQuery(values, gradients)
 
     def query_autograd(self, points: np.ndarray) -> DistanceQuery:
@@ -233,8 +265,12 @@ class PointSDFField:
             p.requires_grad_(True)
             d = self._values_metres(p)
             (grad,) = torch.autograd.grad(d.sum(), p)
-            values[start:stop] = d.detach().cpu().numpy()
-            gradients[start:stop] = grad.cpu().numpy()
+            q = (points[start:stop] - self.frame.centre) * self.frame.scale
+            d_norm, g = _outside_label_box(
+                q, d.detach().cpu().numpy() * self.frame.scale, grad.cpu().numpy()
+            )
+            values[start:stop] = d_norm / self.frame.scale
+            gradients[start:stop] = g
         return DistanceQuery(values, gradients)
 
     @functools.cached_property

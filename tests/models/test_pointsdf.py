@@ -194,3 +194,32 @@ def test_fast_query_equals_autograd(trained, layers):
     fast, slow = field.query(points), reference.query_autograd(points)
     np.testing.assert_allclose(fast.values, slow.values, rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(fast.gradients, slow.gradients, rtol=1e-3, atol=1e-4)
+
+
+def test_outside_the_label_box_the_field_is_at_least_the_distance_to_the_box(trained):
+    """The network is trained inside [-0.6, 0.6]^3 (normalised); beyond it, where its
+    extrapolation may cross zero, the field returns no less than the distance to that box."""
+    model, cloud, ex, _ = trained
+    field = PointSDFField(model, cloud)
+    # a network that extrapolates an "inside" everywhere: only the bound can answer outside
+    inverted = copy.deepcopy(model)
+    with torch.no_grad():
+        last = [m for m in inverted.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.fill_(-3.0)  # tanh(-3): 5 cm inside, everywhere
+    phantom = PointSDFField(inverted, cloud)
+    q_norm = np.array([[0.9, 0.0, 0.0], [0.0, -1.1, 0.7], [0.7, 0.7, 0.7], [0.1, 0.2, -0.3]])
+    points = ex.frame.to_world(q_norm)
+    outside = np.maximum(np.abs(q_norm) - 0.6, 0.0)
+    d_box = np.linalg.norm(outside, axis=1) / ex.scale  # m
+    for f in (phantom, field):
+        for got in (f.query(points), f.query_autograd(points)):
+            assert np.all(got.values[:3] >= d_box[:3] - 1e-6)  # float32 queries
+    got = phantom.query(points)
+    np.testing.assert_allclose(got.values[:3], d_box[:3], rtol=1e-5)
+    want = np.sign(q_norm[:3]) * outside[:3] / np.linalg.norm(outside[:3], axis=1)[:, None]
+    np.testing.assert_allclose(got.gradients[:3], want, atol=1e-5)  # away from the box
+    assert got.values[3] < -0.01  # inside the box the network answers as trained
+    np.testing.assert_allclose(
+        phantom.query_autograd(points).values, got.values, rtol=1e-4, atol=1e-7
+    )
