@@ -193,14 +193,10 @@ def heuristic_draws(
     HandKinematics`) stays above ``table_floor`` (m, world z) are kept, in draw order. Rows:
     palm pose in the perceived object frame (xyz m + URDF rpy rad) and the 8 proximal joints
     (rad; the distal joints are filled in as for every method)."""
-    from stages.planning.heuristic_preshape import backed_off, sample_preshape
+    from stages.planning.heuristic_preshape import draws_backed_off
 
     rng = np.random.default_rng(seed)
-    drawn = [
-        backed_off(preshape, back)
-        for preshape in (sample_preshape(T_world_object, size, rng) for _ in range(draws))
-        for back in HEURISTIC_BACK_OFFS
-    ]
+    drawn = draws_backed_off(T_world_object, size, rng, draws, HEURISTIC_BACK_OFFS)
     lowest = hand_kin.lowest_link_origins(
         np.stack([c.q_hand for c in drawn]), np.stack([c.T_world_palm for c in drawn])
     )

@@ -19,7 +19,7 @@ import numpy as np
 
 from stages.episode.config import EpisodeConfig
 from stages.errors import PerceptionFailure
-from stages.planning.heuristic_preshape import HeuristicConfig, backed_off, sample_preshape
+from stages.planning.heuristic_preshape import HeuristicConfig, draws_backed_off
 
 log = logging.getLogger(__name__)
 
@@ -123,14 +123,14 @@ def run_trial(
         # candidates that keep the hand above the table and free of itself, then batched IK for
         # them; the first reachable one clear of the table and object is used
         table_floor = sim.table.top_z + cfg.clearance
-        drawn = [
-            backed_off(preshape, back)
-            for preshape in (
-                sample_preshape(perception.T_world_object, perception.size, rng, cfg.heuristic)
-                for _ in range(cfg.preshape_attempts)
-            )
-            for back in cfg.back_offs
-        ]
+        drawn = draws_backed_off(
+            perception.T_world_object,
+            perception.size,
+            rng,
+            cfg.preshape_attempts,
+            cfg.back_offs,
+            cfg.heuristic,
+        )
         lowest = kin.hand.lowest_link_origins(
             np.stack([c.q_hand for c in drawn]),
             np.stack([c.T_world_palm for c in drawn]),

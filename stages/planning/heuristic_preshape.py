@@ -136,3 +136,20 @@ def sample_hand_joints(
         q[4 * f + 2 : 4 * f + 4] = rng.uniform(*cfg.distal, size=2)
     lower, upper = hand_joint_limits().T
     return np.clip(q, lower, upper)
+
+
+def draws_backed_off(
+    T_world_box: np.ndarray,
+    size: np.ndarray,
+    rng: np.random.Generator,
+    count: int,
+    back_offs: tuple[float, ...],
+    config: HeuristicConfig | None = None,
+) -> list[HeuristicPreshape]:
+    """``count`` draws of :func:`sample_preshape`, each followed by its ``back_offs`` (m, in
+    order): the candidates data collection (and ``plan-preshape --method heuristic``) tries."""
+    return [
+        backed_off(preshape, back)
+        for preshape in (sample_preshape(T_world_box, size, rng, config) for _ in range(count))
+        for back in back_offs
+    ]
