@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -149,23 +150,40 @@ class PointSDF(nn.Module):
         return self.decode(self.encode(clouds), queries)
 
 
-def _outside_label_box(
-    q_norm: np.ndarray, d_norm: np.ndarray, gradients: np.ndarray
+def _beyond_label_box(
+    q_norm: np.ndarray,
+    d_norm: np.ndarray,
+    gradients: np.ndarray,
+    decode: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Distances (N,) and gradients (N, 3) raised to at least the distance of each normalised
-    query ``q_norm`` (N, 3) to the label box ``[-UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT]^3``
-    (0 inside it); where the bound decides, its gradient replaces the network's. Normalised
-    units in and out (gradients are scale-free)."""
+    """Distances (N,) and gradients (N, 3) with every query ``q_norm`` (N, 3) outside the label
+    box ``B = [-UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT]^3`` answered from the box's surface
+    instead of the network's extrapolation (normalised units in and out; gradients are
+    scale-free).
+
+    For x outside B, let y = clamp(x, B) be its projection on the box (the closest point of B).
+    The object lies in B, and projecting onto a convex set gives, for every surface point s in
+    B, ``|x - s|^2 >= |x - y|^2 + |y - s|^2``; so the object's SDF at x is at least
+    ``sqrt(|x - y|^2 + max(SDF(y), 0)^2)``, with SDF(y) the network's answer at y (on the box's
+    surface, where it was trained). That value is returned: a lower bound of the true
+    distance, equal to the network's at the box's faces (continuous), and rising outward
+    (no phantom minimum beside the box, where the network's extrapolation used to dip and
+    stall Eq. 5). Its gradient is ``((x - y) + max(SDF(y), 0) P grad SDF(y)) / value``, with P
+    keeping the axes along which x is inside the box's range (dy/dx). ``decode`` maps
+    normalised points (M, 3) to the network's (values (M,), gradients (M, 3))."""
     excess = np.abs(q_norm) - UNIFORM_HALF_EXTENT
-    outside = np.maximum(excess, 0.0)
-    d_box = np.linalg.norm(outside, axis=1)
-    raise_ = (d_box > 0.0) & (d_box > d_norm)
-    if not raise_.any():
+    rows = np.flatnonzero(np.any(excess > 0.0, axis=1))
+    if not len(rows):
         return d_norm, gradients
     d_norm, gradients = d_norm.copy(), gradients.copy()
-    rows = np.flatnonzero(raise_)
-    d_norm[rows] = d_box[rows]
-    gradients[rows] = np.sign(q_norm[rows]) * outside[rows] / d_box[rows, None]
+    x = q_norm[rows]
+    y = np.clip(x, -UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT)
+    d_face, g_face = decode(y)
+    on_face = np.maximum(np.asarray(d_face, dtype=float), 0.0)
+    free_axes = (excess[rows] <= 0.0).astype(float)  # dy/dx: 1 where x is within the range
+    value = np.sqrt(np.sum((x - y) ** 2, axis=1) + on_face**2)
+    d_norm[rows] = value
+    gradients[rows] = ((x - y) + on_face[:, None] * free_axes * g_face) / value[:, None]
     return d_norm, gradients
 
 
@@ -181,9 +199,11 @@ class PointSDFField:
     trained inside the label box ``[-0.6, 0.6]^3`` normalised units (every training query and
     the object lie in it: the recipe's uniform block covers the hidden back), and outside it
     the extrapolated values can cross zero: on a 3.3 cm tuna can Eq. 5 put three fingertips on
-    such a phantom surface 5-7 cm beside and above the can (normalised y -1.1, z 0.7). Outside
-    the box every returned distance is therefore at least the point's distance to the box (a
-    true lower bound of the object's SDF there), with that bound's gradient where it decides.
+    such a phantom surface 5-7 cm beside and above the can (normalised y -1.1, z 0.7), and where
+    they do not, they dip beside the box (7 cm from a tuna can's axis: 13 mm where the truth is
+    27 mm), a local minimum of SDF^ on which Eq. 5 stalls. Outside the box every distance is
+    therefore answered from the box's surface (:func:`_beyond_label_box`): a true lower bound
+    of the object's SDF, continuous with the network's at the box's faces and rising outward.
 
     Attributes:
         cloud: (1000, 3) the normalised input cloud the cached ``feature`` (1, F) was encoded from.
@@ -208,7 +228,6 @@ class PointSDFField:
         param = next(model.parameters())
         self._dtype, self._device = param.dtype, param.device
         self._gain = float(model.config.tanh_gain)
-        self._centre = torch.as_tensor(self.frame.centre, dtype=self._dtype, device=self._device)
         with torch.no_grad():
             cloud = torch.as_tensor(self.cloud, dtype=self._dtype, device=self._device)
             self.feature = model.encode(cloud[None])
@@ -218,13 +237,6 @@ class PointSDFField:
             np.round(self.frame.centre, 4),
             self.frame.scale,
         )
-
-    def _values_metres(self, points_world: torch.Tensor) -> torch.Tensor:
-        """The differentiable chain through the whole network (autograd's reference path)."""
-        q_norm = (points_world - self._centre) * self.frame.scale
-        y = self.model.decode(self.feature, q_norm[None])[0]
-        d_norm = torch.atanh(y.clamp(-TANH_CLAMP, TANH_CLAMP)) / self._gain
-        return d_norm / self.frame.scale
 
     def query(self, points: np.ndarray) -> DistanceQuery:
         """Signed distances (N,) m and gradients (N, 3) world at ``points`` (N, 3) world, m.
@@ -241,17 +253,27 @@ class PointSDFField:
         for start in range(0, len(points), self.chunk):
             stop = start + self.chunk
             q = (points[start:stop].astype(decoder.dtype) - centre) * scale
-            z, dz_dq = decoder.forward_backward(q)
-            # atanh(clamp(tanh(z))) is z clipped at atanh(TANH_CLAMP): taken directly, without
-            # float32 tanh's rounding near +-1 (which atanh amplifies by 1 / (1 - y^2))
-            inside = np.abs(z) < Z_CLAMP  # the clamp passes no gradient, as in autograd
-            d_norm = np.clip(z, -Z_CLAMP, Z_CLAMP) / self._gain
-            # d(d_m)/dp = d(d_norm)/dz * dz/dq * scale / scale
-            grad = np.where(inside[:, None], dz_dq / self._gain, 0.0)
-            d_norm, grad = _outside_label_box(q.astype(float), d_norm, grad)
+            d_norm, grad = self._decode_normalised(q)
+            d_norm, grad = _beyond_label_box(q.astype(float), d_norm, grad, self._decode_on_face)
             values[start:stop] = d_norm / self.frame.scale
             gradients[start:stop] = grad
         return DistanceQuery(values, gradients)
+
+    def _decode_on_face(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_decode_normalised` at float64 points ``y`` (M, 3) on the label box."""
+        return self._decode_normalised(y.astype(self._decoder.dtype))
+
+    def _decode_normalised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The network's distances (M,) and gradients (M, 3) at normalised points ``q`` (M, 3)
+        (normalised units; the decoder's dtype), by :class:`_CloudDecoder`."""
+        z, dz_dq = self._decoder.forward_backward(q)
+        # atanh(clamp(tanh(z))) is z clipped at atanh(TANH_CLAMP): taken directly, without
+        # float32 tanh's rounding near +-1 (which atanh amplifies by 1 / (1 - y^2))
+        inside = np.abs(z) < Z_CLAMP  # the clamp passes no gradient, as in autograd
+        d_norm = np.clip(z, -Z_CLAMP, Z_CLAMP) / self._gain
+        # d(d_m)/dp = d(d_norm)/dz * dz/dq * scale / scale
+        grad = np.where(inside[:, None], dz_dq / self._gain, 0.0)
+        return d_norm.astype(float), grad.astype(float)
 
     def query_autograd(self, points: np.ndarray) -> DistanceQuery:
         """:meth:`query` by autograd through :meth:`PointSDF.decode` (the reference the fast
@@ -261,17 +283,21 @@ class PointSDFField:
         gradients = np.empty((len(points), 3))
         for start in range(0, len(points), self.chunk):
             stop = start + self.chunk
-            p = torch.as_tensor(points[start:stop], dtype=self._dtype, device=self._device)
-            p.requires_grad_(True)
-            d = self._values_metres(p)
-            (grad,) = torch.autograd.grad(d.sum(), p)
             q = (points[start:stop] - self.frame.centre) * self.frame.scale
-            d_norm, g = _outside_label_box(
-                q, d.detach().cpu().numpy() * self.frame.scale, grad.cpu().numpy()
+            d_norm, g = _beyond_label_box(
+                q, *self._autograd_normalised(q), self._autograd_normalised
             )
             values[start:stop] = d_norm / self.frame.scale
             gradients[start:stop] = g
         return DistanceQuery(values, gradients)
+
+    def _autograd_normalised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_decode_normalised` by autograd through :meth:`PointSDF.decode`."""
+        q_t = torch.as_tensor(q, dtype=self._dtype, device=self._device).requires_grad_(True)
+        y = self.model.decode(self.feature, q_t[None])[0]
+        d = torch.atanh(y.clamp(-TANH_CLAMP, TANH_CLAMP)) / self._gain
+        (grad,) = torch.autograd.grad(d.sum(), q_t)
+        return d.detach().cpu().numpy().astype(float), grad.cpu().numpy().astype(float)
 
     @functools.cached_property
     def _decoder(self) -> _CloudDecoder:

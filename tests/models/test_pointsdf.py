@@ -198,7 +198,8 @@ def test_fast_query_equals_autograd(trained, layers):
 
 def test_outside_the_label_box_the_field_is_at_least_the_distance_to_the_box(trained):
     """The network is trained inside [-0.6, 0.6]^3 (normalised); beyond it, where its
-    extrapolation may cross zero, the field returns no less than the distance to that box."""
+    extrapolation may cross zero, the field returns no less than the distance to that box
+    (exactly that where the network says the box's surface is inside the object)."""
     model, cloud, ex, _ = trained
     field = PointSDFField(model, cloud)
     # a network that extrapolates an "inside" everywhere: only the bound can answer outside
@@ -223,3 +224,49 @@ def test_outside_the_label_box_the_field_is_at_least_the_distance_to_the_box(tra
     np.testing.assert_allclose(
         phantom.query_autograd(points).values, got.values, rtol=1e-4, atol=1e-7
     )
+
+
+def test_outside_the_label_box_the_field_is_answered_from_the_box_surface(trained):
+    """Beyond the label box the field is sqrt(|x - y|^2 + max(SDF(y), 0)^2) with y the
+    projection of x on the box: equal to the network at the box's faces, rising along every
+    ray out of the box (no phantom minimum beside it), with the derivative of that value."""
+    model, cloud, ex, _ = trained
+    field = PointSDFField(model, cloud)
+    rng = np.random.default_rng(7)
+    directions = rng.normal(size=(40, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    # rays from the centre, sampled from inside the box to three times its half-width out
+    t = np.linspace(0.3, 1.8, 61)
+    q_norm = (t[None, :, None] * directions[:, None, :]).reshape(-1, 3)
+    values = field.query(ex.frame.to_world(q_norm)).values.reshape(40, 61) * ex.scale
+    outside = np.any(np.abs(q_norm) > 0.6, axis=1).reshape(40, 61)
+    for ray, out in zip(values, outside, strict=True):
+        beyond = ray[np.argmax(out) - 1 :]  # from the last point inside the box outward
+        assert np.all(np.diff(beyond) > 0.0)
+    # the value outside is the bound from the projection
+    x = q_norm[outside.reshape(-1)][:50]
+    y = np.clip(x, -0.6, 0.6)
+    at_face = field.query(ex.frame.to_world(y)).values * ex.scale
+    want = np.sqrt(np.sum((x - y) ** 2, axis=1) + np.maximum(at_face, 0.0) ** 2)
+    got = field.query(ex.frame.to_world(x))
+    np.testing.assert_allclose(got.values * ex.scale, want, rtol=1e-5, atol=1e-7)
+    # continuous across a face, and the gradient is the value's derivative (central differences)
+    face = np.array([[0.6, 0.1, -0.2]])
+    inner, outer = (
+        field.query(ex.frame.to_world(face - [[1e-6, 0, 0]])),
+        field.query(ex.frame.to_world(face + [[1e-6, 0, 0]])),
+    )
+    assert abs(inner.values[0] - outer.values[0]) < 1e-5
+    h = 1e-4  # normalised
+    for point in x[:5]:
+        numeric = [
+            (
+                field.query(ex.frame.to_world(point + h * e)).values[0]
+                - field.query(ex.frame.to_world(point - h * e)).values[0]
+            )
+            * ex.scale
+            / (2 * h)
+            for e in np.eye(3)
+        ]
+        analytic = field.query(ex.frame.to_world(point[None])).gradients[0]
+        np.testing.assert_allclose(analytic, numeric, atol=2e-2)
