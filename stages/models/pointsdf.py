@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import functools
 import logging
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -150,40 +149,45 @@ class PointSDF(nn.Module):
         return self.decode(self.encode(clouds), queries)
 
 
-def _beyond_label_box(
-    q_norm: np.ndarray,
-    d_norm: np.ndarray,
-    gradients: np.ndarray,
-    decode: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-) -> tuple[np.ndarray, np.ndarray]:
-    """Distances (N,) and gradients (N, 3) with every query ``q_norm`` (N, 3) outside the label
-    box ``B = [-UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT]^3`` answered from the box's surface
-    instead of the network's extrapolation (normalised units in and out; gradients are
-    scale-free).
+def label_box_projection(q_norm: np.ndarray) -> np.ndarray:
+    """The closest points (N, 3) of the label box ``[-UNIFORM_HALF_EXTENT,
+    UNIFORM_HALF_EXTENT]^3`` to normalised queries ``q_norm`` (N, 3): the queries themselves
+    inside it. The network is decoded there (see :func:`_beyond_label_box`)."""
+    return np.clip(q_norm, -UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT)
 
-    For x outside B, let y = clamp(x, B) be its projection on the box (the closest point of B).
-    The object lies in B, and projecting onto a convex set gives, for every surface point s in
-    B, ``|x - s|^2 >= |x - y|^2 + |y - s|^2``; so the object's SDF at x is at least
-    ``sqrt(|x - y|^2 + max(SDF(y), 0)^2)``, with SDF(y) the network's answer at y (on the box's
-    surface, where it was trained). That value is returned: a lower bound of the true
-    distance, equal to the network's at the box's faces (continuous), and rising outward
-    (no phantom minimum beside the box, where the network's extrapolation used to dip and
-    stall Eq. 5). Its gradient is ``((x - y) + max(SDF(y), 0) P grad SDF(y)) / value``, with P
-    keeping the axes along which x is inside the box's range (dy/dx). ``decode`` maps
-    normalised points (M, 3) to the network's (values (M,), gradients (M, 3))."""
+
+def _beyond_label_box(
+    q_norm: np.ndarray, d_at_y: np.ndarray, g_at_y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distances (N,) and gradients (N, 3) at normalised queries ``q_norm`` (N, 3) from the
+    network's answers ``d_at_y`` (N,), ``g_at_y`` (N, 3) at their projections
+    y = :func:`label_box_projection` (normalised units in and out; gradients are scale-free).
+    Inside the label box ``B`` (y = x) those answers are returned as they are; every query
+    outside it is answered from the box's surface instead of the network's extrapolation.
+
+    For x outside B, y is the closest point of B. The object lies in B, and projecting onto a
+    convex set gives, for every surface point s in B, ``|x - s|^2 >= |x - y|^2 + |y - s|^2``;
+    so the object's SDF at x is at least ``sqrt(|x - y|^2 + max(SDF(y), 0)^2)``, with SDF(y)
+    the network's answer at y (on the box's surface, where it was trained). That value is
+    returned: a lower bound of the true distance, equal to the network's at the box's faces
+    (continuous), and rising outward (no phantom minimum beside the box, where the network's
+    extrapolation used to dip and stall Eq. 5). Its gradient is
+    ``((x - y) + max(SDF(y), 0) P grad SDF(y)) / value``, with P keeping the axes along which x
+    is inside the box's range (dy/dx)."""
+    d_norm = np.asarray(d_at_y, dtype=float)
+    gradients = np.asarray(g_at_y, dtype=float)
     excess = np.abs(q_norm) - UNIFORM_HALF_EXTENT
     rows = np.flatnonzero(np.any(excess > 0.0, axis=1))
     if not len(rows):
         return d_norm, gradients
     d_norm, gradients = d_norm.copy(), gradients.copy()
     x = q_norm[rows]
-    y = np.clip(x, -UNIFORM_HALF_EXTENT, UNIFORM_HALF_EXTENT)
-    d_face, g_face = decode(y)
-    on_face = np.maximum(np.asarray(d_face, dtype=float), 0.0)
+    beyond = x - label_box_projection(x)  # x - y
+    on_face = np.maximum(d_norm[rows], 0.0)
     free_axes = (excess[rows] <= 0.0).astype(float)  # dy/dx: 1 where x is within the range
-    value = np.sqrt(np.sum((x - y) ** 2, axis=1) + on_face**2)
+    value = np.sqrt(np.sum(beyond**2, axis=1) + on_face**2)
+    gradients[rows] = (beyond + on_face[:, None] * free_axes * gradients[rows]) / value[:, None]
     d_norm[rows] = value
-    gradients[rows] = ((x - y) + on_face[:, None] * free_axes * g_face) / value[:, None]
     return d_norm, gradients
 
 
@@ -253,15 +257,11 @@ class PointSDFField:
         for start in range(0, len(points), self.chunk):
             stop = start + self.chunk
             q = (points[start:stop].astype(decoder.dtype) - centre) * scale
-            d_norm, grad = self._decode_normalised(q)
-            d_norm, grad = _beyond_label_box(q.astype(float), d_norm, grad, self._decode_on_face)
+            d_norm, grad = self._decode_normalised(label_box_projection(q))
+            d_norm, grad = _beyond_label_box(q.astype(float), d_norm, grad)
             values[start:stop] = d_norm / self.frame.scale
             gradients[start:stop] = grad
         return DistanceQuery(values, gradients)
-
-    def _decode_on_face(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_decode_normalised` at float64 points ``y`` (M, 3) on the label box."""
-        return self._decode_normalised(y.astype(self._decoder.dtype))
 
     def _decode_normalised(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The network's distances (M,) and gradients (M, 3) at normalised points ``q`` (M, 3)
@@ -284,9 +284,7 @@ class PointSDFField:
         for start in range(0, len(points), self.chunk):
             stop = start + self.chunk
             q = (points[start:stop] - self.frame.centre) * self.frame.scale
-            d_norm, g = _beyond_label_box(
-                q, *self._autograd_normalised(q), self._autograd_normalised
-            )
+            d_norm, g = _beyond_label_box(q, *self._autograd_normalised(label_box_projection(q)))
             values[start:stop] = d_norm / self.frame.scale
             gradients[start:stop] = g
         return DistanceQuery(values, gradients)
