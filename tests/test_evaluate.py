@@ -413,6 +413,18 @@ def test_report_from_a_hand_made_table(tmp_path):
     assert "RuntimeError: boom" in report
     assert "Low-profile attempts not executed, all methods: 3 of 3 (paper: 72 of 150" in report
     assert "| ours | 2 | 1 | 1.00 |" in report  # h_c separates ours' two grasps: AP 1
+    # Clopper-Pearson: 1 of 3 for ours (0.8-91 %); two ours episodes of one scene: no pairing
+    assert "| ours | 1/3 (33 %) | 1–91 % | – | – | – | – |" in report
+    assert "| B5 | 1/2 (50 %) | 1–99 % | – | – | – | – |" in report
+
+
+def test_report_pairs_each_method_with_ours_scene_by_scene(tmp_path):
+    rows = [_row(f"obj{i}", "tall", "ours", True) for i in range(7)]
+    rows += [_row(f"obj{i}", "tall", "b1", i == 0) for i in range(7)]
+    report = render_report(rows, {"experiment": "grasping"})
+    # B1 lifts 1 of the 7 scenes ours lifts: 6 discordant, all for ours: p = 2 / 2^6
+    assert "| B1 | 1/7 (14 %) | 0–58 % | 7 | 6 | 0 | 0.03 |" in report
+    assert "| ours | 7/7 (100 %) | 59–100 % | – | – | – | – |" in report
 
 
 def test_report_of_nothing(tmp_path):

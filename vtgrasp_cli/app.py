@@ -15,6 +15,7 @@ from stages.quiet import import_pybullet_quietly
 from stages.threads import use_one_thread
 from vtgrasp_cli import (
     collect_cmd,
+    compare_cmd,
     demo_cmd,
     evaluate_cmd,
     execute_cmd,
@@ -47,6 +48,7 @@ app.command("execute")(execute_cmd.execute_command)
 app.command("evaluate")(evaluate_cmd.evaluate_command)
 app.command("demo")(demo_cmd.demo_command)
 app.command("show")(show_cmd.show_command)
+app.command("compare")(compare_cmd.compare_command)
 
 
 @app.callback()

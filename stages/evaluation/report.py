@@ -29,7 +29,9 @@ from typing import Any
 
 import numpy as np
 
+from stages.errors import InputError
 from stages.evaluation.methods import HC_METHODS, METHOD_ORDER
+from stages.evaluation.statistics import CONFIDENCE, paired_comparison, success_interval
 from stages.io.atomic import write_bytes, write_text
 
 CATEGORIES = ("tall", "low_profile")
@@ -345,6 +347,50 @@ def _success_sections(rows: list[dict]) -> list[str]:
     return lines
 
 
+def _uncertainty_section(rows: list[dict]) -> list[str]:
+    """Each method's success with its Clopper-Pearson interval, and against ``ours`` (or the
+    first method) scene by scene: the scenes only one of the two lifted, and the exact McNemar
+    test on them (:mod:`stages.evaluation.statistics`)."""
+    methods = _methods(rows)
+    if not methods:
+        return []
+    reference = "ours" if "ours" in methods else methods[0]
+    ref = method_label(reference)
+    level = f"{100 * CONFIDENCE:.0f} %"
+    lines = [
+        "## How sure these rates are",
+        "",
+        f"Success over all attempts with its {level} Clopper-Pearson interval, and each method "
+        f"against {ref} on the same scenes: the scenes only {ref} lifted, those only the method "
+        "lifted, and the exact McNemar test's two-sided p on them (the scenes both or neither "
+        "lifted say nothing about the difference). Above 0.05, these scenes show no "
+        "difference at the 5 % level.",
+        "",
+    ]
+    body = []
+    ref_rows = _select(rows, method=reference)
+    for m in methods:
+        mine = _select(rows, method=m)
+        k, n = _successes(mine)
+        lo, hi = success_interval(k, n)
+        row = [method_label(m), _fraction(k, n)]
+        row.append("–" if n == 0 else f"{100 * lo:.0f}–{100 * hi:.0f} %")
+        if m == reference:
+            row += ["–"] * 4
+        else:
+            try:
+                pair = paired_comparison(ref_rows, mine, (ref, method_label(m)))
+            except InputError:  # a hand-made table with two episodes of a scene: no pairing
+                row += ["–"] * 4
+            else:
+                cells = [pair.scenes, pair.only_a, pair.only_b, f"{pair.p_value:.2f}"]
+                row += [str(c) for c in cells]
+        body.append(row)
+    header = ["method", "success", f"{level} interval", "scenes", f"only {ref}"]
+    header += ["only the method", "McNemar p"]
+    return lines + _table(header, body)
+
+
 def _not_executed_section(rows: list[dict]) -> list[str]:
     lines = ["## Plans that could not be executed", ""]
     body = []
@@ -621,6 +667,7 @@ def render_report(
     lines += _success_sections(rows)
     if figures.get("success"):
         lines += [f"![success per object]({figures['success']})", ""]
+    lines += _uncertainty_section(rows)
     lines += _not_executed_section(rows)
     lines += _tips_section(rows, experiment)
     if figures.get("tips"):

@@ -1,0 +1,26 @@
+"""``vtgrasp compare``: two evaluations of the same scenes, method by method."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+
+def compare_command(
+    a: Path = typer.Argument(..., help="Evaluation folder or its results.csv (side a)."),
+    b: Path = typer.Argument(..., help="Evaluation folder or its results.csv (side b)."),
+    methods: str = typer.Option(
+        None, "--methods", help="Comma list of methods to compare (default: all in both)."
+    ),
+) -> None:
+    """Pair two evaluations by method and scene (object, yaw): each side's success with its 95 %
+    Clopper-Pearson interval, the scenes only one side lifted, and the exact McNemar p on them."""
+    from stages import compare
+
+    chosen = None
+    if methods is not None:
+        chosen = tuple(m.strip().lower() for m in methods.split(",") if m.strip())
+    compared = compare.run(compare.CompareConfig(a=a, b=b, methods=chosen))
+    typer.echo(f"a: {a}\nb: {b}\n")
+    typer.echo(compare.render(compared))
