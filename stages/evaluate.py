@@ -47,6 +47,7 @@ import logging
 import shutil
 import time
 import traceback
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -555,6 +556,38 @@ def _dirty() -> str:
     return " (+ local changes)" if out.stdout.strip() else ""
 
 
+def _commit_line(at_start: str | None, at_end: str | None) -> str | None:
+    """The report's commit: the source tree's when the evaluation started, and its state at the
+    end as well when the tree moved meanwhile."""
+    if at_start == at_end:
+        return at_start
+    return f"{at_start} at the start, {at_end} at the end"
+
+
+def _source_state() -> str | None:
+    """The source tree's commit, with `` (+ local changes)`` when it differs from it; None
+    outside a git checkout."""
+    from stages.io.manifest import git_commit
+
+    commit = git_commit()
+    return f"{commit}{_dirty()}" if commit else None
+
+
+def episode_commits(out: Path, rows: list[dict]) -> Counter:
+    """How many executed episodes each commit ran (the ``git_commit`` in the manifest of each
+    row's ``outcome.json``; ``unknown`` where there is none): an evaluation resumed, or run while
+    the tree moved on, may mix commits."""
+    from stages.io.manifest import read_manifest
+
+    commits: Counter = Counter()
+    for row in rows:
+        if not row.get("executed") or not row.get("run"):
+            continue
+        manifest = read_manifest(out / row["run"] / "outcome.json")
+        commits[(manifest or {}).get("git_commit") or "unknown"] += 1
+    return commits
+
+
 def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateResult:
     """Evaluate: run (or resume) every scene, write results.csv after each, then the report.
 
@@ -574,8 +607,9 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
 
 
 def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
-    from stages.io.manifest import git_commit, write_manifest
+    from stages.io.manifest import write_manifest
 
+    source_at_start = _source_state()
     _check_settings(out, settings)
     rows_by_task: dict[int, list[dict]] = {}
     todo = []
@@ -625,7 +659,7 @@ def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
     meta = {
         "experiment": config.experiment,
         "command": config.command,
-        "commit": f"{git_commit()}{_dirty()}" if git_commit() else None,
+        "commit": _commit_line(source_at_start, _source_state()),
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "settings": {
             **settings,
@@ -634,5 +668,11 @@ def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
             "objects evaluated": len({t.object_name for t in tasks}),
         },
     }
+    commits = episode_commits(out, rows)
+    start_commit = (source_at_start or "").split(" ")[0]
+    if set(commits) - {start_commit}:
+        meta["settings"]["episodes by commit"] = ", ".join(
+            f"{commit[:12]} {n}" for commit, n in commits.most_common()
+        )
     files = [results] + write_report(rows, out, meta)
     return EvaluateResult(out, rows, files, ran=len(todo))

@@ -247,6 +247,23 @@ def test_resume_skips_finished_episodes_and_retries_errors(tmp_path, dummy_model
     assert "| B3 |" in (out / "report.md").read_text()
 
 
+def test_the_report_names_the_commits_its_episodes_ran(tmp_path, dummy_models, fake_stages):
+    from stages.io.manifest import manifest_path
+
+    out = tmp_path / "eval"
+    evaluate.run(_config(out, dummy_models))
+    # as if ours ran at one commit and b1 at another (a resumed evaluation)
+    for method, commit in (("ours", "a" * 40), ("b1", "b" * 40)):
+        outcome = out / "runs" / "spam" / "yaw000" / method / "outcome.json"
+        manifest_path(outcome).write_text(json.dumps({"git_commit": commit}))
+    assert evaluate.run(_config(out, dummy_models)).ran == 0
+    report = (out / "report.md").read_text()
+    assert "- episodes by commit: `aaaaaaaaaaaa 1, bbbbbbbbbbbb 1`" in report
+    # the report's commit is the tree's at the start, and at the end too when it moved
+    assert evaluate._commit_line("c1", "c1") == "c1"
+    assert evaluate._commit_line("c1", "c2") == "c1 at the start, c2 at the end"
+
+
 def test_the_heuristic_plans_its_own_preshape_and_contacts(tmp_path, dummy_models, fake_stages):
     out = tmp_path / "eval"
     evaluate.run(_config(out, dummy_models, methods=("ours", "heuristic")))
