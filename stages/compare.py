@@ -13,6 +13,7 @@ experiments, no method or no scene in common, an unknown method asked for) is an
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,8 +21,10 @@ from typing import Any
 from stages.errors import InputError
 from stages.evaluation.results import read_results
 from stages.evaluation.statistics import paired_comparison, success_interval
+from stages.io.atomic import write_text
 
 RESULTS_FILE = "results.csv"
+SCHEMA = "vtgrasp.compare/1"
 
 
 @dataclass(frozen=True)
@@ -114,3 +117,10 @@ def render(compared: list[dict[str, Any]]) -> str:
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def write_json(compared: list[dict[str, Any]], a: Path, b: Path, out: str | Path) -> Path:
+    """Write :func:`run`'s answer atomically as JSON (``schema``, ``a``, ``b``, ``methods``:
+    its dicts, intervals as [lower, upper] fractions); returns the path."""
+    record = {"schema": SCHEMA, "a": str(a), "b": str(b), "methods": compared}
+    return write_text(out, json.dumps(record, indent=2) + "\n")

@@ -13,6 +13,7 @@ def compare_command(
     methods: str = typer.Option(
         None, "--methods", help="Comma list of methods to compare (default: all in both)."
     ),
+    out: Path = typer.Option(None, "--out", help="Also write the comparison as JSON here."),
 ) -> None:
     """Pair two evaluations by method and scene (object, yaw): each side's success with its 95 %
     Clopper-Pearson interval, the scenes only one side lifted, and the exact McNemar p on them."""
@@ -24,3 +25,5 @@ def compare_command(
     compared = compare.run(compare.CompareConfig(a=a, b=b, methods=chosen))
     typer.echo(f"a: {a}\nb: {b}\n")
     typer.echo(compare.render(compared))
+    if out is not None:
+        typer.echo(f"-> {compare.write_json(compared, a, b, out)}")

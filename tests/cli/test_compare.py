@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from stages.evaluation.results import write_results
 from vtgrasp_cli.app import main
 
@@ -28,13 +30,18 @@ def _table(path, successes_by_method: dict[str, list[bool]], experiment="graspin
 def test_compare_prints_each_method_paired_by_scene(tmp_path, capsys):
     a = _table(tmp_path / "a", {"ours": [True] * 8 + [False], "b1": [True, False, False]})
     b = _table(tmp_path / "b", {"ours": [False] * 9, "b3": [True] * 3, "b1": [True] * 3})
-    assert main(["compare", str(a), str(b / "results.csv")]) == 0
+    assert main(["compare", str(a), str(b / "results.csv"), "--out", str(tmp_path / "c.json")]) == 0
     out = capsys.readouterr().out
     lines = {line.split("|")[1].strip(): line for line in out.splitlines() if line.startswith("| ")}
     assert set(lines) == {"method", "ours", "b1"}  # b3 is only in b
     # ours: 8 scenes only a lifted, none only b: p = 2 / 2^8
     assert "| ours | 9 | 8 (" in lines["ours"] and "| 8 | 0 | +89 points | 0.01 |" in lines["ours"]
     assert "| b1 | 3 | 1 (" in lines["b1"] and "| 0 | 2 | -67 points | 0.50 |" in lines["b1"]
+    record = json.loads((tmp_path / "c.json").read_text())
+    assert record["schema"] == "vtgrasp.compare/1" and record["b"] == str(b / "results.csv")
+    ours = record["methods"][0]
+    assert (ours["method"], ours["only_a"], ours["only_b"]) == ("ours", 8, 0)
+    assert ours["p_value"] == 2 / 2**8 and 0 < ours["interval_a"][0] < 8 / 9 < ours["interval_a"][1]
 
 
 def test_compare_refuses_bad_input_in_one_line(tmp_path, capsys):
