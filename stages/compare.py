@@ -20,7 +20,7 @@ from typing import Any
 
 from stages.errors import InputError
 from stages.evaluation.results import read_results
-from stages.evaluation.statistics import paired_comparison, success_interval
+from stages.evaluation.statistics import format_p, paired_comparison, success_interval
 from stages.io.atomic import write_text
 
 RESULTS_FILE = "results.csv"
@@ -113,7 +113,7 @@ def render(compared: list[dict[str, Any]]) -> str:
             str(c["only_a"]),
             str(c["only_b"]),
             f"{100 * c['difference']:+.0f} points",
-            f"{c['p_value']:.2f}",
+            format_p(c["p_value"]),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -31,7 +31,12 @@ import numpy as np
 
 from stages.errors import InputError
 from stages.evaluation.methods import HC_METHODS, METHOD_ORDER
-from stages.evaluation.statistics import CONFIDENCE, paired_comparison, success_interval
+from stages.evaluation.statistics import (
+    CONFIDENCE,
+    format_p,
+    paired_comparison,
+    success_interval,
+)
 from stages.io.atomic import write_bytes, write_text
 
 CATEGORIES = ("tall", "low_profile")
@@ -383,7 +388,7 @@ def _uncertainty_section(rows: list[dict]) -> list[str]:
             except InputError:  # a hand-made table with two episodes of a scene: no pairing
                 row += ["–"] * 4
             else:
-                cells = [pair.scenes, pair.only_a, pair.only_b, f"{pair.p_value:.2f}"]
+                cells = [pair.scenes, pair.only_a, pair.only_b, format_p(pair.p_value)]
                 row += [str(c) for c in cells]
         body.append(row)
     header = ["method", "success", f"{level} interval", "scenes", f"only {ref}"]

@@ -50,6 +50,11 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
     return float(binomtest(only_a, discordant, 0.5).pvalue)
 
 
+def format_p(p_value: float) -> str:
+    """A p-value for a table: two decimals, or one significant digit below 0.01."""
+    return f"{p_value:.2f}" if p_value >= 0.01 else f"{p_value:.1g}"
+
+
 @dataclass(frozen=True)
 class PairedComparison:
     """Methods a and b on the scenes both ran (``scenes``): counts of scenes that both lifted,

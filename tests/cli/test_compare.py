@@ -34,8 +34,8 @@ def test_compare_prints_each_method_paired_by_scene(tmp_path, capsys):
     out = capsys.readouterr().out
     lines = {line.split("|")[1].strip(): line for line in out.splitlines() if line.startswith("| ")}
     assert set(lines) == {"method", "ours", "b1"}  # b3 is only in b
-    # ours: 8 scenes only a lifted, none only b: p = 2 / 2^8
-    assert "| ours | 9 | 8 (" in lines["ours"] and "| 8 | 0 | +89 points | 0.01 |" in lines["ours"]
+    # ours: 8 scenes only a lifted, none only b: p = 2 / 2^8 = 0.0078
+    assert "| ours | 9 | 8 (" in lines["ours"] and "| 8 | 0 | +89 points | 0.008 |" in lines["ours"]
     assert "| b1 | 3 | 1 (" in lines["b1"] and "| 0 | 2 | -67 points | 0.50 |" in lines["b1"]
     record = json.loads((tmp_path / "c.json").read_text())
     assert record["schema"] == "vtgrasp.compare/1" and record["b"] == str(b / "results.csv")

@@ -7,7 +7,12 @@ import math
 import pytest
 
 from stages.errors import InputError
-from stages.evaluation.statistics import mcnemar_exact, paired_comparison, success_interval
+from stages.evaluation.statistics import (
+    format_p,
+    mcnemar_exact,
+    paired_comparison,
+    success_interval,
+)
 
 
 def _rows(successes: list[bool], yaws=None) -> list[dict]:
@@ -75,3 +80,13 @@ def test_two_episodes_of_one_scene_are_refused():
     rows[1]["object"] = rows[0]["object"]
     with pytest.raises(InputError, match="two episodes of obj0"):
         paired_comparison(rows, _rows([True]), ("mine", "theirs"))
+
+
+def test_p_values_keep_a_significant_digit_below_one_percent():
+    assert [format_p(p) for p in (1.0, 0.4512, 0.0204, 0.00645, 0.000472)] == [
+        "1.00",
+        "0.45",
+        "0.02",
+        "0.006",
+        "0.0005",
+    ]
