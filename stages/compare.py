@@ -19,11 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from stages.errors import InputError
-from stages.evaluation.results import read_results
-from stages.evaluation.statistics import format_p, paired_comparison, success_interval
+from stages.evaluation.results import RESULTS_FILE, read_results
+from stages.evaluation.statistics import (
+    format_interval,
+    format_p,
+    paired_comparison,
+    success_interval,
+)
 from stages.io.atomic import write_text
 
-RESULTS_FILE = "results.csv"
 SCHEMA = "vtgrasp.compare/1"
 
 
@@ -95,11 +99,6 @@ def run(config: CompareConfig) -> list[dict[str, Any]]:
     return compared
 
 
-def _rate(successes: int, interval: tuple[float, float]) -> str:
-    lo, hi = interval
-    return f"{successes} ({100 * lo:.0f}–{100 * hi:.0f} %)"
-
-
 def render(compared: list[dict[str, Any]]) -> str:
     """A Markdown table of :func:`run`'s answer."""
     header = ["method", "scenes", "a", "b", "only a", "only b", "a - b", "McNemar p"]
@@ -108,8 +107,8 @@ def render(compared: list[dict[str, Any]]) -> str:
         cells = [
             c["method"],
             str(c["scenes"]),
-            _rate(c["success_a"], c["interval_a"]),
-            _rate(c["success_b"], c["interval_b"]),
+            f"{c['success_a']} ({format_interval(c['interval_a'])})",
+            f"{c['success_b']} ({format_interval(c['interval_b'])})",
             str(c["only_a"]),
             str(c["only_b"]),
             f"{100 * c['difference']:+.0f} points",

@@ -71,7 +71,7 @@ from stages.evaluation.experiments import (
 )
 from stages.evaluation.methods import METHODS
 from stages.evaluation.report import write_report
-from stages.evaluation.results import write_results
+from stages.evaluation.results import RESULTS_FILE, write_results
 from stages.evaluation.rows import episode_row, error_rows
 from stages.io.atomic import atomic_path, write_text
 from stages.io.run_files import SCENE_FILES
@@ -80,7 +80,6 @@ from stages.runtime.parallel import EXECUTORS
 
 log = logging.getLogger(__name__)
 
-RESULTS_FILE = "results.csv"
 REPORT_FILE = "report.md"
 SETTINGS_FILE = "evaluation.json"
 SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
@@ -564,12 +563,9 @@ def _commit_line(at_start: str | None, at_end: str | None) -> str | None:
     return f"{at_start} at the start, {at_end} at the end"
 
 
-def _source_state() -> str | None:
-    """The source tree's commit, with `` (+ local changes)`` when it differs from it; None
-    outside a git checkout."""
-    from stages.io.manifest import git_commit
-
-    commit = git_commit()
+def _source_state(commit: str | None) -> str | None:
+    """The source tree's ``commit`` (:func:`~stages.io.manifest.git_commit`), with
+    `` (+ local changes)`` when the tree differs from it; None outside a git checkout."""
     return f"{commit}{_dirty()}" if commit else None
 
 
@@ -607,9 +603,10 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
 
 
 def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
-    from stages.io.manifest import write_manifest
+    from stages.io.manifest import git_commit, write_manifest
 
-    source_at_start = _source_state()
+    commit_at_start = git_commit()
+    source_at_start = _source_state(commit_at_start)
     _check_settings(out, settings)
     rows_by_task: dict[int, list[dict]] = {}
     todo = []
@@ -659,7 +656,7 @@ def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
     meta = {
         "experiment": config.experiment,
         "command": config.command,
-        "commit": _commit_line(source_at_start, _source_state()),
+        "commit": _commit_line(source_at_start, _source_state(git_commit())),
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "settings": {
             **settings,
@@ -669,8 +666,7 @@ def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
         },
     }
     commits = episode_commits(out, rows)
-    start_commit = (source_at_start or "").split(" ")[0]
-    if set(commits) - {start_commit}:
+    if set(commits) - {commit_at_start}:
         meta["settings"]["episodes by commit"] = ", ".join(
             f"{commit[:12]} {n}" for commit, n in commits.most_common()
         )

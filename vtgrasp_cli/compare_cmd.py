@@ -6,6 +6,8 @@ from pathlib import Path
 
 import typer
 
+from vtgrasp_cli.options import parse_methods
+
 
 def compare_command(
     a: Path = typer.Argument(..., help="Evaluation folder or its results.csv (side a)."),
@@ -19,10 +21,7 @@ def compare_command(
     Clopper-Pearson interval, the scenes only one side lifted, and the exact McNemar p on them."""
     from stages import compare
 
-    chosen = None
-    if methods is not None:
-        chosen = tuple(m.strip().lower() for m in methods.split(",") if m.strip())
-    compared = compare.run(compare.CompareConfig(a=a, b=b, methods=chosen))
+    compared = compare.run(compare.CompareConfig(a=a, b=b, methods=parse_methods(methods)))
     typer.echo(f"a: {a}\nb: {b}\n")
     typer.echo(compare.render(compared))
     if out is not None:

@@ -9,13 +9,7 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from stages.evaluate import EvaluateConfig
-from vtgrasp_cli.options import default
-
-
-def _methods(text: str | None) -> tuple[str, ...] | None:
-    if text is None:
-        return None
-    return tuple(m.strip().lower() for m in text.split(",") if m.strip())
+from vtgrasp_cli.options import default, parse_methods
 
 
 def evaluate_command(
@@ -111,7 +105,7 @@ def evaluate_command(
     config = EvaluateConfig(
         out=out,
         experiment=experiment,
-        methods=_methods(methods),
+        methods=parse_methods(methods),
         objects=objects,
         object_names=tuple(object_names) if object_names else None,
         poses=poses,

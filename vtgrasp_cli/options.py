@@ -22,6 +22,13 @@ def default(config_class: type, name: str) -> Any:
     raise KeyError(f"{config_class.__name__} has no default for {name!r}")
 
 
+def parse_methods(text: str | None) -> tuple[str, ...] | None:
+    """``"ours, B1"`` -> ``("ours", "b1")``; None stays None (the command's default)."""
+    if text is None:
+        return None
+    return tuple(m.strip().lower() for m in text.split(",") if m.strip())
+
+
 def parse_numbers(text: str, option: str, count: int | None = None) -> tuple[float, ...]:
     """``"0.1,0.2 0.3"`` (commas and/or spaces) -> floats; InputError naming ``option``."""
     parts = [t for t in text.replace(",", " ").split() if t]

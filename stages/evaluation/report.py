@@ -33,6 +33,7 @@ from stages.errors import InputError
 from stages.evaluation.methods import HC_METHODS, METHOD_ORDER
 from stages.evaluation.statistics import (
     CONFIDENCE,
+    format_interval,
     format_p,
     paired_comparison,
     success_interval,
@@ -377,9 +378,7 @@ def _uncertainty_section(rows: list[dict]) -> list[str]:
     for m in methods:
         mine = _select(rows, method=m)
         k, n = _successes(mine)
-        lo, hi = success_interval(k, n)
-        row = [method_label(m), _fraction(k, n)]
-        row.append("–" if n == 0 else f"{100 * lo:.0f}–{100 * hi:.0f} %")
+        row = [method_label(m), _fraction(k, n), format_interval(success_interval(k, n))]
         if m == reference:
             row += ["–"] * 4
         else:

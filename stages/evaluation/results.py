@@ -96,6 +96,8 @@ COLUMNS: tuple[tuple[str, type], ...] = (
     ("run", str),
     ("attempts", int),
 )
+RESULTS_FILE = "results.csv"
+"""The table's name inside an evaluation folder."""
 COLUMN_NAMES = tuple(name for name, _ in COLUMNS)
 OPTIONAL_COLUMNS = ("attempts",)
 """Columns added after tables were committed (``docs/results``): read as empty when absent."""

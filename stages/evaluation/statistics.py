@@ -15,6 +15,7 @@ could not be executed counts as a failure, as in the report's rates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -48,6 +49,14 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
     from scipy.stats import binomtest
 
     return float(binomtest(only_a, discordant, 0.5).pvalue)
+
+
+def format_interval(interval: tuple[float, float]) -> str:
+    """``"16–42 %"`` for an interval of fractions; ``"–"`` for (nan, nan) (no trials)."""
+    lo, hi = interval
+    if math.isnan(lo) or math.isnan(hi):
+        return "–"
+    return f"{100 * lo:.0f}–{100 * hi:.0f} %"
 
 
 def format_p(p_value: float) -> str:
