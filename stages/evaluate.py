@@ -239,7 +239,7 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
         raise InputError(
             f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, got {config.contact_sdf!r}"
         )
-    from stages.control.squeeze import SQUEEZE_MODES
+    from stages.control.squeezes import SQUEEZE_MODES
 
     if config.squeeze not in SQUEEZE_MODES:
         raise InputError(

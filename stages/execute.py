@@ -51,7 +51,8 @@ from typing import Any
 
 import numpy as np
 
-from stages.control.squeeze import SQUEEZE_MODES, SqueezeConfig
+from stages.control.squeeze import SqueezeConfig
+from stages.control.squeezes import SQUEEZE_MODES
 from stages.episode.config import EpisodeConfig
 from stages.errors import InputError
 

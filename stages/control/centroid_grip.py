@@ -154,9 +154,10 @@ class CentroidGrip:
         """(4, 3) N, the grip's fingertip forces (palm frame) at the measured joints."""
         return self._forces(np.asarray(q_measured, float), self.stiffness)[0]
 
-    def command(self, k: int, q_measured):
+    def command(self, k: int, q_measured, force_estimate=None):
         """``(q (16,) rad, torque (16,) N*m, (stiffness, damping) (16, 16) each)`` for control
-        step ``k`` >= 1 from the joints measured at its start."""
+        step ``k`` >= 1 from the joints measured at its start (the BioTacs' force estimates
+        ``force_estimate`` (4,) N are not used: the centroid pull is not regulated)."""
         s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
         _, grip, gains = self._forces(np.asarray(q_measured, float), self.stiffness)
         return self.q_hold.copy(), (1.0 - s) * self.start_torque + s * grip, gains

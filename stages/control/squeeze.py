@@ -1,4 +1,4 @@
-"""The grasp-force heuristic after making contact (paper §IV-C), and a normal push.
+"""The position squeezes after making contact (paper §IV-C), their config, and a normal push.
 
 ``joints`` (the paper): "+0.7 rad to all but the first joint on non-thumb fingers, and +0.5 rad
 to the last two joints of the thumb", clipped to the joint limits and ramped (a step change
@@ -7,9 +7,7 @@ slams the fingers). Joint order: index 0-3, middle 4-7, ring 8-11, thumb 12-15.
 ``normal`` (beyond the paper, the default): each fingertip is commanded ``depth`` further along
 its own outward pad normal, i.e. into the object it touches, by least squares through its
 finger's Jacobian. In PyBullet's stiff position drive the paper's increments curl the fingers
-and squirt objects out of the hand: re-executing the 54 plans of one full grasping evaluation,
-the paper's squeeze left no skin on the object in 32 and lifted 9; the 2 cm normal push left
-none in 6 and lifted 14 (1 cm: 7 and 12).
+and squirt objects out of the hand (the squeezes are compared in the README's results).
 
 ``force`` (beyond the paper): a grip regulated by touch. Every finger whose tactile classifier
 fired pushes with one joint only, its *flexor* (the joint whose motion drives the pad most
@@ -28,7 +26,8 @@ The grip is kept, and regulated, through the lift and the hold.
 
 ``centroid``, ``balanced`` and ``sensed`` (beyond the paper) are not position squeezes: the hand
 is switched to torques on its joint PD (:mod:`stages.control.centroid_grip`,
-:mod:`stages.control.balanced_grip`, :mod:`stages.control.sensed_grip`).
+:mod:`stages.control.balanced_grip`, :mod:`stages.control.sensed_grip`). Every squeeze is
+named in :data:`stages.control.squeezes.SQUEEZES`, the one table the episode reads.
 """
 
 from __future__ import annotations
@@ -42,7 +41,6 @@ from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
-SQUEEZE_MODES = ("normal", "joints", "force", "centroid", "balanced", "sensed")
 FORCE_FELT = 0.1
 """N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
 stops, it cannot regulate a force the skin does not feel). ESTIMATE, set before any run: under
@@ -110,16 +108,20 @@ class SqueezeConfig:
     def torque_grip(self) -> bool:
         """Whether the squeeze drives the hand by torques on its joint PD (``centroid``,
         ``balanced``, ``sensed``) rather than by position targets."""
-        return self.mode in ("centroid", "balanced", "sensed")
+        from stages.control.squeezes import squeeze_spec
+
+        return squeeze_spec(self.mode).torque_drive
 
     @property
     def needs_sdf(self) -> bool:
         """Whether the squeeze pushes along SDF^'s normals (``balanced``)."""
-        return self.mode == "balanced"
+        from stages.control.squeezes import squeeze_spec
+
+        return squeeze_spec(self.mode).needs_sdf
 
 
 def squeeze_offsets(config: SqueezeConfig | None = None) -> np.ndarray:
-    """(16,) rad increments of the heuristic."""
+    """(16,) rad increments of the paper's heuristic."""
     cfg = config or SqueezeConfig()
     offsets = np.zeros(16)
     offsets[list(FINGER_SQUEEZE_JOINTS)] = cfg.finger
@@ -127,14 +129,19 @@ def squeeze_offsets(config: SqueezeConfig | None = None) -> np.ndarray:
     return offsets
 
 
-def squeeze_target(q: np.ndarray, config: SqueezeConfig | None = None) -> np.ndarray:
-    """(16,) rad: ``q`` (16,) plus the increments (or the normal push), clipped to the limits."""
-    cfg = config or SqueezeConfig()
+def joint_increment_target(q: np.ndarray, config: SqueezeConfig) -> np.ndarray:
+    """(16,) rad, the ``joints`` squeeze's target: ``q`` (16,) plus the paper's increments,
+    clipped to the joint limits."""
+    lower, upper = hand_joint_limits().T
+    return np.clip(np.asarray(q, dtype=float) + squeeze_offsets(config), lower, upper)
+
+
+def normal_push_target(q: np.ndarray, config: SqueezeConfig) -> np.ndarray:
+    """(16,) rad, the ``normal`` squeeze's target: every fingertip of ``q`` (16,) moved
+    ``config.depth`` along its outward pad normal, clipped to the joint limits."""
     lower, upper = hand_joint_limits().T
     q = np.asarray(q, dtype=float)
-    if cfg.mode == "normal":
-        return np.clip(q + normal_push(q, cfg.depth), lower, upper)
-    return np.clip(q + squeeze_offsets(cfg), lower, upper)
+    return np.clip(q + normal_push(q, config.depth), lower, upper)
 
 
 def normal_push(q: np.ndarray, depth: float) -> np.ndarray:
@@ -155,16 +162,34 @@ def normal_push(q: np.ndarray, depth: float) -> np.ndarray:
     return step
 
 
-def squeeze_ramp(q: np.ndarray, rate_hz: float, config: SqueezeConfig | None = None) -> np.ndarray:
-    """(S, 16) rad commands from ``q`` to :func:`squeeze_target` over ``config.duration`` s at
-    ``rate_hz`` (row S-1 is the target; smoothstep timing, zero speed at both ends)."""
-    cfg = config or SqueezeConfig()
-    q = np.asarray(q, dtype=float)
-    return ramp(q, squeeze_target(q, cfg), round(cfg.duration * rate_hz))
+def squeeze_steps(rate_hz: float, config: SqueezeConfig) -> tuple[int, int]:
+    """``(ramp steps, total steps)`` of a squeeze at ``rate_hz``: ``duration`` s of ramp (at
+    least one step), then ``hold`` s held before the lift."""
+    ramp_steps = max(1, round(config.duration * rate_hz))
+    return ramp_steps, ramp_steps + round(config.hold * rate_hz)
 
 
-class Squeeze:
-    """The squeeze after closing and the grip it keeps through lift and hold.
+class PositionSqueeze:
+    """A squeeze by position targets alone (``normal``, ``joints``): from the closing
+    controller's last command ``q_command`` (16,) rad to ``target(q_command, config)`` (16,)
+    rad over ``config.duration`` s (smoothstep), held there through the lift and the hold.
+
+    :meth:`command` gives, for control step k = 1, 2, ..., the (16,) rad targets."""
+
+    def __init__(self, q_command, target, rate_hz: float, config: SqueezeConfig):
+        self.config = config
+        q_command = np.asarray(q_command, dtype=float)
+        self.ramp_steps, self.steps = squeeze_steps(rate_hz, config)
+        self.rows = ramp(q_command, target(q_command, config), self.ramp_steps)
+
+    def command(self, k: int) -> np.ndarray:
+        """(16,) rad, the target of step ``k`` >= 1."""
+        return self.rows[min(k, self.ramp_steps) - 1]
+
+
+class ForceSqueeze:
+    """The ``force`` squeeze: each touching finger's flexor pushes with a torque cap that an
+    integral law on its BioTac's force estimate regulates (the module's docstring).
 
     Args:
         q_command: (16,) rad, the closing controller's last command.
@@ -172,13 +197,12 @@ class Squeeze:
         in_contact: (4,) bool, the tactile classifier's flags at the end of closing.
         rate_hz: control rate.
         config: the squeeze.
-        kinematics: a :class:`stages.robot.kinematics.HandKinematics` (``force`` mode; built
-            when None).
+        kinematics: a :class:`stages.robot.kinematics.HandKinematics` (built when None).
         effort_cap: N*m, the hand motors' torque cap (the physics config's).
 
     :meth:`command` gives, for control step k = 1, 2, ... (the squeeze's ``steps`` first, then
-    the lift and the hold), the (16,) rad targets and the (16,) N*m effort caps (None: the
-    configured caps). ``force_estimate`` (4,) N is what the BioTacs report at that step.
+    the lift and the hold), the (16,) rad targets and the (16,) N*m effort caps from the
+    (4,) N force the BioTacs report at that step.
     """
 
     def __init__(
@@ -191,23 +215,20 @@ class Squeeze:
         kinematics=None,
         effort_cap: float = 0.7,
     ):
-        self.config = cfg = config
+        self.config = config
         self.effort_cap = effort_cap
         self.dt = 1.0 / rate_hz
-        q_command = np.asarray(q_command, dtype=float)
-        self.ramp_steps = max(1, round(cfg.duration * rate_hz))
-        self.steps = self.ramp_steps + round(cfg.hold * rate_hz)
-        self.efforts = None
-        if cfg.mode != "force":
-            self.rows = ramp(q_command, squeeze_target(q_command, cfg), self.ramp_steps)
-            return
-        self._setup_force(
-            q_command, np.asarray(q_measured, float), np.asarray(in_contact, bool), kinematics
+        self.ramp_steps, self.steps = squeeze_steps(rate_hz, config)
+        self._choose_flexors(
+            np.asarray(q_command, dtype=float),
+            np.asarray(q_measured, float),
+            np.asarray(in_contact, bool),
+            kinematics,
         )
 
-    # ----------------------------------------------------------------------------- force mode
-
-    def _setup_force(self, q_command, q_measured, in_contact, kinematics) -> None:
+    def _choose_flexors(self, q_command, q_measured, in_contact, kinematics) -> None:
+        """Per touching finger, the flexor that pushes and its lever (m/rad); the other joints
+        hold their contact angles."""
         import torch
 
         from stages.robot.kinematics import shared_hand_kinematics
@@ -258,7 +279,9 @@ class Squeeze:
                 target[3] = min(thumb_max, max(cfg.force, fingers * share))
         return target
 
-    def _force_command(self, k: int, force_estimate: np.ndarray):
+    def command(self, k: int, force_estimate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(q (16,) rad, efforts (16,) N*m)`` for step ``k`` >= 1 from the BioTacs' force
+        estimates ``force_estimate`` (4,) N."""
         cfg = self.config
         s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
         active = self.flexor >= 0
@@ -277,11 +300,3 @@ class Squeeze:
         for f in np.flatnonzero(active):  # the flexor goes to its push target at once; its cap
             rows[self.flexor[f]] = self.target_q[self.flexor[f]]  # ramps the force in
         return rows, efforts
-
-    # ----------------------------------------------------------------------------- commands
-
-    def command(self, k: int, force_estimate: np.ndarray):
-        """``(q (16,) rad, efforts (16,) N*m or None)`` for step ``k`` >= 1."""
-        if self.config.mode == "force":
-            return self._force_command(k, force_estimate)
-        return self.rows[min(k, self.ramp_steps) - 1], None

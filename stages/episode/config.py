@@ -61,14 +61,11 @@ class EpisodeConfig:
     def validate(self) -> EpisodeConfig:
         """InputError (one line) for an unknown controller or squeeze, or a bad number."""
         from stages.control.registry import get_controller
-        from stages.control.squeeze import SQUEEZE_MODES
+        from stages.control.squeezes import squeeze_spec
 
         spec = get_controller(self.controller)
         spec.make_config(self.controller_options)
-        if self.squeeze.mode not in SQUEEZE_MODES:
-            raise InputError(
-                f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, got {self.squeeze.mode!r}"
-            )
+        squeeze_spec(self.squeeze.mode)
         if not 0.0 <= self.hc_threshold <= 1.0:
             raise InputError(f"--hc-threshold must be in [0, 1], got {self.hc_threshold}")
         if self.approach_contact not in ("fail", "record"):

@@ -13,7 +13,12 @@ from stages.control.baselines import (
     VelocityClosingController,
 )
 from stages.control.closing import ClosingConfig, VisualTactileController
-from stages.control.squeeze import SqueezeConfig, squeeze_offsets, squeeze_target
+from stages.control.squeeze import (
+    SqueezeConfig,
+    joint_increment_target,
+    normal_push_target,
+    squeeze_offsets,
+)
 from stages.control.trajectory import plan_finger_trajectories
 from stages.geometry.sdf import DistanceQuery
 from stages.robot.description import hand_joint_limits
@@ -184,15 +189,17 @@ def test_squeeze_heuristic():
     assert offsets[[14, 15]].tolist() == [0.5, 0.5]
     assert offsets[[0, 4, 8, 12, 13]].tolist() == [0.0] * 5
     upper = hand_joint_limits()[:, 1]
-    q = squeeze_target(upper - 0.1, SqueezeConfig(mode="joints"))
+    q = joint_increment_target(upper - 0.1, SqueezeConfig(mode="joints"))
     assert np.all(q <= upper)
-    assert np.allclose(squeeze_target(HAND_OPEN, SqueezeConfig(mode="joints")), HAND_OPEN + offsets)
+    assert np.allclose(
+        joint_increment_target(HAND_OPEN, SqueezeConfig(mode="joints")), HAND_OPEN + offsets
+    )
 
 
 def test_normal_squeeze_pushes_every_tip_along_its_pad_normal():
     kin = HandKinematics()
     before = kin.fingertips(torch.as_tensor(HAND_OPEN))
-    q = squeeze_target(HAND_OPEN, SqueezeConfig(mode="normal", depth=0.01))
+    q = normal_push_target(HAND_OPEN, SqueezeConfig(mode="normal", depth=0.01))
     after = kin.fingertips(torch.as_tensor(q))
     moved = (after.points - before.points)[0].numpy()  # (4, 3) palm, m
     normals = before.normals[0].numpy()

@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 import torch
 
-from stages.control.squeeze import FLEXOR_CANDIDATES, Squeeze, SqueezeConfig, squeeze_ramp
+from stages.control.squeeze import (
+    FLEXOR_CANDIDATES,
+    ForceSqueeze,
+    PositionSqueeze,
+    SqueezeConfig,
+    joint_increment_target,
+    normal_push_target,
+)
+from stages.geometry.interpolation import ramp as smooth_ramp
 from stages.geometry.interpolation import smoothstep
 from stages.robot.joints import HAND_OPEN
 
@@ -15,14 +23,13 @@ RATE = 100.0
 
 
 def test_open_loop_modes_follow_their_ramp_then_hold():
-    for mode in ("normal", "joints"):
+    for mode, target in (("normal", normal_push_target), ("joints", joint_increment_target)):
         cfg = SqueezeConfig(mode=mode)
-        squeeze = Squeeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg)
-        ramp = squeeze_ramp(HAND_OPEN, RATE, cfg)
-        rows = [squeeze.command(k, np.zeros(4)) for k in range(1, squeeze.steps + 20)]
-        assert all(efforts is None for _, efforts in rows)
-        np.testing.assert_array_equal(np.stack([q for q, _ in rows[: len(ramp)]]), ramp)
-        np.testing.assert_array_equal(rows[-1][0], ramp[-1])  # held through lift and hold
+        squeeze = PositionSqueeze(HAND_OPEN, target, RATE, cfg)
+        ramp = smooth_ramp(HAND_OPEN, target(HAND_OPEN, cfg), round(cfg.duration * RATE))
+        rows = [squeeze.command(k) for k in range(1, squeeze.steps + 20)]
+        np.testing.assert_array_equal(np.stack(rows[: len(ramp)]), ramp)
+        np.testing.assert_array_equal(rows[-1], ramp[-1])  # held through lift and hold
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +43,7 @@ def kinematics():
 def test_force_mode_pushes_one_flexor_per_touching_finger_under_a_cap(kinematics):
     cfg = SqueezeConfig(mode="force")
     touching = np.array([True, True, False, True])
-    squeeze = Squeeze(HAND_OPEN, HAND_OPEN, touching, RATE, cfg, kinematics, effort_cap=0.7)
+    squeeze = ForceSqueeze(HAND_OPEN, HAND_OPEN, touching, RATE, cfg, kinematics, effort_cap=0.7)
     for f in range(4):
         if touching[f]:
             assert squeeze.flexor[f] in FLEXOR_CANDIDATES[f] and squeeze.lever[f] > 0
@@ -58,10 +65,10 @@ def test_force_mode_pushes_one_flexor_per_touching_finger_under_a_cap(kinematics
 
 def test_the_force_loop_raises_the_cap_when_the_biotac_reads_too_little(kinematics):
     cfg = SqueezeConfig(mode="force", force_gain=4.0)
-    squeeze = Squeeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
+    squeeze = ForceSqueeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
     little = np.full(4, 0.2)  # felt, but far below the target
     low = [squeeze.command(k, little)[1] for k in range(1, squeeze.ramp_steps + 1)]
-    again = Squeeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
+    again = ForceSqueeze(HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, cfg, kinematics)
     on_target = [again.command(k, again.target_force) for k in range(1, again.ramp_steps + 1)]
     j = squeeze.flexor[0]
     assert low[-1][j] > on_target[-1][1][j]  # reading too little force: it pushes harder
@@ -71,7 +78,7 @@ def test_the_force_loop_raises_the_cap_when_the_biotac_reads_too_little(kinemati
 def test_the_force_squeeze_takes_over_from_the_force_the_skins_feel(kinematics):
     """Closing leaves fingers pressing: the first command keeps that force (ramping from zero
     released them, and the object with them)."""
-    squeeze = Squeeze(
+    squeeze = ForceSqueeze(
         HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, SqueezeConfig(mode="force"), kinematics
     )
     felt = np.array([3.0, 2.0, 4.0, 6.0])
@@ -85,7 +92,7 @@ def test_the_force_squeeze_takes_over_from_the_force_the_skins_feel(kinematics):
 
 
 def test_the_force_integral_stands_still_while_a_skin_feels_nothing(kinematics):
-    squeeze = Squeeze(
+    squeeze = ForceSqueeze(
         HAND_OPEN, HAND_OPEN, np.ones(4, bool), RATE, SqueezeConfig(mode="force"), kinematics
     )
     for k in range(1, squeeze.steps + 200):

@@ -1,5 +1,5 @@
-"""The episode engine: a controller added by one registry line runs in a real episode; the
-record has every phase's keys; the same inputs give the same episode."""
+"""The episode engine: a controller or a squeeze added by one registry line runs in a real
+episode; the record has every phase's keys; the same inputs give the same episode."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import torch
 
 from stages.control.base import FingerState, HandController, Observation
 from stages.control.registry import CONTROLLERS, ControllerSpec, get_controller, register
+from stages.control.squeeze import SqueezeConfig
 from stages.episode.config import EpisodeConfig
 from stages.errors import InputError
 from stages.robot.joints import ARM_HOME, HAND_OPEN
@@ -94,6 +95,43 @@ def test_a_registered_controller_runs_in_an_episode(hold_registered):
     assert phases == {0, 1, 2, 3, 4, 5}  # approach, tare, close, squeeze, lift, hold
 
 
+class StillSqueeze:
+    """A newcomer's squeeze: holds the closing's last command for ``steps`` steps, then
+    through the lift and the hold (one module ...)."""
+
+    steps = 7
+
+    def __init__(self, start):
+        self.q = np.asarray(start.q_command, float).copy()
+
+    def command(self, k, q_measured, force):
+        from stages.control.squeezes import PositionCommand
+
+        return PositionCommand(self.q)
+
+    def record(self):
+        return {"still_squeeze": True}
+
+
+def test_a_registered_squeeze_runs_in_an_episode(hold_registered):
+    from stages.control.squeezes import SQUEEZES, SqueezeSpec
+    from stages.control.squeezes import register as register_squeeze
+
+    # ... and one registry line
+    register_squeeze("test-still", SqueezeSpec(StillSqueeze, False, False, False, "hold still"))
+    try:
+        result = _episode("test-hold", {"steps": 25}, squeeze="test-still")
+    finally:
+        SQUEEZES.pop("test-still")
+    assert result.record["still_squeeze"] is True
+    arrays = result.log.arrays(result.tare_counts)
+    squeezed = np.asarray(arrays["phase"]) == 3
+    assert squeezed.sum() == StillSqueeze.steps
+    np.testing.assert_array_equal(np.asarray(arrays["q_command"])[squeezed][-1], HAND_OPEN)
+    with pytest.raises(InputError, match="--squeeze must be one of"):
+        EpisodeConfig(squeeze=SqueezeConfig(mode="test-still")).validate()
+
+
 def test_episodes_repeat_exactly(hold_registered):
     a, b = _episode("test-hold", seed=3), _episode("test-hold", seed=3)
     for key, value in a.log.arrays(a.tare_counts).items():
@@ -128,7 +166,7 @@ def test_logged_object_poses_equal_the_per_step_conversion():
     ``pose_world_obj`` at every step gives (here for a box tumbling onto the table)."""
     from scipy.spatial.transform import Rotation
 
-    from stages.episode.engine import _ObjectPoseTrace
+    from stages.episode.state import ObjectPoseTrace
     from stages.io.episode import EpisodeLog
     from stages.objects.registry import get_object
     from stages.sim.world import World
@@ -136,7 +174,7 @@ def test_logged_object_poses_equal_the_per_step_conversion():
     with World(robot=None) as world:
         spawned = world.spawn_object(get_object("ycb-like", "cheezeit"), yaw=0.4)
         spawned.reset_pose(spawned.pose_world_obj() @ _tilted(0.1, 0.2, 0.05))
-        trace, log, expected = _ObjectPoseTrace(spawned), EpisodeLog(), []
+        trace, log, expected = ObjectPoseTrace(spawned), EpisodeLog(), []
         for _ in range(60):
             world.physics_step()
             trace.sample()
