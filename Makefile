@@ -59,9 +59,10 @@ bench: $(STAMP) ## speed: issue 15's figures, previous (BENCH_BASELINE) and curr
 	@echo "wrote $(OUT)/bench.json (figures, previous vs current) and $(OUT)/bench_pieces.json"
 
 .PHONY: lint
-lint: $(STAMP) ## ruff check + format check
+lint: $(STAMP) ## ruff check + format check + mypy (strict on stages/sim, stages/episode)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 .PHONY: urdf
 urdf: $(STAMP) ## regenerate data/robots/*.urdf from stages/robot/description.py
@@ -150,4 +151,4 @@ docs-pictures: $(STAMP) ## regenerate the pictures committed under docs/
 
 .PHONY: clean
 clean: ## remove caches (keeps .venv)
-	rm -rf .pytest_cache .ruff_cache build dist
+	rm -rf .pytest_cache .ruff_cache .mypy_cache build dist

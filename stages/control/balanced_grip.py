@@ -2,8 +2,8 @@
 contacts' friction cones, as torques on the Allegro's joint PD.
 
 The centroid grip (:mod:`stages.control.centroid_grip`) pulls each tip towards the tips'
-centroid, which is seldom along the surface normal there: on the 54 true-mesh plans of the
-grasping evaluation the skins started the lift at the edge of their friction cones. This grip
+centroid, which is seldom along the surface normal there: the skins then start the lift at the
+edge of their friction cones (measured on the true-mesh plans of the grasping evaluation). This grip
 keeps the centroid grip's drive (the joint PD holding the switch pose, stiff across each
 force's direction, the torques ``sum_i J_i^T f_i`` ramped in from the servos' and kept through
 the lift and the hold) and changes only the forces: once, at the switch, it solves

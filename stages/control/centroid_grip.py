@@ -26,9 +26,9 @@ ramp in (smoothstep, ``duration`` s) from those the position servos applied at t
 the fingers do not let go when the drive changes, and stay on through the lift and the hold.
 The episode grips with all four digits, touching or not, as BHand's four-finger grasp: a
 finger that closing left short of the object is pulled towards the others until it touches
-(measured on the 54 true-mesh plans of the grasping evaluation: gripping with the touching
-tips only lifted 9, with all four 16). With fewer than two gripping digits there is nothing to
-squeeze between: the torques ramp to zero and the PD holds the joints.
+(gripping with the touching tips only lifted fewer grasps; measured: README, "Torque grips on
+the joint PD, a gravity score and an oracle"). With fewer than two gripping digits there is
+nothing to squeeze between: the torques ramp to zero and the PD holds the joints.
 """
 
 from __future__ import annotations

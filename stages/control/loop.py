@@ -46,7 +46,7 @@ def run_closing(
     table_touch=None,
     table_gap: Callable[[np.ndarray], float] | None = None,
 ) -> ClosingRun:
-    """Step ``controller`` on ``world`` (a :class:`stages.sim.world.World` with a robot whose
+    """Step ``controller`` on ``world`` (a :class:`stages.sim.protocol.SimWorld` with a robot whose
     BioTacs are tared) until it is finished or ``max_steps`` control steps pass.
 
     The classifier is reset first and fed the tared P_DC at every step; the arm keeps its
@@ -70,7 +70,7 @@ def run_closing(
         t0 = time.perf_counter()
         command = controller.step(Observation(k, q, contact.copy(), dt))
         compute.append(time.perf_counter() - t0)
-        world.command(command)
+        world.command_positions(command)
         raw = world.control_step()
         fired = contact.copy()
         contact = classifier.update(world.tactile.tared(raw))

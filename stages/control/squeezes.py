@@ -41,7 +41,7 @@ class PositionCommand:
 
     def send(self, world, q_arm=None, arm_next=None) -> None:
         """Command ``world``'s hand (and arm (7,) rad, with its next row ``arm_next``)."""
-        world.command(self.q, q_arm, arm_next=arm_next)
+        world.command_positions(self.q, q_arm, arm_next=arm_next)
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class CappedCommand:
     efforts: np.ndarray
 
     def send(self, world, q_arm=None, arm_next=None) -> None:
-        world.command(self.q, q_arm, hand_efforts=self.efforts, arm_next=arm_next)
+        world.command_capped(self.q, self.efforts, q_arm, arm_next=arm_next)
 
 
 @dataclass(frozen=True)
@@ -66,8 +66,7 @@ class TorqueCommand:
     gains: tuple[np.ndarray, np.ndarray]
 
     def send(self, world, q_arm=None, arm_next=None) -> None:
-        world.command(self.q, q_arm, hand_torque=self.torque, hand_gains=self.gains,
-                      arm_next=arm_next)  # fmt: skip
+        world.command_torques(self.q, self.torque, self.gains, q_arm, arm_next=arm_next)
 
 
 HandCommand = PositionCommand | CappedCommand | TorqueCommand

@@ -2,17 +2,22 @@
 BioTac skin touches it and how hard.
 
 All from the world's contact points of the last physics step
-(:meth:`stages.sim.world.World.contact_points`, or the MuJoCo world's: position, world frame, m;
+(:meth:`stages.sim.protocol.SimWorld.contact_points`, either engine's: position, world frame, m;
 normal force, N; friction force vector, N). Finger order: index, middle, ring, thumb.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stages.robot.description import SKIN_LINKS
+
+if TYPE_CHECKING:
+    from stages.sim.protocol import SimWorld
 
 
 @dataclass(frozen=True)
@@ -40,7 +45,7 @@ class SkinContacts:
         ]
 
 
-def skin_contact_state(world, bodies) -> SkinContacts:
+def skin_contact_state(world: SimWorld, bodies: Sequence[int]) -> SkinContacts:
     """Where and how hard each BioTac skin touches any of ``bodies`` now."""
     touching = np.zeros(4, bool)
     points = np.full((4, 3), np.nan)
@@ -60,16 +65,17 @@ def skin_contact_state(world, bodies) -> SkinContacts:
     return SkinContacts(touching, points, force, tangential)
 
 
-def links_touching(world, bodies) -> list[str]:
+def links_touching(world: SimWorld, bodies: Sequence[int]) -> list[str]:
     """Names of the robot links touching any of ``bodies`` now (sorted)."""
     return sorted({hit.link for hit in world.contact_points(bodies)})
 
 
-def skin_contacts(world, bodies) -> list[bool]:
+def skin_contacts(world: SimWorld, bodies: Sequence[int]) -> list[bool]:
     """(4,) per finger: its BioTac skin link touches any of ``bodies`` now."""
-    return skin_contact_state(world, bodies).touching.tolist()
+    flags: list[bool] = skin_contact_state(world, bodies).touching.tolist()
+    return flags
 
 
-def touching(world, bodies) -> bool:
+def touching(world: SimWorld, bodies: Sequence[int]) -> bool:
     """Any robot link touches any of ``bodies`` now."""
     return bool(world.contact_points(bodies))

@@ -31,6 +31,7 @@ from stages.episode import phases
 from stages.episode.config import EpisodeConfig
 from stages.episode.state import EpisodeState, with_next
 from stages.io.episode import EpisodeLog
+from stages.sim.protocol import SimWorld
 
 __all__ = [
     "PHASES",
@@ -157,15 +158,15 @@ PHASES: tuple[Phase, ...] = (
 
 
 def run_episode(
-    world,
-    spawned,
+    world: SimWorld,
+    spawned: Any,
     plan: EpisodePlan,
     config: EpisodeConfig,
     *,
-    sdf=None,
+    sdf: Any = None,
     hc_gate: Callable[[np.ndarray], float] | None = None,
-    kinematics=None,
-    grip_sdf=None,
+    kinematics: Any = None,
+    grip_sdf: Any = None,
 ) -> EpisodeResult:
     """Execute ``plan`` on ``world`` (a full-robot simulated world) holding the settled object
     ``spawned``: :data:`PHASES` in order.
@@ -211,7 +212,7 @@ def _result(state: EpisodeState) -> EpisodeResult:
     return EpisodeResult(
         record=state.result,
         log=state.log,
-        tare_counts=state.world.tactile.tare_counts.copy(),
+        tare_counts=state.tactile.tare_counts.copy(),
         pictures=state.pictures,
         q_final=state.q_final,
     )

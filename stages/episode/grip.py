@@ -8,21 +8,29 @@ contacts themselves: :mod:`stages.episode.contacts`). Finger order: index, middl
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stages.episode.contacts import SkinContacts
 
+if TYPE_CHECKING:
+    from stages.geometry.sdf import SignedDistance
+    from stages.objects.model import SpawnedObject
+    from stages.robot.kinematics import HandKinematics
+    from stages.sim.protocol import SimWorld
+
 GRAVITY = 9.81
 """m/s^2."""
 
 
-def object_mass(world, bodies) -> float:
+def object_mass(world: SimWorld, bodies: Sequence[int]) -> float:
     """kg, the summed mass of the object's bodies (every link)."""
     return world.object_mass(bodies)
 
 
-def object_friction(world, bodies) -> float:
+def object_friction(world: SimWorld, bodies: Sequence[int]) -> float:
     """The object's lateral friction coefficient (the pair's is the skin's times this)."""
     return world.object_friction(bodies)
 
@@ -34,7 +42,7 @@ def grip_margin(normal_force: np.ndarray, friction: float, mass: float) -> float
     return float(friction * np.sum(normal_force) / weight) if weight > 0 else math.inf
 
 
-def table_load(world, bodies, mass: float) -> float:
+def table_load(world: SimWorld, bodies: Sequence[int], mass: float) -> float:
     """The table's push on the object now over its weight: the summed normal force (N) of the
     table's contact points on ``bodies`` / (``mass`` kg * g). 1 for an object resting on the
     table alone; above 1 when the hand presses it into the table, whose extra push then vanishes
@@ -56,16 +64,20 @@ def plan_error_mm(planned_points: np.ndarray | None, actual: SkinContacts) -> li
     ]
 
 
-def _centre_of_mass(world, spawned) -> np.ndarray:
+def _centre_of_mass(world: SimWorld, spawned: SpawnedObject) -> np.ndarray:
     """(3,) m world, the object's true centre of mass (mass-weighted over its bodies)."""
     centres = np.array([spawned.T_world_com(i)[:3, 3] for i in range(len(spawned.body_ids))])
     if len(centres) == 1:
-        return centres[0]
+        only: np.ndarray = centres[0]
+        return only
     masses = np.array([world.object_mass([b]) for b in spawned.body_ids])
-    return (masses[:, None] * centres).sum(axis=0) / masses.sum()
+    centre: np.ndarray = (masses[:, None] * centres).sum(axis=0) / masses.sum()
+    return centre
 
 
-def holdable_weight_mg(world, spawned, friction: float, mass: float) -> float | None:
+def holdable_weight_mg(
+    world: SimWorld, spawned: SpawnedObject, friction: float, mass: float
+) -> float | None:
     """The weight, in units of the object's m g, that the simulator's robot-object contacts now
     could hold against gravity without the table: the LP of
     :func:`stages.geometry.gravity_hold.holdable_weight` over every contact point with its
@@ -91,14 +103,23 @@ def holdable_weight_mg(world, spawned, friction: float, mass: float) -> float | 
     return float(held / weight) if weight > 0 else None
 
 
-def strength_bound_mg(plan, T_world_palm, hand_kinematics, world, spawned, friction, mass, sdf):
+def strength_bound_mg(
+    plan: Any,
+    T_world_palm: np.ndarray,
+    hand_kinematics: HandKinematics,
+    world: SimWorld,
+    spawned: SpawnedObject,
+    friction: float,
+    mass: float,
+    sdf: SignedDistance | None,
+) -> float | None:
     """The weight, in units of m g, that the planned contacts could hold with the hand at full
     strength: the LP of :func:`stages.geometry.gravity_hold.holdable_weight` at the planned
     fingertip points of ``q_target`` (world, measured palm pose), along the inward normals of
     the SDF^ the plan was made on (``sdf``, world; the pad normals without one), each normal
     force at most the largest the finger's joint caps push along the pad normal there
     (``min_j cap / |(J^T n)_j|``). Below 1 the grasp is strength-limited whatever the
-    execution."""
+    execution. ``plan``: the episode's plan (its ``q_target`` (16,) rad is read)."""
     import torch
 
     from stages.geometry.gravity_hold import holdable_weight

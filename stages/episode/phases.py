@@ -10,6 +10,8 @@ Units: m, rad, s; frames: world (z up) unless named.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -53,12 +55,14 @@ def approach(state: EpisodeState) -> None:
     bodies = state.bodies
     world.reset_joints(q_pre, arm_path[0])
     # (PyBullet's contacts are those of the last physics step: checked after each step)
-    hit = None
+    hit: dict[str, Any] | None = None
+    links: list[str] = []
     rows = along_arc_length(arm_path, cfg.arm_speed, state.rate)
     for k, (q_arm, q_next) in enumerate(with_next(rows), start=1):
         state.hold_position("approach", q_pre, q_arm, q_next)
         if hit is None and touching(world, bodies):
-            hit = {"step": k, "links": links_touching(world, bodies)}
+            links = links_touching(world, bodies)
+            hit = {"step": k, "links": links}
     for _ in range(round(cfg.arm_settle_time * state.rate)):
         state.hold_position("approach", q_pre, arm_path[-1], arm_path[-1])
     state.result["approach_contact"] = hit
@@ -67,7 +71,7 @@ def approach(state: EpisodeState) -> None:
         state.result.update(
             status="approach_contact",
             success=False,
-            reason="the robot touched the object while approaching: " + ", ".join(hit["links"]),
+            reason="the robot touched the object while approaching: " + ", ".join(links),
             lost_in="approach",
             object_final_position=state.spawned.pose_world_obj()[:3, 3].tolist(),
             timing=state.timing,
@@ -82,8 +86,8 @@ def tare(state: EpisodeState) -> None:
     world, plan = state.world, state.plan
     q_pre, q_arm = np.asarray(plan.q_preshape, float), np.asarray(plan.arm_path, float)[-1]
     samples = [state.hold_position("tare", q_pre, q_arm) for _ in range(state.config.tare_samples)]
-    world.tactile.set_tare(np.asarray(samples))
-    state.T_world_palm = world.link_pose(PALM_LINK).matrix()
+    state.tactile.set_tare(np.asarray(samples))
+    state.palm_measured = world.link_pose(PALM_LINK).matrix()
     if plan.T_world_palm is not None:
         T_plan = np.asarray(plan.T_world_palm, float)
         error = np.linalg.norm(state.T_world_palm[:3, 3] - T_plan[:3, 3])
@@ -120,9 +124,9 @@ def close(state: EpisodeState) -> None:
         table_z=plan.table_z,
     )
     state.controller = spec.build(setup, spec.make_config(cfg.controller_options))
-    classifier = ContactClassifier(config=world.tactile.config)
-    state.pose_before = state.spawned.pose_world_obj()
-    clearance_model = HandTableClearance(kin.hand)
+    classifier = ContactClassifier(config=state.tactile.config)
+    state.object_before = state.spawned.pose_world_obj()
+    clearance_model = HandTableClearance(kin.hand)  # type: ignore[no-untyped-call]
     if plan.table_z is not None and state.sdf is not None:
         state.table_touch = TableTouchCheck(kin.hand, T_world_palm, plan.table_z, state.sdf)
     true_table = world.config.table.top_z
@@ -131,14 +135,12 @@ def close(state: EpisodeState) -> None:
         state.controller,
         classifier,
         max_steps=MAX_CLOSING_STEPS,
-        on_step=lambda cmd, q, raw, flags: state.tick(
-            "close", None, raw=raw, q_logged=cmd, contact_flags=flags
-        ),
+        on_step=_logger(state, "close"),
         table_touch=state.table_touch,
         # a diagnostic from the simulator's own table and the measured joints
         table_gap=lambda q: float(clearance_model.gaps(q, T_world_palm, true_table)[0]),
     )
-    state.pose_after = state.spawned.pose_world_obj()
+    state.object_after = state.spawned.pose_world_obj()
     state.closed = skin_contact_state(world, state.bodies)
     _measure_closed_grip(state)
     _record_closing(state, setup)
@@ -147,6 +149,17 @@ def close(state: EpisodeState) -> None:
 
         aim = 0.5 * (state.pose_after[:3, 3] + T_world_palm[:3, 3])
         state.pictures["closed"] = snapshot(world, aim)
+
+
+def _logger(
+    state: EpisodeState, phase: str
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], None]:
+    """The closing loop's ``on_step``: logs each step it has taken as ``phase``."""
+
+    def log(command: np.ndarray, q: np.ndarray, raw: np.ndarray, flags: np.ndarray) -> None:
+        state.tick(phase, None, raw=raw, q_logged=command, contact_flags=flags)
+
+    return log
 
 
 def _measure_closed_grip(state: EpisodeState) -> None:
@@ -187,7 +200,7 @@ def _measure_closed_grip(state: EpisodeState) -> None:
     )
 
 
-def _record_closing(state: EpisodeState, setup) -> None:
+def _record_closing(state: EpisodeState, setup: Any) -> None:
     """``result``: the closing's steps, states and table checks; the fingertips in contact;
     the object's tilt and displacement while closing."""
     cfg, closing, controller = state.config, state.closing, state.controller
@@ -259,7 +272,7 @@ def squeeze(state: EpisodeState) -> None:
     _record_squeezed(state)
 
 
-def _reach_missing_digits(state: EpisodeState, fired: np.ndarray) -> dict:
+def _reach_missing_digits(state: EpisodeState, fired: np.ndarray) -> dict[str, Any]:
     """The digits whose skins do not touch the object (``fired`` False: no pressure on them
     now, whatever their classifier latched while closing) move ``squeeze.depth`` along their
     pad normals (:func:`stages.control.squeeze.normal_push`) in :data:`REACH_DURATION`, each
@@ -290,11 +303,9 @@ def _reach_missing_digits(state: EpisodeState, fired: np.ndarray) -> dict:
     run = run_closing(
         world,
         reach,
-        ContactClassifier(config=world.tactile.config),
+        ContactClassifier(config=state.tactile.config),
         max_steps=MAX_CLOSING_STEPS,
-        on_step=lambda cmd, q, raw, flags: state.tick(
-            "reach", None, raw=raw, q_logged=cmd, contact_flags=flags
-        ),
+        on_step=_logger(state, "reach"),
         table_touch=state.table_touch,
     )
     return {
@@ -362,7 +373,7 @@ def lift(state: EpisodeState) -> None:
     # first step)
     lift_plan = plan_lift(world.arm_joint_targets(), cfg.lift_height, state.kinematics)
     state.lift_reachable = bool(lift_plan.reachable[0])
-    state.lift_path = lift_plan.q_arm[0]
+    state.lift_waypoints = lift_plan.q_arm[0]
     if lift_plan.height[0] > 0:  # as high as the arm reaches
         probe = LiftProbe(world, state.bodies)
         world.add_substep_hook(probe)

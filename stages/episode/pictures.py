@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from stages.sim.protocol import SimWorld
 
 SNAPSHOT_EYES = ((0.22, 0.22, 0.12), (0.22, -0.22, 0.12))
 """m, camera positions relative to the aim point: front-left and front-right, above."""
@@ -12,11 +16,14 @@ SNAPSHOT_SIZE = (320, 240)
 """px, width and height of each view of a snapshot."""
 
 
-def snapshot(world, aim: np.ndarray) -> np.ndarray:
+def snapshot(world: SimWorld, aim: np.ndarray) -> np.ndarray:
     """(240, 640, 3) uint8: two views (TinyRenderer, no noise) of the region around ``aim``
     (3,) m, world, side by side (each :data:`SNAPSHOT_SIZE`)."""
     from stages.sim.camera import CameraConfig, look_at, render
 
+    client = world.client
+    if client is None:
+        raise ValueError("only a PyBullet world renders: this world has no camera client")
     views = []
     for eye in SNAPSHOT_EYES:
         T = look_at(aim + np.array(eye), aim)
@@ -26,7 +33,7 @@ def snapshot(world, aim: np.ndarray) -> np.ndarray:
             T_world_camera=tuple(map(tuple, T)),
             noise=False,
         )
-        views.append(render(world.client, config).rgb)
+        views.append(render(client, config).rgb)
     return np.concatenate(views, axis=1)
 
 
@@ -47,7 +54,9 @@ def png_bytes(array: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-def tactile_png(arrays: dict, pascal_per_count: float, threshold_counts: int, title: str) -> bytes:
+def tactile_png(
+    arrays: dict[str, Any], pascal_per_count: float, threshold_counts: int, title: str
+) -> bytes:
     """The tared P_DC of the four tips over time (Pa), with the classifier threshold, the
     moment each classifier fired and the phases; ``arrays`` as :meth:`EpisodeLog.arrays`."""
     import matplotlib

@@ -9,10 +9,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stages.errors import InputError
+
+if TYPE_CHECKING:
+    from stages.objects.model import ObjectModel, SpawnedObject
+    from stages.sim.protocol import SimWorld
 
 SETTLE_TIME = 3.0
 """s; the most simulated time an object gets to come to rest."""
@@ -31,7 +36,9 @@ class SceneCheck:
         return self.position_error_m <= 1e-3 and self.rotation_error_deg <= 0.5
 
 
-def place_object(world, model, yaw: float, settle_time: float = SETTLE_TIME):
+def place_object(
+    world: SimWorld, model: ObjectModel, yaw: float, settle_time: float = SETTLE_TIME
+) -> tuple[SpawnedObject, float]:
     """Spawn ``model`` resting at the world's object location, rotated ``yaw`` rad about world
     z, with its contact from the world's physics config and the arm straight up; step until it
     rests. Returns ``(spawned, settle seconds)``."""
@@ -40,7 +47,12 @@ def place_object(world, model, yaw: float, settle_time: float = SETTLE_TIME):
     return spawned, world.settle(spawned.body_id, max_time=settle_time)
 
 
-def rebuild_scene(world, scene: dict, settle_time: float = SETTLE_TIME, where: str = "scene.json"):
+def rebuild_scene(
+    world: SimWorld,
+    scene: dict[str, Any],
+    settle_time: float = SETTLE_TIME,
+    where: str = "scene.json",
+) -> tuple[ObjectModel, SpawnedObject, SceneCheck]:
     """The scene of a ``scene.json`` record in ``world``: ``(model, spawned, check)``.
 
     InputError (naming ``where``) when the record's object or truth is malformed or unknown.

@@ -9,14 +9,19 @@ Units: m, rad, s; frames: world (z up) unless named.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stages.control.squeezes import HandCommand, PositionCommand
 from stages.episode.config import EpisodeConfig
 from stages.io.episode import EpisodeLog
+from stages.sim.protocol import SimWorld
+
+if TYPE_CHECKING:
+    from stages.sim.tactile import BioTacArray
 
 
 class ObjectPoseTrace:
@@ -28,7 +33,7 @@ class ObjectPoseTrace:
     conversions as one per step, element by element, at a fraction of the cost).
     """
 
-    def __init__(self, spawned):
+    def __init__(self, spawned: Any) -> None:
         from stages.geometry.rigid import invert
 
         self._spawned = spawned
@@ -58,7 +63,7 @@ class ObjectPoseTrace:
         log.rows["object_pose"] = self.rows()
 
 
-def with_next(rows: np.ndarray):
+def with_next(rows: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """``(row, next row)`` pairs of a planned path's commands (J,) (the last row's next is
     itself: the path ends at rest), for the drives' C1 setpoint
     (:class:`stages.sim.setpoint.JointSetpoint`)."""
@@ -81,7 +86,7 @@ class EpisodeState:
     rad -> h_c probability; None: no gate).
     """
 
-    world: Any
+    world: SimWorld
     spawned: Any
     plan: Any
     config: EpisodeConfig
@@ -103,25 +108,28 @@ class EpisodeState:
     abandoned: bool = False
     """True once a phase has ended the episode before anything was grasped (a robot link
     touched the object while approaching): nothing follows, not even the grip's record."""
-    # measured along the way (None until the phase that measures it)
-    T_world_palm: np.ndarray | None = None
+    # measured along the way (None until the phase that measures it; read through the
+    # properties below, which refuse a phase that runs out of order)
+    palm_measured: np.ndarray | None = None
     """(4, 4) the palm's pose measured after the tare."""
     controller: Any = None
     closing: Any = None
     """The :class:`stages.control.loop.ClosingRun` of the close phase."""
     closed: Any = None
     """The skins' contact state at the end of closing."""
-    pose_before: np.ndarray | None = None
-    pose_after: np.ndarray | None = None
+    object_before: np.ndarray | None = None
+    """(4, 4) the object's pose before closing."""
+    object_after: np.ndarray | None = None
+    """(4, 4) the object's pose after closing."""
     table_touch: Any = None
     squeeze: Any = None
     """The :class:`stages.control.squeezes.SqueezeDriver` from the switch on."""
     squeeze_step: int = 0
     raw: np.ndarray | None = None
     """The BioTacs' last raw sample."""
-    q_final: np.ndarray | None = None
-    """(16,) rad, the hand joints measured after the squeeze."""
-    lift_path: np.ndarray | None = None
+    q_final: np.ndarray = field(default_factory=lambda: np.zeros(16))
+    """(16,) rad, the hand joints measured after the squeeze (the preshape until then)."""
+    lift_waypoints: np.ndarray | None = None
     """(L, 7) rad, the arm's lift waypoints."""
     lift_reachable: bool = False
     friction: float = 0.0
@@ -139,24 +147,53 @@ class EpisodeState:
     @property
     def rate(self) -> float:
         """Hz, the control rate."""
-        return self.world.config.control_rate_hz
+        return float(self.world.config.control_rate_hz)
+
+    @property
+    def tactile(self) -> BioTacArray:
+        """The robot's BioTacs (an episode needs them: its closing stops on touch)."""
+        if self.world.tactile is None:
+            raise RuntimeError("an episode needs a robot with BioTac fingertips")
+        return self.world.tactile
+
+    @property
+    def T_world_palm(self) -> np.ndarray:
+        """(4, 4) the palm's pose measured by the tare phase."""
+        return _measured(self.palm_measured, "the palm's pose (tare)")
+
+    @property
+    def pose_before(self) -> np.ndarray:
+        """(4, 4) the object's pose before closing (close)."""
+        return _measured(self.object_before, "the object's pose before closing (close)")
+
+    @property
+    def pose_after(self) -> np.ndarray:
+        """(4, 4) the object's pose after closing (close)."""
+        return _measured(self.object_after, "the object's pose after closing (close)")
+
+    @property
+    def lift_path(self) -> np.ndarray:
+        """(L, 7) rad, the arm's lift waypoints (lift)."""
+        return _measured(self.lift_waypoints, "the lift's waypoints (lift)")
 
     def tick(
         self,
         phase: str,
         command: HandCommand | None,
-        q_arm=None,
-        arm_next=None,
+        q_arm: np.ndarray | None = None,
+        arm_next: np.ndarray | None = None,
         *,
-        raw=None,
-        q_logged=None,
-        contact_flags=None,
-    ):
+        raw: np.ndarray | None = None,
+        q_logged: np.ndarray | None = None,
+        contact_flags: np.ndarray | None = None,
+    ) -> np.ndarray | None:
         """One control step of ``phase``: send ``command`` (with the arm's (7,) rad and its
         next row) and step the world, or, with ``raw`` given, only log a step a closing loop
         has already taken (its command ``q_logged``). Returns the BioTacs' raw sample."""
         world = self.world
         if raw is None:
+            if command is None:
+                raise ValueError("a control step that is not logged only needs a command")
             command.send(world, q_arm, arm_next)
             raw = world.control_step()
             q_logged = command.q
@@ -173,14 +210,31 @@ class EpisodeState:
         self.poses.sample()
         return raw
 
-    def hold_position(self, phase: str, q_hand, q_arm=None, arm_next=None):
+    def hold_position(
+        self,
+        phase: str,
+        q_hand: np.ndarray,
+        q_arm: np.ndarray | None = None,
+        arm_next: np.ndarray | None = None,
+    ) -> np.ndarray | None:
         """One step with the hand at position targets ``q_hand`` (16,) rad."""
         return self.tick(phase, PositionCommand(q_hand), q_arm, arm_next)
 
     def grip_command(self) -> HandCommand:
         """The squeeze's command for its next step, from the BioTacs' last sample."""
-        biotac = self.world.tactile.config
+        biotac = self.tactile.config
         newton_per_count = biotac.pascal_per_count / biotac.gain_pa_per_newton
         self.squeeze_step += 1
-        force = np.clip(self.world.tactile.tared(self.raw), 0.0, None) * newton_per_count
-        return self.squeeze.command(self.squeeze_step, self.world.hand_joint_positions(), force)
+        raw = _measured(self.raw, "the BioTacs' last sample")
+        force = np.clip(self.tactile.tared(raw), 0.0, None) * newton_per_count
+        command: HandCommand = self.squeeze.command(
+            self.squeeze_step, self.world.hand_joint_positions(), force
+        )
+        return command
+
+
+def _measured(value: np.ndarray | None, what: str) -> np.ndarray:
+    """``value``, measured by an earlier phase; a phase run out of order is a RuntimeError."""
+    if value is None:
+        raise RuntimeError(f"{what} is not measured yet: the episode's phases ran out of order")
+    return value

@@ -16,9 +16,15 @@ Units m, s, N; frame world (z up).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from stages.robot.description import PALM_LINK
+
+if TYPE_CHECKING:
+    from stages.sim.protocol import SimWorld
 
 FORCE_WINDOW = 0.3
 """s of the lift over which the contact forces are sampled (the issue's: the grip takes up the
@@ -34,7 +40,9 @@ class LiftProbe:
         force_window: s over which contact forces are sampled.
     """
 
-    def __init__(self, world, bodies, force_window: float = FORCE_WINDOW):
+    def __init__(
+        self, world: SimWorld, bodies: Sequence[int], force_window: float = FORCE_WINDOW
+    ) -> None:
         self.world = world
         self.bodies = list(bodies)
         self.dt = world.config.physics.time_step
@@ -50,7 +58,7 @@ class LiftProbe:
             self.normal_force.append(float(sum(max(c.normal_force, 0.0) for c in contacts)))
             vertical = 0.0
             for c in contacts:
-                normal = getattr(c, "normal", None)
+                normal = c.normal
                 if normal is None:
                     vertical = float("nan")
                     break
@@ -63,9 +71,10 @@ class LiftProbe:
         x = np.asarray(self.palm, float)
         if len(x) < 3:
             return np.zeros((0, 3))
-        return (x[2:] - 2.0 * x[1:-1] + x[:-2]) / self.dt**2
+        acceleration: np.ndarray = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / self.dt**2
+        return acceleration
 
-    def record(self) -> dict:
+    def record(self) -> dict[str, Any]:
         """JSON-ready summary: the palm's peak acceleration (norm and vertical, m/s^2), the
         swing (max - min) of the summed normal force and of the vertical holding force over the
         window (N), and the samples taken."""

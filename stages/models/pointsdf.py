@@ -20,13 +20,11 @@ Decoder. As in PointSDF: the query is embedded by a small MLP, concatenated with
 feature, passed through a ReLU MLP whose input is fed again half-way (skip connection), and a
 single tanh unit.
 
-Sizes for a CPU (since 2026-12-24): four decoder layers of 128 and a 64-wide query embedding
-(about 70k multiply-adds per query, once the cloud feature is folded in) where the first
-shipped network had 256 and 128 (about 280k), and about 4x the points per second (gradients
-included, one thread; ``make bench``). Both sizes trained on one set of 1,005 views (60
-epochs, seed 0), on the four real YCB scans: near-surface MAE 2.49 mm (128) against 2.44 mm
-(256), uniform-query sign accuracy 0.968 against 0.967, inside IoU 0.72 against 0.70; the
-checkpoint shipped before, 256 wide on an earlier 1,005 views: 2.61 mm, 0.966, 0.72.
+Sizes for a CPU: four decoder layers of 128 and a 64-wide query embedding (about 70k
+multiply-adds per query, once the cloud feature is folded in) where the first shipped network
+had 256 and 128 (about 280k): about 4x the points per second (gradients included, one thread;
+``make bench``) at the same accuracy on the real YCB scans (measured: README, "PointSDF sized
+for the CPU").
 
 :class:`PointSDFField` wraps a trained model and one observed cloud as a
 :class:`~stages.geometry.sdf.SignedDistance` in the world frame (metres), which is what the

@@ -15,8 +15,8 @@ exemption applies and a distal finger link comes within ``sdf_trigger`` of the b
 fingers must keep ``clearance`` from SDF^, the estimated whole object, or as much as the hand
 has at the goal where that is less (the goal itself is never refused for it: the preshape's
 nearness to the object is the contact planner's start). The box is a coarse stand-in: the
-fingers it exempted touched the object on 8 of 54 approaches of the grasping evaluation and
-11 of 25 of the contact experiment.
+fingers it exempts can touch the object on the approach (measured: docs/design-measurements.md,
+"The arm path's goal box").
 
 The work is counted, not timed: the search stops after ``max_checks`` state-validity checks and
 the shortcutting after ``simplify_checks``, so the same seed gives the same path, bit for bit,
@@ -56,13 +56,13 @@ class ArmPathOptions:
     max_checks: int = 20_000
     """State-validity checks one RRT-Connect search may spend (its budget, counted in work so
     that the result does not depend on the machine's load; about 3 s on one idle core). It
-    looks at the budget between iterations, so it may overrun by one iteration's checks. On the
-    90 arm-path problems of the 54 ycb-like survey scenes (3 plans each), successful searches
-    took 341 checks (median), 3,230 (95th percentile); all but the two hardest goals (pringles
-    at 0 deg, whose plans failed in the old 2 s too) took at most 8,006."""
+    looks at the budget between iterations, so it may overrun by one iteration's checks. Set
+    well above what successful searches take (measured: docs/design-measurements.md,
+    "ArmPathOptions.max_checks")."""
     simplify_checks: int = 20_000
     """State-validity checks the shortcutting of a found path may spend at most; it ends by
-    itself, with no shortcut left to find, well before (at most 7,095 on the survey problems)."""
+    itself, with no shortcut left to find, well before (measured: docs/design-measurements.md,
+    "ArmPathOptions.max_checks")."""
     timeout: float = 60.0
     """s of wall time a plan may take at most: a safety net far above what the budgets cost
     (status ``timeout``, no path, as its result would depend on the machine's load)."""
@@ -72,9 +72,9 @@ class ArmPathOptions:
     """m added to every side of the perceived box for the motion (not for the goal)."""
     resolution: float = 0.002
     """OMPL's longest valid segment, as a fraction of the joint space's extent (13.4 rad for the
-    LBR4: a check every 0.027 rad). Sampled every 0.005 rad, the survey's paths planned at the
-    old 0.01 broke the rule by up to 19 mm away from the goal (82 of 879 paths); at 0.002 by at
-    most 2.7 mm (14 of 270), for 3x the checks (0.4 s instead of 0.08 s a plan, median)."""
+    LBR4: a check every 0.027 rad): fine enough that a planned path breaks the obstacle rule
+    between its checks by a few mm at most, for 3x the checks of 0.01 (measured:
+    docs/design-measurements.md, "ArmPathOptions.resolution")."""
     waypoints: int = 40
     """States of the returned (interpolated) path."""
     sdf_trigger: float = 0.03
@@ -83,9 +83,9 @@ class ArmPathOptions:
     smaller than the object, so the trigger reaches beyond it)."""
     approach: float = 0.15
     """rad; within this of the goal in every joint (the final approach) the goal's obstacle rule
-    applies. At the old 0.05, with checks every 0.027 rad, the goals of tall objects (pitcher,
-    pringles) were pockets that 27 of 30 searches of 200,000 checks did not leave; their old
-    paths had jumped the band between checks 0.13 rad apart, fingers inside the inflated box."""
+    applies: several motion checks wide, so that a path cannot jump the band between two checks
+    and the goal of a tall object is not a pocket the search cannot leave (measured:
+    docs/design-measurements.md, "ArmPathOptions.approach")."""
 
 
 @dataclass

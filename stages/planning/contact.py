@@ -171,18 +171,9 @@ class ContactOptions:
     (see :mod:`stages.planning.contact_objective`)."""
     clearance_margin: float = 5e-4
     """m; clearance the projected step aims to keep between the hand's links."""
-    clearance_gradient: Literal["finite_difference", "spheres"] = "finite_difference"
-    """How a self-collision cut's clearance gradient is had, both for the closest pair (the one
-    whose distance is the hand's clearance): forward differences of Bullet's distance of that
-    pair over its fingers' joints (one Bullet query per joint), or the closed-form Jacobian of
-    the pair's clearance in the hand's sphere model (:mod:`stages.robot.hand_spheres`; a call
-    with Jacobians at a colliding configuration costs about 5 ms). Differences stay the default
-    because they linearise the geometry the check itself uses (Bullet's), not a 1.5 mm
-    approximation. (Until 2026-12-24 the differences were of the whole check's smallest
-    distance over every colliding finger's joints, a full check per joint: the same gradient
-    where the closest pair does not change within the step, at 10x the cost.)"""
     clearance_step: float = 1e-3
-    """rad; finite-difference step of the clearance gradient (``finite_difference``)."""
+    """rad; forward-difference step of a self-collision cut's clearance gradient: Bullet's
+    distance of the closest pair over its fingers' joints, one query per joint."""
     check_self_collision: bool = True
     """Project the line search out of self-collision (paper); False skips the checks."""
     link_clearance: bool = False
@@ -234,8 +225,6 @@ class ContactOptions:
         """Return self, or raise :class:`InputError` for an option out of range."""
         if self.alpha not in ("inverse_square", "zero"):
             raise InputError(f"unknown alpha schedule {self.alpha!r}")
-        if self.clearance_gradient not in ("finite_difference", "spheres"):
-            raise InputError(f"unknown clearance gradient {self.clearance_gradient!r}")
         positive = {
             "max_iters": self.max_iters,
             "contact_tol": self.contact_tol,
@@ -437,59 +426,19 @@ class ContactSolver:
         if not callable(getattr(sdf, "query", None)):
             raise InputError(f"sdf must have a query(points) method, got {type(sdf).__name__}")
         objective = ContactObjective(self.kinematics, sdf, T_world_palm, opts.angle_fade)
-
-        def infeasible(q: np.ndarray, message: str) -> ContactResult:
-            log.info("contact solve infeasible: %s", message)
-            nan = np.full((N_FINGERS, 3), np.nan)
-            tips, normals, values = nan, nan, np.full(N_FINGERS, np.nan)
-            if np.all(np.isfinite(q)):
-                tips_palm, normals_palm = objective.fingertips(q)
-                tips, normals = (
-                    objective.to_world(tips_palm),
-                    objective.directions_to_world(normals_palm),
-                )
-                values = objective.query_sdf(tips_palm)[0]
-            return ContactResult(
-                q.copy(),
-                tips.copy(),
-                tips,
-                normals,
-                values,
-                math.nan,
-                0,
-                ContactStatus.INFEASIBLE,
-                message,
-                solve_time=time.perf_counter() - start,
-            )
-
-        if not np.all(np.isfinite(q0)):
-            return infeasible(q0, "start joints are not finite")
-        q = np.clip(q0, self._lower, self._upper)
-        if np.any(q != q0):
-            if not opts.clamp_start:
-                return infeasible(q0, "start joints are outside the joint limits")
-            log.debug("start clamped onto the joint limits by up to %.3g rad", np.abs(q - q0).max())
-        if opts.check_self_collision:
-            collision = self.self_collision.check(q)
-            if not collision.free:
-                return infeasible(q, f"start is in self-collision: {list(collision.pairs)}")
-        tips, _ = objective.fingertips(q)
-        values, grads = objective.query_sdf(tips)
-        if not (np.all(np.isfinite(values)) and np.all(np.isfinite(grads))):
-            return infeasible(q, "SDF is not finite at the start fingertips")
-        # halfway to the closest surface point (exact for a true SDF, whose gradient is unit)
-        unit = grads / np.maximum(np.linalg.norm(grads, axis=1, keepdims=True), 1e-12)
-        p0 = tips - 0.5 * values[:, None] * unit
-        it = objective.iterate(pack(q, p0))
-        if not (np.all(np.isfinite(it.sdf)) and np.all(np.isfinite(it.sdf_grad))):
-            return infeasible(q, "SDF is not finite at the start auxiliary points")
+        started = self._start(objective, q0, opts, start)
+        if isinstance(started, ContactResult):
+            return started
+        q, it = started
         checker = self.self_collision if opts.check_self_collision else None
         links = LinkClearance(objective, *self.link_points(opts)) if opts.link_clearance else None
         problem = _ContactProblem(objective, opts, self._lower, self._upper, checker, links)
         if links is not None:
             at = problem.start_links(q)
             if not np.all(np.isfinite(at.g)):
-                return infeasible(q, "SDF is not finite at the start link points")
+                return _infeasible(
+                    objective, q, "SDF is not finite at the start link points", start
+                )
             if at.g.min() < 0:
                 log.debug(
                     "start link points lack clearance by up to %.2g m; fingers %s start in "
@@ -498,39 +447,111 @@ class ContactSolver:
                     links.inactive_fingers,
                 )
         run = levenberg_marquardt(problem, it, opts.gauss_newton())
-        it, j = run.point, run.iterations
-        if run.termination is Termination.CONVERGED:
-            status, message = ContactStatus.CONVERGED, "contact tolerance reached"
-        else:
-            status, message = ContactStatus.STALLED, run.message
-        sdf_tips = objective.query_sdf(it.tips)[0]
-        r0 = objective.residual_of(it, 0.0)
-        result = ContactResult(
-            q=it.q.copy(),
-            points=objective.to_world(it.p),
-            fingertip_points=objective.to_world(it.tips),
-            fingertip_normals=objective.directions_to_world(it.normals),
-            sdf_at_fingertips=sdf_tips,
-            residual=float(np.linalg.norm(r0)),
-            iterations=j,
-            status=status,
-            message=message,
-            objective_history=np.asarray(run.objective_history),
-            contact_history=np.asarray(
-                [float(r[CONTACT_ROWS] @ r[CONTACT_ROWS]) for r in run.residual_history]
-            ),
-            solve_time=time.perf_counter() - start,
-            link_gap=math.nan if links is None else problem.link_gap(it.q),
+        return _solved(objective, problem, links, run, start)
+
+    def _start(
+        self, objective: ContactObjective, q0: np.ndarray, opts: ContactOptions, start: float
+    ) -> tuple[np.ndarray, Iterate] | ContactResult:
+        """``(q, iterate)``: the start joints ``q0`` (16,) rad clamped onto the joint limits
+        (with ``opts.clamp_start``) and the first iterate, each auxiliary point halfway
+        between its fingertip and the fingertip's closest surface point (exact for a true SDF,
+        whose gradient is unit). An infeasible :class:`ContactResult` instead where the joints
+        are not finite, outside the limits (without ``clamp_start``), in self-collision (with
+        ``opts.check_self_collision``), or the SDF is not finite at the tips or the points."""
+        if not np.all(np.isfinite(q0)):
+            return _infeasible(objective, q0, "start joints are not finite", start)
+        q = np.clip(q0, self._lower, self._upper)
+        if np.any(q != q0):
+            if not opts.clamp_start:
+                return _infeasible(
+                    objective, q0, "start joints are outside the joint limits", start
+                )
+            log.debug("start clamped onto the joint limits by up to %.3g rad", np.abs(q - q0).max())
+        if opts.check_self_collision:
+            collision = self.self_collision.check(q)
+            if not collision.free:
+                message = f"start is in self-collision: {list(collision.pairs)}"
+                return _infeasible(objective, q, message, start)
+        tips, _ = objective.fingertips(q)
+        values, grads = objective.query_sdf(tips)
+        if not (np.all(np.isfinite(values)) and np.all(np.isfinite(grads))):
+            return _infeasible(objective, q, "SDF is not finite at the start fingertips", start)
+        # halfway to the closest surface point (exact for a true SDF, whose gradient is unit)
+        unit = grads / np.maximum(np.linalg.norm(grads, axis=1, keepdims=True), 1e-12)
+        p0 = tips - 0.5 * values[:, None] * unit
+        it = objective.iterate(pack(q, p0))
+        if not (np.all(np.isfinite(it.sdf)) and np.all(np.isfinite(it.sdf_grad))):
+            return _infeasible(
+                objective, q, "SDF is not finite at the start auxiliary points", start
+            )
+        return q, it
+
+
+def _infeasible(objective: ContactObjective, q: np.ndarray, message: str, start: float):
+    """The :class:`ContactResult` of a start that cannot be solved from (joints ``q`` (16,),
+    ``message`` why; ``start``: the solve's ``perf_counter`` at its start): the fingertips,
+    their normals and SDF where ``q`` is finite, NaN otherwise."""
+    log.info("contact solve infeasible: %s", message)
+    nan = np.full((N_FINGERS, 3), np.nan)
+    tips, normals, values = nan, nan, np.full(N_FINGERS, np.nan)
+    if np.all(np.isfinite(q)):
+        tips_palm, normals_palm = objective.fingertips(q)
+        tips, normals = (
+            objective.to_world(tips_palm),
+            objective.directions_to_world(normals_palm),
         )
-        log.debug(
-            "contact solve %s after %d iterations (%s): max |SDF(tip)| %.2e m, %.3f s",
-            status,
-            j,
-            message,
-            np.abs(sdf_tips).max(),
-            result.solve_time,
-        )
-        return result
+        values = objective.query_sdf(tips_palm)[0]
+    return ContactResult(
+        q.copy(),
+        tips.copy(),
+        tips,
+        normals,
+        values,
+        math.nan,
+        0,
+        ContactStatus.INFEASIBLE,
+        message,
+        solve_time=time.perf_counter() - start,
+    )
+
+
+def _solved(objective: ContactObjective, problem, links, run, start: float) -> ContactResult:
+    """The :class:`ContactResult` of a finished Gauss-Newton ``run`` (converged or stalled):
+    the final iterate in the world, its fingertips' SDF, the paper's residual (alpha = 0), the
+    histories, and the link gap when ``links`` kept the links off SDF^."""
+    it, j = run.point, run.iterations
+    if run.termination is Termination.CONVERGED:
+        status, message = ContactStatus.CONVERGED, "contact tolerance reached"
+    else:
+        status, message = ContactStatus.STALLED, run.message
+    sdf_tips = objective.query_sdf(it.tips)[0]
+    r0 = objective.residual_of(it, 0.0)
+    result = ContactResult(
+        q=it.q.copy(),
+        points=objective.to_world(it.p),
+        fingertip_points=objective.to_world(it.tips),
+        fingertip_normals=objective.directions_to_world(it.normals),
+        sdf_at_fingertips=sdf_tips,
+        residual=float(np.linalg.norm(r0)),
+        iterations=j,
+        status=status,
+        message=message,
+        objective_history=np.asarray(run.objective_history),
+        contact_history=np.asarray(
+            [float(r[CONTACT_ROWS] @ r[CONTACT_ROWS]) for r in run.residual_history]
+        ),
+        solve_time=time.perf_counter() - start,
+        link_gap=math.nan if links is None else problem.link_gap(it.q),
+    )
+    log.debug(
+        "contact solve %s after %d iterations (%s): max |SDF(tip)| %.2e m, %.3f s",
+        status,
+        j,
+        message,
+        np.abs(sdf_tips).max(),
+        result.solve_time,
+    )
+    return result
 
 
 class _ContactProblem:
@@ -691,10 +712,9 @@ class _ContactProblem:
         """Linearised clearance at a colliding trial ``q_c`` as a cut ``a . dx >= b`` on the step
         ``dx`` (28,) from ``q``: ``c(q_c) + a . (q + dq - q_c) >= margin``, with ``c`` Bullet's
         smallest pair distance and ``a`` its gradient: the gradient of that closest pair's
-        distance (``options.clearance_gradient``: the sphere model's Jacobian of the pair's
-        clearance, or forward differences of Bullet's distance of that one pair over the joints
-        of the fingers its two links ride on, one query each). None when the pair involves no
-        finger or the gradient vanishes."""
+        distance, by forward differences of Bullet's distance of that one pair over the joints
+        of the fingers its two links ride on, one query each (they linearise the geometry the
+        check itself uses). None when the pair involves no finger or the gradient vanishes."""
         pair = collision.closest
         if pair is None:
             return None
@@ -703,15 +723,12 @@ class _ContactProblem:
             return None
         c0 = collision.min_distance
         a = np.zeros(N_VARS)
-        if self.opts.clearance_gradient == "spheres":
-            a[:N_JOINTS] = _sphere_clearance_gradient(q_c, pair)
-        if not np.any(a):  # finite differences (asked for, or the sphere model has no gradient)
-            h = self.opts.clearance_step
-            for finger in fingers:
-                for k in range(4 * finger, 4 * finger + 4):
-                    qk = q_c.copy()
-                    qk[k] = qk[k] + h if qk[k] + h <= self._upper[k] else qk[k] - h
-                    a[k] = (self.checker.pair_distance(qk, pair) - c0) / (qk[k] - q_c[k])
+        h = self.opts.clearance_step
+        for finger in fingers:
+            for k in range(4 * finger, 4 * finger + 4):
+                qk = q_c.copy()
+                qk[k] = qk[k] + h if qk[k] + h <= self._upper[k] else qk[k] - h
+                a[k] = (self.checker.pair_distance(qk, pair) - c0) / (qk[k] - q_c[k])
         if not np.any(a):
             return None
         return a, self.opts.clearance_margin - c0 + float(a[:N_JOINTS] @ (q_c - q))
@@ -791,23 +808,6 @@ class _ContactProblem:
         if first is None:
             return _Search(None, float(f0.sum()))
         return _Search(None, float(f0.sum()), first[0], first[1])
-
-
-@functools.cache
-def _hand_spheres():
-    """The hand's sphere model, built once per process (read-only)."""
-    from stages.robot.hand_spheres import HandSpheres
-
-    return HandSpheres(shared_hand_kinematics())
-
-
-def _sphere_clearance_gradient(q: np.ndarray, pair: tuple[str, str]) -> np.ndarray:
-    """d(clearance)/dq (16,) m/rad of link ``pair`` at joints ``q`` (16,) in the hand's sphere
-    model (zero where the model finds the pair beyond its query radius)."""
-    spheres = _hand_spheres()
-    index = spheres.pairs.index(tuple(pair))
-    answer = spheres.self_collision(q, jacobians=True)
-    return answer.pair_jacobians[0, index].detach().cpu().numpy()
 
 
 def _finger_groups(cuts: list[np.ndarray]) -> np.ndarray:

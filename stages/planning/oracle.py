@@ -12,6 +12,7 @@ approach axis, then the preshape (a straight joint-space approach; not an RRT-Co
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 
@@ -67,80 +68,26 @@ def plan_oracle(
     ``no_preshape``; the contact record's status is the solver's (or ``no_preshape``). The
     world's robot is left where it was (joints restored).
     """
-    from stages.geometry.gravity_hold import PLANNING_TORSION, liftable_weight
-    from stages.geometry.sdf import MeshSDF
     from stages.planning.contact import ContactOptions, solve_contact
-    from stages.planning.opposition import PLANNING_FRICTION
     from stages.robot.arm_ik import ArmIK
     from stages.robot.kinematics import shared_robot_kinematics
-    from stages.robot.lift import LIFT_HEIGHT, plan_lift
     from stages.robot.self_collision import HandSelfCollision
 
     cfg = config or OracleConfig()
     rng = np.random.default_rng(seed)
     T_world_obj = spawned.pose_world_obj()
-    lo, hi = model.bounds
-    T_world_box = T_world_obj.copy()
-    T_world_box[:3, 3] = T_world_obj[:3, :3] @ ((lo + hi) / 2) + T_world_obj[:3, 3]
     kin = shared_robot_kinematics()
     ik = ArmIK(kin, restarts=12)
     # the robot base frame stands at (0, 0, table top) (World loads it there); the base's
     # link_pose is its inertial frame, not the URDF frame (probe pitfall 5)
     T_world_base = np.eye(4)
     T_world_base[2, 3] = world.config.table.top_z
-    table_z = world.config.table.top_z
     q_hand0, q_arm0 = world.hand_joint_positions(), world.arm_joint_positions()
     with HandSelfCollision() as self_collision:
-        draws = iter(range(cfg.attempts))
-
-        def next_batch() -> list:
-            """The next up to ``ik_batch`` drawn candidates clear of self-collision and the
-            table (a draw's back-offs stay together)."""
-            batch = []
-            for _ in draws:
-                drawn = sample_preshape(T_world_box, model.extents, rng, cfg.heuristic)
-                if cfg.approach is not None and drawn.approach != cfg.approach:
-                    continue
-                if not self_collision.check(drawn.q_hand).free:
-                    continue
-                for back in cfg.back_offs:
-                    c = backed_off(drawn, back)
-                    if (
-                        kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm)
-                        >= table_z + cfg.clearance
-                    ):
-                        batch.append(c)
-                if len(batch) >= cfg.ik_batch:
-                    break
-            return batch
-
-        def feasible_in(batch: list):
-            """The batch's candidates the arm reaches, lifts from and keeps clear, in order."""
-            if not batch:
-                return
-            T_base = np.linalg.inv(T_world_base) @ np.stack([c.T_world_palm for c in batch])
-            solutions = ik.solve(T_base, seed=int(rng.integers(1 << 31)), q_preferred=np.zeros(7))
-            lifts = plan_lift(solutions.q_arm, LIFT_HEIGHT, kin)  # the lift must follow
-            for k, c in enumerate(batch):
-                if not (solutions.reachable[k] and lifts.reachable[k]):
-                    continue
-                world.reset_joints(c.q_hand, solutions.q_arm[k])
-                if world.robot_clear([world.table, *spawned.body_ids], cfg.clearance):
-                    yield c, solutions.q_arm[k]
-
-        def feasible_stream():
-            while True:
-                batch = next_batch()
-                if not batch:
-                    return
-                yield from feasible_in(batch)
-
-        true_sdf = MeshSDF(model.surface_mesh(), T_world_obj)
-        planned_on = true_sdf
-        if cfg.table_clearance is not None:
-            from stages.geometry.sdf import AboveTableSDF
-
-            planned_on = AboveTableSDF(true_sdf, table_z, cfg.table_clearance)
+        candidates = _Candidates(
+            world, spawned, model, cfg, rng, kin, ik, self_collision, T_world_obj, T_world_base
+        )
+        true_sdf, planned_on = _true_mesh_sdfs(model, T_world_obj, world.config.table.top_z, cfg)
         options = ContactOptions(link_clearance=cfg.link_clearance)
 
         def plan(c):
@@ -148,49 +95,165 @@ def plan_oracle(
                 c.q_hand, c.T_world_palm, planned_on, options, self_collision=self_collision
             )
 
-        # the first round takes the first batch's feasible candidates (up to ``choose``); when
-        # none of their contacts holds any weight, more are drawn (``holding_rounds``)
-        chosen = q_arm = contact = None
-        weights: list[float] = []
-        first = feasible_in(next_batch())
-        later = itertools.chain(first, feasible_stream())
-        seen = 0
+        first = candidates.feasible_in(candidates.next_batch())
+        later = itertools.chain(first, candidates.stream())
         centre = _centre_of_mass(spawned)
-        for round_ in range(cfg.holding_rounds):
-            group = list(itertools.islice(first if round_ == 0 else later, cfg.choose))
-            if not group:
-                break
-            seen += len(group)
-            world.reset_joints(q_hand0, q_arm0)
-            plans = [plan(c) for c, _ in group]
-            round_weights = [
-                liftable_weight(
-                    solved.points,
-                    -true_sdf.query(solved.points).gradients,
-                    centre,
-                    PLANNING_FRICTION,
-                    PLANNING_TORSION,
-                )
-                for solved in plans
-            ]
-            weights += round_weights
-            best = int(np.argmax(round_weights))
-            if round_weights[best] > 0.0:  # never a plan whose contacts hold no weight
-                (chosen, q_arm), contact = group[best], plans[best]
-                break
-        world.reset_joints(q_hand0, q_arm0)
+        restore = functools.partial(world.reset_joints, q_hand0, q_arm0)
+        chosen, q_arm, contact, weights, seen = _holding_plan(
+            first, later, plan, true_sdf, centre, cfg, restore
+        )
+        restore()
         if chosen is None:
             status = "no_holding_plan" if seen else "no_preshape"
             record = {"status": status, "method": "oracle"}
             if weights:
                 record["liftable_weights"] = [float(w) for w in weights]
             return record, {"status": status, "sdf": "true-mesh"}
-        T_back = chosen.T_world_palm.copy()
-        T_back[:3, 3] -= cfg.retreat * chosen.T_world_palm[:3, 0]
-        back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)
-        arm_path = [back.q_arm[0], q_arm] if back.reachable[0] else [q_arm]
+        arm_path = _arm_path(ik, chosen.T_world_palm, q_arm, T_world_base, cfg.retreat, seed)
+    preshape = _preshape_record(chosen, q_arm, arm_path, T_world_obj)
+    return preshape, _contact_record(chosen, contact, weights, cfg)
+
+
+class _Candidates:
+    """The oracle's candidates, drawn as needed: heuristic preshapes on the true object box
+    (of the drawn ``cfg.approach``), each with its back-offs, kept when the hand is free of
+    itself and above the table, then in batches the ones the arm reaches, lifts from and
+    keeps clear of the table and the object. Every draw comes from ``rng``: a batch's
+    preshapes, then (when the batch's feasible ones are asked for) its IK seed."""
+
+    def __init__(
+        self, world, spawned, model, cfg, rng, kin, ik, self_collision, T_world_obj, T_world_base
+    ):
+        self.world, self.spawned, self.model, self.cfg, self.rng = world, spawned, model, cfg, rng
+        self.kin, self.ik, self.self_collision = kin, ik, self_collision
+        lo, hi = model.bounds
+        self.T_world_box = T_world_obj.copy()
+        self.T_world_box[:3, 3] = T_world_obj[:3, :3] @ ((lo + hi) / 2) + T_world_obj[:3, 3]
+        self.T_world_base = T_world_base
+        self.table_z = world.config.table.top_z
+        self._draws = iter(range(cfg.attempts))
+
+    def next_batch(self) -> list:
+        """The next up to ``ik_batch`` drawn candidates clear of self-collision and the
+        table (a draw's back-offs stay together)."""
+        cfg, kin = self.cfg, self.kin
+        batch = []
+        for _ in self._draws:
+            drawn = sample_preshape(self.T_world_box, self.model.extents, self.rng, cfg.heuristic)
+            if cfg.approach is not None and drawn.approach != cfg.approach:
+                continue
+            if not self.self_collision.check(drawn.q_hand).free:
+                continue
+            for back in cfg.back_offs:
+                c = backed_off(drawn, back)
+                if (
+                    kin.hand.lowest_link_origin(c.q_hand, c.T_world_palm)
+                    >= self.table_z + cfg.clearance
+                ):
+                    batch.append(c)
+            if len(batch) >= cfg.ik_batch:
+                break
+        return batch
+
+    def feasible_in(self, batch: list):
+        """The batch's candidates the arm reaches, lifts from and keeps clear, in order, each
+        with its arm joints (7,) (a generator: its IK runs when the first is asked for)."""
+        from stages.robot.lift import LIFT_HEIGHT, plan_lift
+
+        if not batch:
+            return
+        world = self.world
+        T_base = np.linalg.inv(self.T_world_base) @ np.stack([c.T_world_palm for c in batch])
+        solutions = self.ik.solve(
+            T_base, seed=int(self.rng.integers(1 << 31)), q_preferred=np.zeros(7)
+        )
+        lifts = plan_lift(solutions.q_arm, LIFT_HEIGHT, self.kin)  # the lift must follow
+        for k, c in enumerate(batch):
+            if not (solutions.reachable[k] and lifts.reachable[k]):
+                continue
+            world.reset_joints(c.q_hand, solutions.q_arm[k])
+            if world.robot_clear([world.table, *self.spawned.body_ids], self.cfg.clearance):
+                yield c, solutions.q_arm[k]
+
+    def stream(self):
+        """The feasible candidates of every further batch, until the draws run out."""
+        while True:
+            batch = self.next_batch()
+            if not batch:
+                return
+            yield from self.feasible_in(batch)
+
+
+def _true_mesh_sdfs(model, T_world_obj, table_z: float, cfg: OracleConfig):
+    """``(true SDF, SDF Eq. 5 plans on)``: the true mesh at ``T_world_obj``, and it cut
+    ``cfg.table_clearance`` above the table top ``table_z`` (m) when that is set (else itself)."""
+    from stages.geometry.sdf import MeshSDF
+
+    true_sdf = MeshSDF(model.surface_mesh(), T_world_obj)
+    planned_on = true_sdf
+    if cfg.table_clearance is not None:
+        from stages.geometry.sdf import AboveTableSDF
+
+        planned_on = AboveTableSDF(true_sdf, table_z, cfg.table_clearance)
+    return true_sdf, planned_on
+
+
+def _holding_plan(first, later, plan, true_sdf, centre, cfg: OracleConfig, restore):
+    """The candidate whose contacts hold the most weight at the true centre of mass
+    ``centre`` (:func:`stages.geometry.gravity_hold.liftable_weight`, planning friction and
+    torsion, normals from ``true_sdf``), never one that holds none.
+
+    The first round takes up to ``cfg.choose`` feasible candidates of ``first`` (the first
+    batch's); while none of a round's contacts holds any weight, the next round takes as many
+    of ``later`` (``first``'s rest, then further batches), for ``cfg.holding_rounds`` rounds.
+    ``plan(candidate)`` solves Eq. 5, with the robot put back by ``restore()`` first.
+    Returns ``(candidate, q_arm, contact, weights, seen)``: the first three None when no
+    round found one, ``weights`` every planned candidate's, ``seen`` how many were planned.
+    """
+    from stages.geometry.gravity_hold import PLANNING_TORSION, liftable_weight
+    from stages.planning.opposition import PLANNING_FRICTION
+
+    weights: list[float] = []
+    seen = 0
+    for round_ in range(cfg.holding_rounds):
+        group = list(itertools.islice(first if round_ == 0 else later, cfg.choose))
+        if not group:
+            break
+        seen += len(group)
+        restore()
+        plans = [plan(c) for c, _ in group]
+        round_weights = [
+            liftable_weight(
+                solved.points,
+                -true_sdf.query(solved.points).gradients,
+                centre,
+                PLANNING_FRICTION,
+                PLANNING_TORSION,
+            )
+            for solved in plans
+        ]
+        weights += round_weights
+        best = int(np.argmax(round_weights))
+        if round_weights[best] > 0.0:  # never a plan whose contacts hold no weight
+            (chosen, q_arm), contact = group[best], plans[best]
+            return chosen, q_arm, contact, weights, seen
+    return None, None, None, weights, seen
+
+
+def _arm_path(ik, T_world_palm, q_arm, T_world_base, retreat: float, seed: int) -> list:
+    """The two-waypoint arm path: the arm joints with the palm ``retreat`` m back along its
+    approach axis (palm -x; IK from ``q_arm``), then ``q_arm``; only ``q_arm`` when the
+    retreat is out of reach."""
+    T_back = T_world_palm.copy()
+    T_back[:3, 3] -= retreat * T_world_palm[:3, 0]
+    back = ik.solve(np.linalg.inv(T_world_base) @ T_back, seed=seed, q_preferred=q_arm)
+    return [back.q_arm[0], q_arm] if back.reachable[0] else [q_arm]
+
+
+def _preshape_record(chosen, q_arm, arm_path, T_world_obj) -> dict:
+    """The ``preshape.json`` record of the chosen candidate (schema key left out)."""
     T_object_palm = np.linalg.inv(T_world_obj) @ chosen.T_world_palm
-    preshape = {
+    return {
         "status": "ok",
         "method": "oracle",
         "approach": chosen.approach,
@@ -201,7 +264,12 @@ def plan_oracle(
         "q_arm": np.asarray(q_arm).tolist(),
         "arm_path": np.asarray(arm_path).tolist(),
     }
-    contact_record = {
+
+
+def _contact_record(chosen, contact, weights: list[float], cfg: OracleConfig) -> dict:
+    """The ``contact.json`` record of the chosen candidate's Eq. 5 plan (schema key left
+    out), with every planned candidate's liftable weight."""
+    record = {
         "status": str(contact.status),
         "sdf": "true-mesh",
         "q_preshape": chosen.q_hand.tolist(),
@@ -213,12 +281,12 @@ def plan_oracle(
         "timing": {"solve": float(contact.solve_time)},
     }
     if weights:
-        contact_record["liftable_weights"] = [float(w) for w in weights]
+        record["liftable_weights"] = [float(w) for w in weights]
     if cfg.table_clearance is not None:
-        contact_record["table_clearance"] = cfg.table_clearance
+        record["table_clearance"] = cfg.table_clearance
     if cfg.link_clearance:
-        contact_record["link_clearance"] = True
-    return preshape, contact_record
+        record["link_clearance"] = True
+    return record
 
 
 def _centre_of_mass(spawned) -> np.ndarray:

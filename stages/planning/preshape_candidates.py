@@ -25,11 +25,10 @@ A filter may *defer* its rejection: when no candidate passes, the first deferred
 tried again through the filters after the one that deferred it, and taken (``fallback``) if it
 passes them. When a pool of feasible candidates is ranked (``--prefer-opposed``), the arm path
 comes after the ranking: it is planned for the pool's best first and only for as many as it
-takes (planned for all four of a pool, it was 40 % of plan-preshape's time on a mustard scene;
-of all the candidates of the 54 survey scenes, one had no path). Each candidate's record
-(``entry``) gets ``rejected`` (absent when chosen, None
-when chosen as the fallback) and what the filters measured (``lift_height_reached``,
-``contact_check_worst_sdf_m``, ``path_status``).
+takes (a path for every member of a pool is costly and one is seldom missing; measured:
+docs/design-measurements.md, "The arm path after the ranking"). Each candidate's record
+(``entry``) gets ``rejected`` (absent when chosen, None when chosen as the fallback) and what
+the filters measured (``lift_height_reached``, ``contact_check_worst_sdf_m``, ``path_status``).
 """
 
 from __future__ import annotations
@@ -527,44 +526,71 @@ def select_candidate(
     filter."""
     ranked = score is not None and pool > 1
     split = len(filters) - (after_ranking if ranked else 0)
-    head, tail = filters[:split], filters[split:]
-    tried: list[Candidate] = []
-    verdicts: dict[int, Verdict] = {}
+    screening = _Screening(candidates, filters)
     chosen: Candidate | None = None
-    deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
-    drawn = iter(candidates)
+    passed = screening.draw(filters[:split], pool if ranked else 1)
+    if passed and ranked:
+        chosen = screening.best_of_pool(passed, score, split)
+        if chosen is None:  # the costly filters rejected the whole pool: one at a time on
+            chosen = next(iter(screening.draw(filters, 1)), None)
+    elif passed:
+        chosen = passed[0]
+    if chosen is None and screening.deferred is not None:
+        chosen = screening.fallback()
+    return Selection(chosen, screening.tried, [screening.verdicts[id(c)] for c in screening.tried])
 
-    def reject(candidate: Candidate, at: int, rejection: Rejection) -> None:
-        nonlocal deferred
+
+class _Screening:
+    """One :func:`select_candidate`: the candidates drawn so far (``tried``), each one's
+    :class:`Verdict` (by ``id``), and the first deferred rejection with the filter to resume
+    at (``deferred``)."""
+
+    def __init__(self, candidates: Iterable[Candidate], filters: Sequence[CandidateFilter]):
+        self.filters = filters
+        self.drawn = iter(candidates)
+        self.tried: list[Candidate] = []
+        self.verdicts: dict[int, Verdict] = {}
+        self.deferred: tuple[Candidate, int] | None = None  # the candidate, the filter to resume at
+
+    def reject(self, candidate: Candidate, at: int, rejection: Rejection) -> None:
+        """Record ``rejection`` by ``filters[at]``; the first deferred one is kept."""
         _reject(candidate, rejection)
-        name = filters[at].name
-        verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, rejection.reason, name)
-        if rejection.deferred and deferred is None:
-            deferred = (candidate, at + 1)
+        name = self.filters[at].name
+        self.verdicts[id(candidate)] = Verdict(
+            candidate.rank, candidate.sample, rejection.reason, name
+        )
+        if rejection.deferred and self.deferred is None:
+            self.deferred = (candidate, at + 1)
 
-    def draw(chain: Sequence[CandidateFilter], wanted: int) -> list[Candidate]:
+    def draw(self, chain: Sequence[CandidateFilter], wanted: int) -> list[Candidate]:
         """Draw candidates through ``chain`` (a prefix of ``filters``) until ``wanted`` pass."""
         passed: list[Candidate] = []
-        for candidate in drawn:
-            tried.append(candidate)
+        for candidate in self.drawn:
+            self.tried.append(candidate)
             at, rejection = _apply(candidate, chain)
             if rejection is None:
                 passed.append(candidate)
-                verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
+                self.verdicts[id(candidate)] = Verdict(candidate.rank, candidate.sample, None)
                 if len(passed) >= wanted:
                     break
                 continue
-            reject(candidate, at, rejection)
+            self.reject(candidate, at, rejection)
         return passed
 
-    passed = draw(head, pool if ranked else 1)
-    if passed and ranked:
-        for candidate in passed:
+    def best_of_pool(
+        self, pool: list[Candidate], score: Callable[[Candidate], float], split: int
+    ) -> Candidate | None:
+        """The pool member of lowest ``score`` (the first on a tie) that passes the filters
+        from ``filters[split]`` on, tried best score first; the members after it are
+        ``outscored`` unscreened. None when those filters reject the whole pool."""
+        tail = self.filters[split:]
+        chosen = None
+        for candidate in pool:
             candidate.entry["score"] = float(score(candidate))
-        for candidate in sorted(passed, key=lambda c: c.entry["score"]):  # stable: first on a tie
+        for candidate in sorted(pool, key=lambda c: c.entry["score"]):  # stable: first on a tie
             if chosen is not None:
                 _reject(candidate, Rejection("outscored"))
-                verdicts[id(candidate)] = Verdict(
+                self.verdicts[id(candidate)] = Verdict(
                     candidate.rank, candidate.sample, "outscored", "score"
                 )
                 continue
@@ -572,15 +598,16 @@ def select_candidate(
             if rejection is None:
                 chosen = candidate
             else:
-                reject(candidate, split + at, rejection)
-        if chosen is None:  # the costly filters rejected the whole pool: one at a time on
-            chosen = next(iter(draw(filters, 1)), None)
-    elif passed:
-        chosen = passed[0]
-    if chosen is None and deferred is not None:
-        candidate, resume = deferred
-        rest = filters[resume:]
+                self.reject(candidate, split + at, rejection)
+        return chosen
+
+    def fallback(self) -> Candidate | None:
+        """The deferred candidate, when it passes the filters after the one that deferred it
+        (its entry marked ``fallback``); None, with its rejection recorded, when it does not."""
+        candidate, resume = self.deferred
+        rest = self.filters[resume:]
         at, rejection = _apply(candidate, rest)
+        chosen = None
         if rejection is None:
             candidate.entry["rejected"] = None
             candidate.entry["fallback"] = True
@@ -589,6 +616,6 @@ def select_candidate(
         else:
             _reject(candidate, rejection)
             verdict = Verdict(candidate.rank, candidate.sample, rejection.reason, rest[at].name)
-        verdicts[id(candidate)] = verdict
+        self.verdicts[id(candidate)] = verdict
         log.debug("no candidate passed every check; fallback rank %d: %s", candidate.rank, verdict)
-    return Selection(chosen, tried, [verdicts[id(c)] for c in tried])
+        return chosen

@@ -85,6 +85,89 @@ def _local_planes(points: np.ndarray, tree: cKDTree, k: int) -> tuple[np.ndarray
     return centroids, vecs[:, :, 0]
 
 
+def _checked_cloud(cloud_world, upsample, neighbours: int) -> np.ndarray:
+    """The cloud (N, 3) as float64, or :class:`InputError` for a wrong shape, NaN/inf, fewer
+    than :data:`MIN_POINTS` points, a bad ``upsample`` or ``neighbours``, or points that are
+    all on a line or at one spot."""
+    pts = np.asarray(cloud_world, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError(f"visible-mesh cloud must have shape (N, 3), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise InputError("visible-mesh cloud has NaN/inf points")
+    if len(pts) < MIN_POINTS:
+        raise InputError(f"visible-mesh cloud has {len(pts)} points, needs {MIN_POINTS}")
+    if not isinstance(upsample, int | np.integer) or upsample < 1:
+        raise InputError(f"upsample must be a positive integer, got {upsample!r}")
+    if not 3 <= neighbours <= len(pts):
+        raise InputError(f"neighbours must be in [3, {len(pts)}], got {neighbours}")
+    centred = pts - pts.mean(axis=0)
+    spread = np.linalg.svd(centred, compute_uv=False) / np.sqrt(len(pts))  # std per axis
+    if spread[1] < 1e-4:
+        raise InputError("visible-mesh cloud is degenerate (all points on a line or one spot)")
+    return pts
+
+
+def _grid_step(pts, voxel_size, upsample: int, min_step, shell) -> tuple[float, float]:
+    """``(h, shell)`` m: the fine grid's step ``max(voxel_size / upsample, min_step)`` (the
+    perception's voxel size of ``pts`` when ``voxel_size`` is None) and the shell's half
+    thickness (``h`` when None; it must exceed ``h / 2``). :class:`InputError` for values
+    out of range."""
+    if voxel_size is None:
+        voxel_size = float(np.ptp(pts, axis=0).max()) / INNER_DIM
+    if not np.isfinite(voxel_size) or voxel_size <= 0:
+        raise InputError(f"voxel size must be positive and finite, got {voxel_size}")
+    if not np.isfinite(min_step) or min_step < 0:
+        raise InputError(f"min_step must be finite and >= 0, got {min_step}")
+    h = max(float(voxel_size) / int(upsample), float(min_step))
+    shell = h if shell is None else float(shell)
+    if not np.isfinite(shell) or shell <= 0.5 * h:
+        raise InputError(f"shell must exceed half the grid step {0.5 * h:.3g} m, got {shell}")
+    return h, shell
+
+
+def _shell_field(pts, tree: cKDTree, spacing: float, h: float, shell: float, neighbours: int):
+    """``(field, origin, dims)``: the unsigned distance field of the visible surface on a fine
+    grid of step ``h`` (cell centres ``origin + h * index``, ``dims`` cells, padded so the
+    shell closes inside it), float32.
+
+    In the narrow band (cells near a point, by a Euclidean distance transform of the splatted
+    cloud) a cell holds the Gaussian-weighted distance to its nearest points' local planes
+    (``neighbours`` points per PCA plane), but at least its distance to the nearest point less
+    the cover radius (1.5 point ``spacing``s); every other cell holds ``reach``, beyond the
+    shell. :class:`InputError` when the grid is too large (far outliers)."""
+    cover = 1.5 * max(spacing, 1e-9)
+    sigma = max(1.5 * spacing, h)
+    reach = cover + shell + h  # f >= d - cover > shell beyond this: cells there are "far"
+
+    # fine grid: cell centres origin + h * index, padded so the shell closes inside it
+    pad = int(np.ceil(reach / h)) + 2
+    origin = pts.min(axis=0) - pad * h
+    dims = np.ceil((pts.max(axis=0) - pts.min(axis=0)) / h).astype(np.int64) + 2 * pad + 1
+    if int(np.prod(dims)) > MAX_GRID_CELLS:
+        raise InputError(
+            f"visible-mesh grid {dims.tolist()} is too large: raise voxel_size or remove "
+            "far outliers from the cloud"
+        )
+    # narrow band: cells near a point by a Euclidean distance transform of the splatted cloud
+    occupied = np.ones(tuple(dims), dtype=bool)
+    idx = np.rint((pts - origin) / h).astype(np.int64)
+    occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = False
+    near = ndimage.distance_transform_edt(occupied) * h < reach + h
+    band = np.argwhere(near)
+    x = origin + band * h  # (B, 3) world
+
+    centroids, normals = _local_planes(pts, tree, neighbours)
+    k = min(FIELD_NEIGHBOURS, len(pts))
+    dist, nn = tree.query(x, k=k)
+    w = np.exp(-((dist / sigma) ** 2))
+    w[:, 0] = np.maximum(w[:, 0], 1e-12)  # never an all-zero weight row
+    offsets = np.abs(np.einsum("bkj,bkj->bk", x[:, None, :] - centroids[nn], normals[nn]))
+    plane = (w * offsets).sum(axis=1) / w.sum(axis=1)
+    field = np.full(tuple(dims), reach, dtype=np.float32)
+    field[band[:, 0], band[:, 1], band[:, 2]] = np.maximum(plane, dist[:, 0] - cover)
+    return field, origin, dims
+
+
 class VisibleMeshSDF:
     """Signed distance to the marching-cubes mesh of a partial view (baseline B4's ``SDF^``).
 
@@ -150,65 +233,11 @@ class VisibleMeshSDF:
                 from the object), or no surface found.
         """
         start = time.perf_counter()
-        pts = np.asarray(cloud_world, dtype=np.float64)
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise InputError(f"visible-mesh cloud must have shape (N, 3), got {pts.shape}")
-        if not np.all(np.isfinite(pts)):
-            raise InputError("visible-mesh cloud has NaN/inf points")
-        if len(pts) < MIN_POINTS:
-            raise InputError(f"visible-mesh cloud has {len(pts)} points, needs {MIN_POINTS}")
-        if not isinstance(upsample, int | np.integer) or upsample < 1:
-            raise InputError(f"upsample must be a positive integer, got {upsample!r}")
-        if not 3 <= neighbours <= len(pts):
-            raise InputError(f"neighbours must be in [3, {len(pts)}], got {neighbours}")
-        centred = pts - pts.mean(axis=0)
-        spread = np.linalg.svd(centred, compute_uv=False) / np.sqrt(len(pts))  # std per axis
-        if spread[1] < 1e-4:
-            raise InputError("visible-mesh cloud is degenerate (all points on a line or one spot)")
-        if voxel_size is None:
-            voxel_size = float(np.ptp(pts, axis=0).max()) / INNER_DIM
-        if not np.isfinite(voxel_size) or voxel_size <= 0:
-            raise InputError(f"voxel size must be positive and finite, got {voxel_size}")
-        if not np.isfinite(min_step) or min_step < 0:
-            raise InputError(f"min_step must be finite and >= 0, got {min_step}")
-        h = max(float(voxel_size) / int(upsample), float(min_step))
-        shell = h if shell is None else float(shell)
-        if not np.isfinite(shell) or shell <= 0.5 * h:
-            raise InputError(f"shell must exceed half the grid step {0.5 * h:.3g} m, got {shell}")
-
+        pts = _checked_cloud(cloud_world, upsample, neighbours)
+        h, shell = _grid_step(pts, voxel_size, upsample, min_step, shell)
         tree = cKDTree(pts)
         spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
-        cover = 1.5 * max(spacing, 1e-9)
-        sigma = max(1.5 * spacing, h)
-        reach = cover + shell + h  # f >= d - cover > shell beyond this: cells there are "far"
-
-        # fine grid: cell centres origin + h * index, padded so the shell closes inside it
-        pad = int(np.ceil(reach / h)) + 2
-        origin = pts.min(axis=0) - pad * h
-        dims = np.ceil((pts.max(axis=0) - pts.min(axis=0)) / h).astype(np.int64) + 2 * pad + 1
-        if int(np.prod(dims)) > MAX_GRID_CELLS:
-            raise InputError(
-                f"visible-mesh grid {dims.tolist()} is too large: raise voxel_size or remove "
-                "far outliers from the cloud"
-            )
-        # narrow band: cells near a point by a Euclidean distance transform of the splatted cloud
-        occupied = np.ones(tuple(dims), dtype=bool)
-        idx = np.rint((pts - origin) / h).astype(np.int64)
-        occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = False
-        near = ndimage.distance_transform_edt(occupied) * h < reach + h
-        band = np.argwhere(near)
-        x = origin + band * h  # (B, 3) world
-
-        centroids, normals = _local_planes(pts, tree, neighbours)
-        k = min(FIELD_NEIGHBOURS, len(pts))
-        dist, nn = tree.query(x, k=k)
-        w = np.exp(-((dist / sigma) ** 2))
-        w[:, 0] = np.maximum(w[:, 0], 1e-12)  # never an all-zero weight row
-        offsets = np.abs(np.einsum("bkj,bkj->bk", x[:, None, :] - centroids[nn], normals[nn]))
-        plane = (w * offsets).sum(axis=1) / w.sum(axis=1)
-        field = np.full(tuple(dims), reach, dtype=np.float32)
-        field[band[:, 0], band[:, 1], band[:, 2]] = np.maximum(plane, dist[:, 0] - cover)
-
+        field, origin, dims = _shell_field(pts, tree, spacing, h, shell, neighbours)
         if not field.min() < shell:
             raise InputError("visible-mesh field has no surface (cloud too sparse for the grid)")
         # the field is low inside the shell; skimage's default 'descent' then orients the faces

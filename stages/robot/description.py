@@ -214,67 +214,81 @@ def _biotac(finger: str, distal: str, dz: float) -> tuple[list[Shape], list[Link
 
 def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
     """The Allegro + BioTac hand rooted at ``palm_link`` (links in tree order)."""
-    links = [
-        Link(
-            PALM_LINK,
-            0.415,  # S3b
-            [
-                box((0.0408, 0.1130, 0.0950), (-0.0093, 0.0, -0.0475)),  # palm front (S1)
-                box((0.0574, 0.1174, 0.0880), (-0.0582, 0.0, -0.0415)),  # BioTac back cover (M)
-            ],
-            _GREY,
-        )
-    ]
+    links = [_palm()]
     joints: list[Joint] = []
-
-    def revolute(finger, k, parent, child, xyz, rpy, axis, limits):
-        lo, hi = limits[k]
-        return Joint(
-            f"{finger}_joint_{k}",
-            "revolute",
-            parent,
-            child,
-            xyz,
-            rpy,
-            axis,
-            lo,
-            hi,
-            HAND_VELOCITY,
-        )
-
     for finger in ("index", "middle", "ring"):
-        names = [f"{finger}_link_{k}" for k in range(4)]
-        base_xyz, base_rpy = _FINGER_BASES[finger]
-        biotac_shapes, biotac_links, biotac_joints = _biotac(finger, names[3], 0.0)
-        links += [
-            Link(names[0], 0.0119, [box((0.0196, 0.0275, 0.0164), (0, 0, 0.0082))], _DARK),
-            Link(names[1], 0.065, [box((0.0196, 0.0275, 0.054), (0, 0, 0.027))], _DARK),
-            Link(names[2], 0.0355, [box((0.0196, 0.0275, 0.0384), (0, 0, 0.0192))], _DARK),
-            Link(
-                names[3],
-                0.0096 + _BIOTAC_MASS - _BIOTAC_SKIN_MASS,
-                [box((0.0196, 0.0269, 0.022), (0, 0, 0.0047))] + biotac_shapes,  # S5 + M
-                _DARK,
-            ),
-            *biotac_links,
-        ]
-        joints += [
-            revolute(finger, 0, PALM_LINK, names[0], base_xyz, base_rpy, (0, 0, 1), _FINGER_LIMITS),
-            revolute(
-                finger, 1, names[0], names[1], (0, 0, 0.0164), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
-            ),
-            revolute(
-                finger, 2, names[1], names[2], (0, 0, 0.054), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
-            ),
-            revolute(
-                finger, 3, names[2], names[3], (0, 0, 0.0384), (0, 0, 0), (0, 1, 0), _FINGER_LIMITS
-            ),
-            *biotac_joints,
-        ]
+        finger_links, finger_joints = _finger(finger)
+        links += finger_links
+        joints += finger_joints
+    thumb_links, thumb_joints = _thumb()
+    return links + thumb_links, joints + thumb_joints
 
+
+def _palm() -> Link:
+    """The palm: its front (S1) and the BioTac back cover behind it (M)."""
+    return Link(
+        PALM_LINK,
+        0.415,  # S3b
+        [
+            box((0.0408, 0.1130, 0.0950), (-0.0093, 0.0, -0.0475)),  # palm front (S1)
+            box((0.0574, 0.1174, 0.0880), (-0.0582, 0.0, -0.0415)),  # BioTac back cover (M)
+        ],
+        _GREY,
+    )
+
+
+def _revolute(finger: str, k: int, parent: str, child: str, xyz, rpy, axis, limits) -> Joint:
+    """Joint ``k`` of ``finger`` (``limits[k]`` rad, the hand's velocity limit)."""
+    lo, hi = limits[k]
+    return Joint(
+        f"{finger}_joint_{k}",
+        "revolute",
+        parent,
+        child,
+        xyz,
+        rpy,
+        axis,
+        lo,
+        hi,
+        HAND_VELOCITY,
+    )
+
+
+def _finger(finger: str) -> tuple[list[Link], list[Joint]]:
+    """Links 0-3 of the index, middle or ring ``finger`` with its BioTac on link 3, and their
+    joints (joint 0 the spread about z on the palm, 1-3 the flexions about y)."""
+    names = [f"{finger}_link_{k}" for k in range(4)]
+    base_xyz, base_rpy = _FINGER_BASES[finger]
+    biotac_shapes, biotac_links, biotac_joints = _biotac(finger, names[3], 0.0)
+    links = [
+        Link(names[0], 0.0119, [box((0.0196, 0.0275, 0.0164), (0, 0, 0.0082))], _DARK),
+        Link(names[1], 0.065, [box((0.0196, 0.0275, 0.054), (0, 0, 0.027))], _DARK),
+        Link(names[2], 0.0355, [box((0.0196, 0.0275, 0.0384), (0, 0, 0.0192))], _DARK),
+        Link(
+            names[3],
+            0.0096 + _BIOTAC_MASS - _BIOTAC_SKIN_MASS,
+            [box((0.0196, 0.0269, 0.022), (0, 0, 0.0047))] + biotac_shapes,  # S5 + M
+            _DARK,
+        ),
+        *biotac_links,
+    ]
+    limits = _FINGER_LIMITS
+    joints = [
+        _revolute(finger, 0, PALM_LINK, names[0], base_xyz, base_rpy, (0, 0, 1), limits),
+        _revolute(finger, 1, names[0], names[1], (0, 0, 0.0164), (0, 0, 0), (0, 1, 0), limits),
+        _revolute(finger, 2, names[1], names[2], (0, 0, 0.054), (0, 0, 0), (0, 1, 0), limits),
+        _revolute(finger, 3, names[2], names[3], (0, 0, 0.0384), (0, 0, 0), (0, 1, 0), limits),
+        *biotac_joints,
+    ]
+    return links, joints
+
+
+def _thumb() -> tuple[list[Link], list[Joint]]:
+    """Thumb links 0-3 with its BioTac on link 3 (raised ``_THUMB_BIOTAC_DZ``), and their
+    joints (0: the rotation about -x on the palm, 1: about z, 2-3: the flexions about y)."""
     names = [f"thumb_link_{k}" for k in range(4)]
     biotac_shapes, biotac_links, biotac_joints = _biotac("thumb", names[3], _THUMB_BIOTAC_DZ)
-    links += [
+    links = [
         Link(names[0], 0.0176, [box((0.0358, 0.034, 0.0455), (-0.0179, 0.009, 0.0145))], _DARK),
         Link(names[1], 0.0119, [box((0.0196, 0.0275, 0.0177), (0, 0, 0.00885))], _DARK),
         # S1 box is 0.0514 long; the BioTac thumb's joint 3 sits at 0.051 (S3a), so end it there
@@ -288,24 +302,14 @@ def hand_links_and_joints() -> tuple[list[Link], list[Joint]]:
         *biotac_links,
     ]
     thumb_xyz, thumb_rpy = _THUMB_BASE
-    joints += [
-        revolute("thumb", 0, PALM_LINK, names[0], thumb_xyz, thumb_rpy, (-1, 0, 0), _THUMB_LIMITS),
-        revolute(
-            "thumb",
-            1,
-            names[0],
-            names[1],
-            (-0.027, 0.005, 0.0399),
-            (0, 0, 0),
-            (0, 0, 1),
-            _THUMB_LIMITS,
+    limits = _THUMB_LIMITS
+    joints = [
+        _revolute("thumb", 0, PALM_LINK, names[0], thumb_xyz, thumb_rpy, (-1, 0, 0), limits),
+        _revolute(
+            "thumb", 1, names[0], names[1], (-0.027, 0.005, 0.0399), (0, 0, 0), (0, 0, 1), limits
         ),
-        revolute(
-            "thumb", 2, names[1], names[2], (0, 0, 0.0177), (0, 0, 0), (0, 1, 0), _THUMB_LIMITS
-        ),
-        revolute(
-            "thumb", 3, names[2], names[3], (0, 0, 0.051), (0, 0, 0), (0, 1, 0), _THUMB_LIMITS
-        ),
+        _revolute("thumb", 2, names[1], names[2], (0, 0, 0.0177), (0, 0, 0), (0, 1, 0), limits),
+        _revolute("thumb", 3, names[2], names[3], (0, 0, 0.051), (0, 0, 0), (0, 1, 0), limits),
         *biotac_joints,
     ]
     return links, joints

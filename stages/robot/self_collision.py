@@ -228,14 +228,6 @@ class HandSelfCollision:
         n_links = len({name for pair in colliding for name in pair})
         return SelfCollision(n_links, float(min_distance), tuple(colliding), closest)
 
-    def pair_distances(self, q, max_distance: float = QUERY_DISTANCE) -> np.ndarray:
-        """Bullet's signed distance (m) of every checked pair (:attr:`pairs` order) at joints
-        ``q`` (16,), capped at ``max_distance``: each pair asked, no cull, no memory (the
-        reference the sphere model is validated against)."""
-        self._set(q)
-        distances = [self._distance(a, b, max_distance) for a, b in self.pairs]
-        return np.array([max_distance if d is None else d for d in distances])
-
     def pair_distance(
         self, q, pair: tuple[str, str], max_distance: float = QUERY_DISTANCE
     ) -> float:

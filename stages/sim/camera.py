@@ -409,7 +409,8 @@ class _PaddedPoints:
     def padded_index(self, flat: np.ndarray) -> np.ndarray:
         """Padded flat indices of unpadded flat pixel indices (row * W + column)."""
         width = self.stride - 2
-        return (flat // width + 1) * self.stride + flat % width + 1
+        padded: np.ndarray = (flat // width + 1) * self.stride + flat % width + 1
+        return padded
 
 
 def _normals_at(points: _PaddedPoints, flat: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -444,7 +445,8 @@ def _incidence_at(depth: np.ndarray, intrinsics: CameraIntrinsics, flat: np.ndar
     length = np.sqrt(ru * ru + rv * rv + 1.0)  # |(u, v, 1)|, the unit viewing ray's scale
     with np.errstate(invalid="ignore"):
         cos = np.clip(-(nx * (ru / length) + ny * (rv / length) + nz * (1.0 / length)), -1.0, 1.0)
-    return np.arccos(cos)
+    angle: np.ndarray = np.arccos(cos)
+    return angle
 
 
 def _ray_slopes(intrinsics: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
@@ -508,7 +510,8 @@ def _discontinuities(depth: np.ndarray, jump: float, jump_per_metre: float) -> n
     with np.errstate(invalid="ignore"):
         diff = np.abs(neighbours - z[None])
     diff = np.where(np.isnan(diff), np.inf, diff)
-    return (depth > 0) & (diff.max(axis=0) > jump + jump_per_metre * depth)
+    edges: np.ndarray = (depth > 0) & (diff.max(axis=0) > jump + jump_per_metre * depth)
+    return edges
 
 
 def _as_nested_tuple(T: np.ndarray) -> tuple[tuple[float, ...], ...]:

@@ -40,7 +40,7 @@ import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -53,7 +53,9 @@ CONTROL_RATE_HZ = 100.0
 """Controller and BioTac sampling rate (paper §IV-D: the sensor is sampled at 100 Hz)."""
 
 
-def _bounded(default: Any, gt: float | None = None, ge: float | None = None, le=None):
+def _bounded(
+    default: Any, gt: float | None = None, ge: float | None = None, le: float | None = None
+) -> Any:
     """A dataclass field whose number (or each number of a tuple) must be within bounds; the
     loader checks them (:func:`load_sim_config`). Every number must be finite."""
     return field(default=default, metadata={"gt": gt, "ge": ge, "le": le})
@@ -68,9 +70,9 @@ class PhysicsConfig:
     """Time stepping and solver."""
 
     time_step: float = _bounded(1.0 / 300.0, gt=0.0)
-    """s. The probe found 1/240 s the most stable step for grasps (224/288 stable vs 167 at
-    1/500); 1/300 s is the nearest step that divides the 10 ms control period exactly, so each
-    control step is exactly 3 physics steps."""
+    """s. The probe found 1/240 s the most stable step for grasps (more stable grasps than at
+    1/500 s or 1/1000 s); 1/300 s is the nearest step that divides the 10 ms control period
+    exactly, so each control step is exactly 3 physics steps."""
     solver_iterations: int = _bounded(600, ge=1)
     """Iterations of Bullet's constraint solver per step. The probe: 10 is too few (tilt 21
     deg). A mechanics measurement decided 600: the palm of a lift (0.15 m smoothstep in 1.5 s,
@@ -105,7 +107,8 @@ class RobotContactConfig:
     links); ``None`` keeps the rigid contact (the default). A Hertz contact of the BioTac's FE
     material (E 1.5 MPa, nu 0.317; facts [S5]) on the 9 mm skin gives a secant 6.1e3 N/m at
     5 N (with ~31 N*s/m, critical for a 40 g fingertip): re-executing stored plans with it
-    lifted no more grasps (11/54 and 14/54 against 13 and 14 rigid), so it stays off."""
+    lifted no more grasps than the rigid contact, so it stays off (measured:
+    docs/design-measurements.md, "RobotContactConfig.skin_contact_stiffness")."""
     skin_contact_damping: float | None = _bounded(None, ge=0.0)
     """N*s/m; set together with ``skin_contact_stiffness``."""
 
@@ -139,7 +142,7 @@ class DriveConfig:
     arm_velocity_gain: float = _bounded(1.0, ge=0.0)
     hand_effort: float = _bounded(0.7, ge=0.0)
     """N*m, the motor cap of each of the 16 Allegro joints. The probe: a 0.6 kg object needs
-    >= 0.7 N*m (0.35 N*m lifted it 6 of 24 times); S1's 15 N*m is not a motor spec."""
+    >= 0.7 N*m (half that lifted it seldom); S1's 15 N*m is not a motor spec."""
     arm_effort: tuple[float, float, float, float, float, float, float] = _bounded(
         (176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0), ge=0.0
     )
@@ -395,7 +398,7 @@ class SimConfig:
         """Every value as a JSON-ready dict (tuples as lists, ``None`` as null); the inverse of
         :meth:`from_record`. ``engine`` and ``mujoco`` are left out for PyBullet (the records
         of PyBullet runs stay what they were before the MuJoCo backend)."""
-        record = _to_record(self)
+        record: dict[str, Any] = _to_record(self)
         if self.engine == "pybullet":
             del record["engine"], record["mujoco"]
         return record
@@ -443,10 +446,10 @@ def load_sim_config(path: Path | str | None) -> SimConfig:
     return _build(SimConfig, raw, str(path), complete=False)
 
 
-def _build(cls, raw: Any, source: str, complete: bool):
+def _build(cls: type[SimConfig], raw: Any, source: str, complete: bool) -> SimConfig:
     if not isinstance(raw, Mapping):
         raise InputError(f"{source}: expected a table of physics settings, got {_kind(raw)}")
-    config = _parse_dataclass(cls, raw, cls(), "", source, complete)
+    config: SimConfig = _parse_dataclass(cls, raw, cls(), "", source, complete)
     try:
         _ = config.steps_per_control
     except ValueError:
@@ -457,7 +460,9 @@ def _build(cls, raw: Any, source: str, complete: bool):
     return config
 
 
-def _parse_dataclass(cls, raw: Mapping, base, prefix: str, source: str, complete: bool):
+def _parse_dataclass(
+    cls: Any, raw: Mapping[str, Any], base: Any, prefix: str, source: str, complete: bool
+) -> Any:
     """``base`` (an instance of ``cls``) with the keys of ``raw`` replaced, checked."""
     hints = typing.get_type_hints(cls)
     by_name = {f.name: f for f in fields(cls)}
@@ -477,7 +482,15 @@ def _parse_dataclass(cls, raw: Mapping, base, prefix: str, source: str, complete
         raise InputError(f"{source}: {prefix.rstrip('.') or 'config'}: {err}") from None
 
 
-def _parse_value(hint, value, base, metadata, name: str, source: str, complete: bool):
+def _parse_value(
+    hint: Any,
+    value: Any,
+    base: Any,
+    metadata: Mapping[str, Any] | None,
+    name: str,
+    source: str,
+    complete: bool,
+) -> Any:
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     if is_dataclass(hint):
         if not isinstance(value, Mapping):
@@ -516,7 +529,9 @@ def _parse_value(hint, value, base, metadata, name: str, source: str, complete: 
     return _parse_scalar(hint, value, metadata, name, source)
 
 
-def _parse_scalar(hint, value, metadata, name: str, source: str):
+def _parse_scalar(
+    hint: Any, value: Any, metadata: Mapping[str, Any] | None, name: str, source: str
+) -> Any:
     if hint is str:
         if not isinstance(value, str):
             raise InputError(f"{source}: {name}: expected a name in quotes, got {_kind(value)}")
@@ -525,6 +540,7 @@ def _parse_scalar(hint, value, metadata, name: str, source: str):
         if not isinstance(value, bool):
             raise InputError(f"{source}: {name}: expected true or false, got {_kind(value)}")
         return value
+    number: float
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(f"{source}: {name}: expected an integer, got {_kind(value)}")
@@ -539,11 +555,12 @@ def _parse_scalar(hint, value, metadata, name: str, source: str):
             raise InputError(f"{source}: {name}: must be finite, got {number!r}")
     else:  # pragma: no cover - a field type the loader does not know
         raise TypeError(f"unsupported config field type {hint!r} of {name}")
-    for bound, ok, text in (
+    checks: tuple[tuple[str, Callable[[float], bool], str], ...] = (
         ("gt", lambda b: number > b, ">"),
         ("ge", lambda b: number >= b, ">="),
         ("le", lambda b: number <= b, "<="),
-    ):
+    )
+    for bound, ok, text in checks:
         limit = (metadata or {}).get(bound)
         if limit is not None and not ok(limit):
             raise InputError(f"{source}: {name}: must be {text} {limit:g}, got {number!r}")

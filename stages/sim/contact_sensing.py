@@ -20,11 +20,16 @@ index, middle, ring, thumb.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stages.robot.description import SKIN_LINKS
+
+if TYPE_CHECKING:
+    from stages.sim.protocol import SimWorld
 
 POSITION_SIGMA_MM = 2.0
 """mm per tangent axis, the BioTac's contact-location error. ESTIMATE of the order of the
@@ -78,7 +83,7 @@ class SensedContacts:
         return SensedContacts(self.touching.copy(), self.points @ R.T + t, self.inward @ R.T, frame)
 
 
-def simulated_contacts(world, bodies) -> SensedContacts:
+def simulated_contacts(world: SimWorld, bodies: Sequence[int]) -> SensedContacts:
     """The true contact of every BioTac skin with any of ``bodies`` now (world frame): the
     force-weighted mean of the skin's contact points (their mean when none presses) and the
     unit inward normal (the normalised force-weighted mean of the engine's contact normals,
@@ -105,7 +110,7 @@ def simulated_contacts(world, bodies) -> SensedContacts:
 
 
 def sense_contacts(
-    skins, rng: np.random.Generator, config: SensingConfig | None = None
+    skins: SensedContacts, rng: np.random.Generator, config: SensingConfig | None = None
 ) -> SensedContacts:
     """What the BioTacs report of the true contacts ``skins`` (``touching`` (4,), ``points``
     (4, 3) m, ``inward`` (4, 3) unit normals; e.g. :func:`simulated_contacts`): each touching

@@ -37,10 +37,13 @@ in the API are (x, y, z, w) as in the rest of the tree (MuJoCo's own are w first
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, Self
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from stages.errors import InputError
 from stages.geometry.rigid import invert, to_matrix
@@ -61,7 +64,10 @@ from stages.sim.tactile import BioTacArray, BioTacConfig
 from stages.sim.world import BodyPose, ContactPoint, HandCommands
 
 if TYPE_CHECKING:
+    from stages.objects.contact import ContactParams
     from stages.objects.model import ObjectModel
+    from stages.objects.parts import Part
+    from stages.sim.protocol import SimWorld, SubstepHook
 
 ARM_ARMATURE = 1.0e4
 """kg*m^2 on each arm joint: makes the prescribed arm immovable by contact within a physics
@@ -70,7 +76,7 @@ SKIN_PRIORITY, ROBOT_PRIORITY = 2, 1
 """Geom priorities: a contact takes the higher-priority geom's friction and solver settings."""
 
 
-def combined_friction(a, b) -> list[float]:
+def combined_friction(a: tuple[float, float, float], b: tuple[float, float, float]) -> list[float]:
     """A contact pair's (sliding, torsional m, rolling m) friction from its two surfaces' own
     ``(mu, spinning, rolling)`` as Bullet combines them (``btManifoldResult::
     calculateCombined*``): mu_a mu_b, s_a mu_b + s_b mu_a, r_a mu_b + r_b mu_a; MuJoCo takes a
@@ -79,12 +85,12 @@ def combined_friction(a, b) -> list[float]:
     return [mu_a * mu_b, s_a * mu_b + s_b * mu_a, r_a * mu_b + r_b * mu_a]
 
 
-def _wxyz(quaternion_xyzw) -> np.ndarray:
+def _wxyz(quaternion_xyzw: Sequence[float] | np.ndarray) -> np.ndarray:
     x, y, z, w = quaternion_xyzw
     return np.array([w, x, y, z], float)
 
 
-def _xyzw(quaternion_wxyz) -> np.ndarray:
+def _xyzw(quaternion_wxyz: Sequence[float] | np.ndarray) -> np.ndarray:
     w, x, y, z = quaternion_wxyz
     return np.array([x, y, z, w], float)
 
@@ -104,10 +110,12 @@ class _ObjectBody:
     T_obj_com: np.ndarray
     mass: float
     moments: np.ndarray
-    parts: tuple
+    parts: tuple[Part, ...]
 
 
-def _object_bodies(model) -> tuple[list[_ObjectBody], list[tuple[int, int, np.ndarray]]]:
+def _object_bodies(
+    model: ObjectModel,
+) -> tuple[list[_ObjectBody], list[tuple[int, int, np.ndarray]]]:
     """The bodies of ``model`` and its ball joints (body a, body b, anchor (3,) in a's COM
     frame): one body for a rigid object, the links of a chain joined at their ends."""
     from stages.objects.chain import ChainObject
@@ -131,14 +139,14 @@ def _object_bodies(model) -> tuple[list[_ObjectBody], list[tuple[int, int, np.nd
     raise InputError(f"the MuJoCo engine cannot build objects of type {type(model).__name__}")
 
 
-def _parts_in(part, T_obj_link: np.ndarray) -> tuple:
+def _parts_in(part: Part, T_obj_link: np.ndarray) -> tuple[Part, ...]:
     """``part`` (posed in a link frame) re-posed in the object frame by ``T_obj_link``."""
     from dataclasses import replace
 
     from stages.geometry.rigid import from_matrix
 
     position, orientation = from_matrix(T_obj_link @ part.T_obj_part())
-    return (replace(part, position=tuple(position), orientation=tuple(orientation)),)
+    return (replace(part, position=position, orientation=orientation),)
 
 
 class MujocoObject(SpawnedObject):
@@ -155,7 +163,8 @@ class MujocoObject(SpawnedObject):
         m = self.world.model
         return int(m.jnt_dofadr[m.body_jntadr[self.body_ids[index]]])
 
-    def base_pose(self, index: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    # arrays where PyBullet's are tuples: both read as sequences of floats
+    def base_pose(self, index: int = 0) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[override]
         d, body = self.world.data, self.body_ids[index]
         return d.xpos[body].copy(), _xyzw(d.xquat[body])
 
@@ -230,7 +239,7 @@ class MujocoWorld(HandCommands):
         self._steps_per_control = self.config.steps_per_control
         self._dt = self.config.physics.time_step
         self._make_setpoints()
-        self._substep_hooks: list = []
+        self._substep_hooks: list[SubstepHook] = []
         self.spec = self._make_spec(robot, T_world_palm)
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -246,7 +255,7 @@ class MujocoWorld(HandCommands):
 
     # ----------------------------------------------------------------------------- building
 
-    def _make_spec(self, robot, T_world_palm):
+    def _make_spec(self, robot: str | None, T_world_palm: np.ndarray | None) -> Any:
         mj, cfg = self._mj, self.config
         if robot == "full":
             spec = mj.MjSpec.from_file(str(data_path("robots", ROBOT_URDF)))
@@ -312,7 +321,14 @@ class MujocoWorld(HandCommands):
         self._set_contacts(spec, object_friction=1.0, spinning=0.0, rolling=0.0, solref=None)
         return spec
 
-    def _set_contacts(self, spec, object_friction, spinning, rolling, solref) -> None:
+    def _set_contacts(
+        self,
+        spec: Any,
+        object_friction: float,
+        spinning: float,
+        rolling: float,
+        solref: Sequence[float] | None,
+    ) -> None:
         """Every robot and table geom's friction for a pair with an object of lateral friction
         ``object_friction`` (spinning, rolling m; :func:`combined_friction`), and every geom's
         solver settings (``solref`` (2,): the object's compliant contact; None: the config's)."""
@@ -335,7 +351,7 @@ class MujocoWorld(HandCommands):
                 geom.priority, geom.condim = ROBOT_PRIORITY, 3
                 geom.friction = combined_friction((rc.link_lateral_friction, 0, 0), obj)
 
-    def _index(self, robot) -> None:
+    def _index(self, robot: str | None) -> None:
         m = self.model
         if robot is None:
             return
@@ -400,10 +416,15 @@ class MujocoWorld(HandCommands):
     def close(self) -> None:
         self.model = self.data = None
 
-    def __enter__(self) -> MujocoWorld:
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     def forward(self) -> None:
@@ -424,18 +445,45 @@ class MujocoWorld(HandCommands):
         does (its contact from ``config.object_contact``); one object per world."""
         from stages.geometry.rigid import yaw_quaternion
 
-        mj = self._mj
         if self.spawned is not None:
             raise ValueError("a MuJoCo world holds one object")
         xy = self.config.object_xy if xy is None else xy
         position = model.resting_position(xy, self.config.table.top_z)
-        T_world_obj = to_matrix(position, yaw_quaternion(yaw))
+        T_world_obj = to_matrix(position, yaw_quaternion(yaw))  # type: ignore[arg-type]
         contact = self.config.object_contact.for_object(model.name, model.mass)
         bodies, joints = _object_bodies(model)
         solref = None
         if contact.contact_stiffness is not None:  # the spring's period and damping ratio
             k, b, mass = contact.contact_stiffness, contact.contact_damping, model.mass
             solref = [float(np.sqrt(mass / k)), float(b / (2.0 * np.sqrt(k * mass)))]
+        names = self._add_object_bodies(bodies, joints, T_world_obj)
+        self._set_object_contact(contact, solref)
+        self.model, self.data = self.spec.recompile(self.model, self.data)
+        ids = tuple(self.model.body(n).id for n in names)
+        spawned = MujocoObject(
+            model.name,
+            None,  # type: ignore[arg-type]  # no PyBullet client
+            ids[0],
+            ids,
+            (),
+            tuple(b.T_obj_com for b in bodies),
+            _hulls_com(bodies),
+        )
+        object.__setattr__(spawned, "world", self)  # (a frozen dataclass)
+        self.spawned = spawned
+        self._runtime_parameters()
+        self.forward()
+        return spawned
+
+    def _add_object_bodies(
+        self,
+        bodies: list[_ObjectBody],
+        joints: list[tuple[int, int, np.ndarray]],
+        T_world_obj: np.ndarray,
+    ) -> list[str]:
+        """Add an object's ``bodies`` (free, posed by ``T_world_obj`` (4, 4)) and the ball
+        ``joints`` between them to the spec; returns the bodies' names."""
+        mj = self._mj
         names = []
         for k, body in enumerate(bodies):
             T = T_world_obj @ body.T_obj_com
@@ -463,6 +511,11 @@ class MujocoWorld(HandCommands):
                 data=list(anchor) + [0.0] * 9,
             )
             self.spec.add_exclude(bodyname1=names[a], bodyname2=names[bb])
+        return names
+
+    def _set_object_contact(self, contact: ContactParams, solref: list[float] | None) -> None:
+        """The object geoms' friction from ``contact``, the robot's and the table's for a pair
+        with it (:meth:`_set_contacts`, with the object's ``solref`` or None)."""
         for geom in self.spec.geoms:
             if geom.parent is not None and geom.parent.name.startswith("object"):
                 geom.friction = [
@@ -479,22 +532,6 @@ class MujocoWorld(HandCommands):
             solref,
         )
         self._object_friction = contact.lateral_friction
-        self.model, self.data = self.spec.recompile(self.model, self.data)
-        ids = tuple(self.model.body(n).id for n in names)
-        spawned = MujocoObject(
-            model.name,
-            None,
-            ids[0],
-            ids,
-            (),
-            tuple(b.T_obj_com for b in bodies),
-            _hulls_com(bodies),
-        )
-        object.__setattr__(spawned, "world", self)  # (a frozen dataclass)
-        self.spawned = spawned
-        self._runtime_parameters()
-        self.forward()
-        return spawned
 
     def _remove_object(self, spawned: MujocoObject) -> None:
         """Delete ``spawned``'s bodies and everything added with them from the spec, recompile
@@ -517,7 +554,7 @@ class MujocoWorld(HandCommands):
         self._runtime_parameters()
         self.forward()
 
-    def _add_part(self, body, part, T_com_obj: np.ndarray, name: str) -> None:
+    def _add_part(self, body: Any, part: Part, T_com_obj: np.ndarray, name: str) -> None:
         """One collision piece of an object (object frame) as geoms of ``body`` (COM frame)."""
         mj = self._mj
         if part.kind == "mesh":
@@ -544,7 +581,7 @@ class MujocoWorld(HandCommands):
 
     # ----------------------------------------------------------------------------- contacts
 
-    def contact_points(self, bodies, link: str | None = None) -> list[ContactPoint]:
+    def contact_points(self, bodies: Sequence[int], link: str | None = None) -> list[ContactPoint]:
         """The contacts of the last physics step between the robot (or its link ``link``) and
         any of ``bodies`` (object body ids), in the order MuJoCo lists them."""
         mj, m, d = self._mj, self.model, self.data
@@ -570,7 +607,7 @@ class MujocoWorld(HandCommands):
             )
         return out
 
-    def table_force(self, bodies) -> float:
+    def table_force(self, bodies: Sequence[int]) -> float:
         """N, the table's summed normal push on ``bodies`` in the last physics step."""
         mj, m, d = self._mj, self.model, self.data
         wanted, force, total = set(bodies), np.zeros(6), 0.0
@@ -583,11 +620,11 @@ class MujocoWorld(HandCommands):
                 total += max(float(force[0]), 0.0)
         return total
 
-    def object_mass(self, bodies) -> float:
+    def object_mass(self, bodies: Sequence[int]) -> float:
         """kg, the summed mass of ``bodies``."""
         return float(sum(self.model.body_mass[b] for b in bodies))
 
-    def object_friction(self, bodies) -> float:
+    def object_friction(self, bodies: Sequence[int]) -> float:
         """The spawned object's lateral friction coefficient."""
         return self._object_friction
 
@@ -623,7 +660,7 @@ class MujocoWorld(HandCommands):
             self._hand_target = self.hand_joint_positions()
             self._hand_setpoint.reset(self._hand_target)
 
-    def reset_joints(self, q_hand=None, q_arm=None) -> None:
+    def reset_joints(self, q_hand: ArrayLike | None = None, q_arm: ArrayLike | None = None) -> None:
         """Teleport joints (no dynamics) and make the motors hold them."""
         d = self.data
         if q_hand is not None:
@@ -635,27 +672,27 @@ class MujocoWorld(HandCommands):
             d.qvel[self._arm_v] = 0.0
             self._arm_setpoint.reset(q_arm)
         self.forward()
-        self.command(q_hand, q_arm)
+        self.command_positions(q_hand, q_arm)
 
-    def command(
+    def _command(
         self,
-        q_hand=None,
-        q_arm=None,
-        hand_efforts=None,
-        hand_torque=None,
-        hand_gains: tuple[np.ndarray, np.ndarray] | None = None,
-        arm_next=None,
+        q_hand: ArrayLike | None,
+        q_arm: ArrayLike | None,
+        hand_efforts: ArrayLike | None,
+        hand_torque: ArrayLike | None,
+        hand_gains: tuple[ArrayLike, ArrayLike] | None,
+        arm_next: ArrayLike | None,
     ) -> None:
-        """As :meth:`stages.sim.world.World.command`: hand (16,) and arm (7,) position targets,
+        """As :meth:`stages.sim.world.World._command`: hand (16,) and arm (7,) position targets,
         rad; ``hand_efforts`` (16,) N*m lower caps; with the joint PD a feedforward torque
         (16,) N*m and full gain matrices (16, 16); ``arm_next`` the arm's next command on a
         planned path."""
-        self._refuse_torque_without_pd(hand_torque, hand_gains)
         if q_hand is not None:
             caps = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
             if not np.array_equal(caps, self._hand_caps):
                 self._hand_caps = caps
                 self.model.actuator_forcerange[self._hand_act] = np.stack([-caps, caps], 1)
+            assert self._hand_target is not None
             self._hand_setpoint.command(self._hand_target)
             if not (self._joint_pd or self.config.drive.smooth_targets):
                 self.data.ctrl[self._hand_act] = self._hand_target
@@ -664,11 +701,13 @@ class MujocoWorld(HandCommands):
 
     def hand_joint_positions(self) -> np.ndarray:
         """(16,) measured hand joints, rad."""
-        return self.data.qpos[self._hand_q].copy()
+        q: np.ndarray = self.data.qpos[self._hand_q].copy()
+        return q
 
     def hand_joint_torques(self) -> np.ndarray:
         """(16,) N*m, the hand motors' torques of the last physics step."""
-        return self.data.actuator_force[self._hand_act].copy()
+        torque: np.ndarray = self.data.actuator_force[self._hand_act].copy()
+        return torque
 
     def arm_joint_targets(self) -> np.ndarray:
         """(7,) rad, the arm's last command (the measured joints before any): where a planned
@@ -678,7 +717,8 @@ class MujocoWorld(HandCommands):
 
     def arm_joint_positions(self) -> np.ndarray:
         """(7,) measured arm joints, rad."""
-        return self.data.qpos[self._arm_q].copy()
+        q: np.ndarray = self.data.qpos[self._arm_q].copy()
+        return q
 
     def link_pose(self, name: str) -> BodyPose:
         """World pose of a robot link's URDF frame."""
@@ -734,11 +774,11 @@ class MujocoWorld(HandCommands):
         for hook in self._substep_hooks:
             hook()
 
-    def add_substep_hook(self, hook) -> None:
+    def add_substep_hook(self, hook: SubstepHook) -> None:
         """As :meth:`stages.sim.world.World.add_substep_hook`."""
         self._substep_hooks.append(hook)
 
-    def remove_substep_hook(self, hook) -> None:
+    def remove_substep_hook(self, hook: SubstepHook) -> None:
         self._substep_hooks.remove(hook)
 
     def control_step(self) -> np.ndarray | None:
@@ -771,3 +811,8 @@ def _hulls_com(bodies: list[_ObjectBody]) -> tuple[np.ndarray, ...]:
         T = invert(body.T_obj_com)
         hulls.append(points @ T[:3, :3].T + T[:3, 3])
     return tuple(hulls)
+
+
+def _conforms(world: MujocoWorld) -> SimWorld:
+    """(For the type checker: fails when :class:`MujocoWorld` drifts from the protocol.)"""
+    return world

@@ -26,12 +26,20 @@ gravity is ramped in over ``gravity_ramp`` s (released gently, as the anchors' p
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
 
 from stages.sim.config import SimConfig
+
+if TYPE_CHECKING:
+    from stages.sim.world import World
+
+Timing = tuple[float, float, float, float]
+"""s: press time, gravity ramp, hold time, creep window (:func:`pinch`'s)."""
 
 SKIN_RADIUS = 0.009
 """m, the BioTac skin capsule's radius (:mod:`stages.robot.description`)."""
@@ -89,7 +97,7 @@ def pinch(
     its centre; see the module docstring. ``pad``: ``skin`` (the capsule, axis vertical) or
     ``tip`` (a sphere of the skin's radius). The engine is ``config.engine``'s (MuJoCo:
     :func:`_pinch_mujoco`, the same rig with :mod:`stages.sim.mujoco_world`'s contact)."""
-    from stages.sim.world import World, apply_skin_contact
+    from stages.sim.world import World
 
     cfg = config or SimConfig()
     if pad not in ("skin", "tip"):
@@ -98,71 +106,94 @@ def pinch(
     if cfg.engine == "mujoco":
         return _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing)
     world = World(cfg, robot=None)
-    c = world.client
     try:
-        centre = np.array([0.0, 0.0, 0.6])
-        half = np.asarray(box_size, float) / 2
-        box_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
-        box = p.createMultiBody(
-            mass,
-            box_shape,
-            -1,
-            centre.tolist(),
-            baseInertialFramePosition=[0.0, com_offset, 0.0],
-            physicsClientId=c,
-        )
-        from stages.objects.contact import apply_contact
-
-        apply_contact(cfg.object_contact.default, c, box, -1)
-        if pad == "skin":
-            pad_shape = p.createCollisionShape(
-                p.GEOM_CAPSULE, radius=SKIN_RADIUS, height=SKIN_LENGTH, physicsClientId=c
-            )
-        else:
-            pad_shape = p.createCollisionShape(p.GEOM_SPHERE, radius=SKIN_RADIUS, physicsClientId=c)
-        gap = half[0] + SKIN_RADIUS + 0.001  # pad centre 1 mm off the face
-        rig = p.createMultiBody(
-            0.0,
-            -1,
-            -1,
-            centre.tolist(),
-            linkMasses=[PAD_MASS, PAD_MASS],
-            linkCollisionShapeIndices=[pad_shape, pad_shape],
-            linkVisualShapeIndices=[-1, -1],
-            linkPositions=[[-gap, 0.0, 0.0], [gap, 0.0, 0.0]],
-            linkOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],
-            linkInertialFramePositions=[[0, 0, 0], [0, 0, 0]],
-            linkInertialFrameOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],
-            linkParentIndices=[0, 0],
-            linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC],
-            linkJointAxis=[[1, 0, 0], [-1, 0, 0]],  # + pushes each pad towards the box
-            physicsClientId=c,
-        )
-        for link in (0, 1):
-            apply_skin_contact(cfg.robot_contact, c, rig, link)
-            p.setJointMotorControl2(rig, link, p.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
-            p.changeDynamics(rig, link, jointDamping=0.0, physicsClientId=c)
-        p.setCollisionFilterPair(rig, world.table, -1, -1, 0, physicsClientId=c)
-
-        def step(force: float, gravity: float) -> None:
-            p.setGravity(0, 0, gravity, physicsClientId=c)
-            for link in (0, 1):
-                p.setJointMotorControl2(rig, link, p.TORQUE_CONTROL, force=force, physicsClientId=c)
-            p.stepSimulation(physicsClientId=c)
-
-        drop, creep, turn = _sequence(
-            step, lambda: _com_height_and_roll(c, box), normal_force, cfg, timing
-        )
-        forces = tuple(
-            float(sum(cp[9] for cp in p.getContactPoints(rig, box, link, -1, physicsClientId=c)))
-            for link in (0, 1)
-        )
-        return PinchResult(drop, creep, turn, forces)
+        return _pinch_pybullet(world, mass, normal_force, cfg, pad, box_size, com_offset, timing)
     finally:
         world.close()
 
 
-def _sequence(step, height_and_roll, normal_force: float, cfg, timing) -> tuple[float, ...]:
+def _pinch_pybullet(
+    world: World,
+    mass: float,
+    normal_force: float,
+    cfg: SimConfig,
+    pad: str,
+    box_size: tuple[float, float, float],
+    com_offset: float,
+    timing: Timing,
+) -> PinchResult:
+    """:func:`pinch` on PyBullet, in ``world`` (a table only)."""
+    from stages.sim.world import apply_skin_contact
+
+    c = world.client
+    centre = np.array([0.0, 0.0, 0.6])
+    half = np.asarray(box_size, float) / 2
+    box_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+    box = p.createMultiBody(
+        mass,
+        box_shape,
+        -1,
+        centre.tolist(),
+        baseInertialFramePosition=[0.0, com_offset, 0.0],
+        physicsClientId=c,
+    )
+    from stages.objects.contact import apply_contact
+
+    apply_contact(cfg.object_contact.default, c, box, -1)
+    if pad == "skin":
+        pad_shape = p.createCollisionShape(
+            p.GEOM_CAPSULE, radius=SKIN_RADIUS, height=SKIN_LENGTH, physicsClientId=c
+        )
+    else:
+        pad_shape = p.createCollisionShape(p.GEOM_SPHERE, radius=SKIN_RADIUS, physicsClientId=c)
+    gap = half[0] + SKIN_RADIUS + 0.001  # pad centre 1 mm off the face
+    rig = p.createMultiBody(
+        0.0,
+        -1,
+        -1,
+        centre.tolist(),
+        linkMasses=[PAD_MASS, PAD_MASS],
+        linkCollisionShapeIndices=[pad_shape, pad_shape],
+        linkVisualShapeIndices=[-1, -1],
+        linkPositions=[[-gap, 0.0, 0.0], [gap, 0.0, 0.0]],
+        linkOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],
+        linkInertialFramePositions=[[0, 0, 0], [0, 0, 0]],
+        linkInertialFrameOrientations=[[0, 0, 0, 1], [0, 0, 0, 1]],
+        linkParentIndices=[0, 0],
+        linkJointTypes=[p.JOINT_PRISMATIC, p.JOINT_PRISMATIC],
+        linkJointAxis=[[1, 0, 0], [-1, 0, 0]],  # + pushes each pad towards the box
+        physicsClientId=c,
+    )
+    for link in (0, 1):
+        apply_skin_contact(cfg.robot_contact, c, rig, link)
+        p.setJointMotorControl2(rig, link, p.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
+        p.changeDynamics(rig, link, jointDamping=0.0, physicsClientId=c)
+    p.setCollisionFilterPair(rig, world.table, -1, -1, 0, physicsClientId=c)
+
+    def step(force: float, gravity: float) -> None:
+        p.setGravity(0, 0, gravity, physicsClientId=c)
+        for link in (0, 1):
+            p.setJointMotorControl2(rig, link, p.TORQUE_CONTROL, force=force, physicsClientId=c)
+        p.stepSimulation(physicsClientId=c)
+
+    drop, creep, turn = _sequence(
+        step, lambda: _com_height_and_roll(c, box), normal_force, cfg, timing
+    )
+
+    def pad_force(link: int) -> float:
+        hits = p.getContactPoints(rig, box, link, -1, physicsClientId=c)
+        return float(sum(cp[9] for cp in hits))
+
+    return PinchResult(drop, creep, turn, (pad_force(0), pad_force(1)))
+
+
+def _sequence(
+    step: Callable[[float, float], None],
+    height_and_roll: Callable[[], tuple[float, float]],
+    normal_force: float,
+    cfg: SimConfig,
+    timing: Timing,
+) -> tuple[float, float, float]:
     """The pinch's sequence on either engine: ``step(force N, gravity m/s^2)`` one physics step,
     ``height_and_roll()`` the box's (COM height m, roll rad). Returns (drop m, creep m, turn
     deg) as :class:`PinchResult` defines them."""
@@ -188,7 +219,15 @@ def _sequence(step, height_and_roll, normal_force: float, cfg, timing) -> tuple[
     return float(z0 - z1), float(z_window - z1), abs(math.degrees(roll1 - roll0))
 
 
-def _pinch_mujoco(mass, normal_force, cfg, pad, box_size, com_offset, timing) -> PinchResult:
+def _pinch_mujoco(
+    mass: float,
+    normal_force: float,
+    cfg: SimConfig,
+    pad: str,
+    box_size: tuple[float, float, float],
+    com_offset: float,
+    timing: Timing,
+) -> PinchResult:
     """:func:`pinch` on MuJoCo: the same pads, box, forces and sequence; contact, cones and
     solver as :class:`stages.sim.mujoco_world.MujocoWorld` sets them."""
     import mujoco

@@ -25,6 +25,7 @@ Units: rad, rad/s, s.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class JointSetpoint:
@@ -52,13 +53,13 @@ class JointSetpoint:
         """(J,) rad, the last command (None before the first)."""
         return self._to
 
-    def reset(self, q) -> None:
+    def reset(self, q: ArrayLike) -> None:
         """Stand still at ``q`` (J,) rad (a teleport: no motion from the previous setpoint)."""
         self._from = self._to = np.asarray(q, float).copy()
         self._v_from = self._v_to = np.zeros_like(self._to)
         self._k = self.substeps + 1
 
-    def command(self, q, q_next=None) -> None:
+    def command(self, q: ArrayLike, q_next: ArrayLike | None = None) -> None:
         """A new command ``q`` (J,) rad, reached at the end of the next control period; the
         motion starts from where the setpoint is now, at its current velocity. ``q_next`` (J,)
         rad, the command after this one when it is known (a planned path): the segment is a
@@ -81,11 +82,13 @@ class JointSetpoint:
 
     def position(self) -> np.ndarray:
         """(J,) rad, the setpoint after the physics steps taken since the last command."""
+        assert self._to is not None and self._from is not None and self._v_from is not None
         if not self.smooth or self._k >= self.substeps:
             return self._to
         s, T = self._s(), self.period
         if self._v_to is None:
-            return self._from + (self._to - self._from) * s
+            q: np.ndarray = self._from + (self._to - self._from) * s
+            return q
         h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
         return h00 * self._from + h10 * T * self._v_from + h01 * self._to + h11 * T * self._v_to
@@ -93,10 +96,12 @@ class JointSetpoint:
     def velocity(self) -> np.ndarray:
         """(J,) rad/s, the setpoint's velocity now (zero once a period passed without a
         command, or for the stepped drive)."""
+        assert self._to is not None and self._from is not None and self._v_from is not None
         if not self.smooth or self._k > self.substeps:
             return np.zeros_like(self._to)
         if self._v_to is None:
-            return (self._to - self._from) / self.period
+            dq: np.ndarray = (self._to - self._from) / self.period
+            return dq
         s, T = self._s(), self.period
         d00, d10 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1
         d01, d11 = -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
@@ -105,6 +110,7 @@ class JointSetpoint:
     def advance(self) -> tuple[np.ndarray, np.ndarray]:
         """The setpoint ``(q_ref (J,) rad, dq_ref (J,) rad/s)`` for the next physics step."""
         self._k += 1
+        assert self._to is not None
         if not self.smooth:
             return self._to, np.zeros_like(self._to)
         return self.position(), self.velocity()

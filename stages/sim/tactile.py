@@ -49,12 +49,14 @@ class BioTacArray:
 
     Call :meth:`physics_step` after every ``p.stepSimulation`` and :meth:`sample` at the control
     rate. Pressures in Pa, counts as raw ADC integers, finger order index, middle, ring, thumb.
+    ``client`` and ``robot``: PyBullet's client and robot body (None on another engine, whose
+    world gives :meth:`physics_step` the skins' forces).
     """
 
     def __init__(
         self,
-        client: int,
-        robot: int,
+        client: int | None,
+        robot: int | None,
         skin_links: list[int],
         time_step: float,
         config: BioTacConfig | None = None,

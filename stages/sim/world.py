@@ -17,11 +17,14 @@ load; :meth:`World.spawn_object` gives an object its contact from ``config.objec
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from types import TracebackType
+from typing import TYPE_CHECKING, Self
 
 import numpy as np
 import pybullet as p
+from numpy.typing import ArrayLike
 
 from stages.resources import data_path
 from stages.robot.description import (
@@ -39,6 +42,8 @@ from stages.sim.tactile import BioTacArray, BioTacConfig
 
 if TYPE_CHECKING:
     from stages.objects.model import ObjectModel, SpawnedObject
+    from stages.sim.protocol import SimWorld, SubstepHook
+    from stages.sim.setpoint import JointSetpoint
 
 log = logging.getLogger(__name__)
 
@@ -67,13 +72,75 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
 class HandCommands:
     """The hand's command state shared by both engines' worlds: the position target (16,) rad,
     the feedforward torque (16,) N*m and full gain matrices (16, 16) of a joint-PD command, and
-    the effort caps (16,) N*m in force (``hand_efforts`` must hold the configured caps)."""
+    the effort caps (16,) N*m in force (``hand_efforts`` must hold the configured caps); the
+    three drives' commands (:class:`stages.sim.protocol.SimWorld`), each a call of the world's
+    ``_command``."""
 
+    config: SimConfig
+    hand_efforts: np.ndarray
+    _hand_caps: np.ndarray
+    _kp: np.ndarray
+    _kd: np.ndarray
+    _hand_setpoint: JointSetpoint
+    _arm_setpoint: JointSetpoint
     _hand_target: np.ndarray | None = None
     _hand_torque: np.ndarray | None = None
     _hand_stiffness: np.ndarray | None = None
     _hand_damping: np.ndarray | None = None
     _joint_pd: bool = False
+
+    def _command(
+        self,
+        q_hand: ArrayLike | None,
+        q_arm: ArrayLike | None,
+        efforts: ArrayLike | None,
+        torque: ArrayLike | None,
+        gains: tuple[ArrayLike, ArrayLike] | None,
+        arm_next: ArrayLike | None,
+    ) -> None:
+        """The engine's command of the hand (``q_hand`` (16,) rad, None: none; ``efforts``
+        (16,) N*m lower caps or None; a joint-PD ``torque`` (16,) N*m and ``gains`` or None) and
+        the arm (``q_arm`` (7,) rad, ``arm_next`` (7,) rad or None)."""
+        raise NotImplementedError
+
+    def command_positions(
+        self,
+        q_hand: ArrayLike | None,
+        q_arm: ArrayLike | None = None,
+        *,
+        arm_next: ArrayLike | None = None,
+    ) -> None:
+        """As :meth:`stages.sim.protocol.SimWorld.command_positions`: position targets for
+        the hand (16,) and/or the arm (7,) rad under the configured caps."""
+        self._command(q_hand, q_arm, None, None, None, arm_next)
+
+    def command_capped(
+        self,
+        q_hand: ArrayLike,
+        efforts: ArrayLike,
+        q_arm: ArrayLike | None = None,
+        *,
+        arm_next: ArrayLike | None = None,
+    ) -> None:
+        """As :meth:`stages.sim.protocol.SimWorld.command_capped`: hand position targets (16,)
+        rad under caps ``efforts`` (16,) N*m (at most the configured ones)."""
+        self._command(q_hand, q_arm, efforts, None, None, arm_next)
+
+    def command_torques(
+        self,
+        q_hand: ArrayLike,
+        torque: ArrayLike | None,
+        gains: tuple[ArrayLike, ArrayLike] | None = None,
+        q_arm: ArrayLike | None = None,
+        *,
+        arm_next: ArrayLike | None = None,
+    ) -> None:
+        """As :meth:`stages.sim.protocol.SimWorld.command_torques`: the joint PD towards
+        ``q_hand`` (16,) rad plus ``torque`` (16,) N*m, with full ``gains`` (16, 16) or the
+        configured diagonal ones; ValueError without the joint PD."""
+        if not self._joint_pd:
+            raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
+        self._command(q_hand, q_arm, None, torque, gains, arm_next)
 
     def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order:
@@ -83,9 +150,15 @@ class HandCommands:
         kd = np.array(3 * list(d.hand_pd_kd_finger) + list(d.hand_pd_kd_thumb), float)
         return kp, kd
 
-    def _store_hand_command(self, q_hand, hand_efforts, hand_torque, hand_gains) -> np.ndarray:
-        """Keep a hand command (see :meth:`World.command`); returns the caps (16,) N*m it
-        runs under."""
+    def _store_hand_command(
+        self,
+        q_hand: ArrayLike,
+        hand_efforts: ArrayLike | None,
+        hand_torque: ArrayLike | None,
+        hand_gains: tuple[ArrayLike, ArrayLike] | None,
+    ) -> np.ndarray:
+        """Keep a hand command (see :meth:`_command`); returns the caps (16,) N*m it runs
+        under."""
         self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
         self._hand_stiffness, self._hand_damping = (
             (None, None)
@@ -95,7 +168,8 @@ class HandCommands:
         self._hand_target = np.asarray(q_hand, float).copy()
         if hand_efforts is None:
             return self.hand_efforts
-        return np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
+        caps: np.ndarray = np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
+        return caps
 
     def _make_setpoints(self) -> None:
         """The arm's and the hand's :class:`~stages.sim.setpoint.JointSetpoint` (the config's
@@ -107,12 +181,14 @@ class HandCommands:
         self._hand_setpoint = JointSetpoint(n, dt, smooth)
         self._arm_setpoint = JointSetpoint(n, dt, smooth)
 
-    def _refuse_torque_without_pd(self, hand_torque, hand_gains) -> None:
+    def _refuse_torque_without_pd(
+        self, hand_torque: ArrayLike | None, hand_gains: tuple[ArrayLike, ArrayLike] | None
+    ) -> None:
         if (hand_torque is not None or hand_gains is not None) and not self._joint_pd:
             raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
 
     def _pd_torque(
-        self, q: np.ndarray, dq: np.ndarray, caps: np.ndarray, q_ref: np.ndarray, dq_ref
+        self, q: np.ndarray, dq: np.ndarray, caps: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray
     ) -> np.ndarray:
         """(16,) N*m, the joint PD's torque at joints ``q`` (16,) rad and rates ``dq`` (16,)
         rad/s towards the setpoint ``q_ref`` (16,) rad moving at ``dq_ref`` (16,) rad/s
@@ -122,10 +198,12 @@ class HandCommands:
         if self._hand_stiffness is None:
             torque = self._kp * (q_ref - q) - self._kd * rate_error
         else:
+            assert self._hand_damping is not None
             torque = self._hand_stiffness @ (q_ref - q) - self._hand_damping @ rate_error
         if self._hand_torque is not None:
             torque = torque + self._hand_torque
-        return np.clip(torque, -caps, caps)
+        clipped: np.ndarray = np.clip(torque, -caps, caps)
+        return clipped
 
 
 @dataclass(frozen=True)
@@ -190,7 +268,7 @@ class World(HandCommands):
         self.tactile: BioTacArray | None = None
         self.time = 0.0
         self._make_setpoints()
-        self._substep_hooks: list = []
+        self._substep_hooks: list[SubstepHook] = []
         if robot is not None:
             self._load_robot(robot, T_world_palm, tactile, seed)
 
@@ -216,9 +294,15 @@ class World(HandCommands):
             physicsClientId=c,
         )
         p.changeDynamics(body, -1, lateralFriction=t.lateral_friction, physicsClientId=c)
-        return body
+        return int(body)
 
-    def _load_robot(self, robot: str, T_world_palm, tactile, seed: int) -> None:
+    def _load_robot(
+        self,
+        robot: str,
+        T_world_palm: np.ndarray | None,
+        tactile: BioTacConfig | None,
+        seed: int,
+    ) -> None:
         c = self.client
         if robot == "full":
             self.robot = p.loadURDF(
@@ -369,10 +453,15 @@ class World(HandCommands):
             p.disconnect(self.client)
         self.client = None
 
-    def __enter__(self) -> World:
+    def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()
 
     # ----------------------------------------------------------------------------- objects
@@ -391,11 +480,12 @@ class World(HandCommands):
         xy = self.config.object_xy if xy is None else xy
         position = model.resting_position(xy, self.config.table.top_z)
         contact = self.config.object_contact.for_object(model.name, model.mass)
-        return model.spawn(self.client, position, yaw, visual=visual, contact=contact)
+        # the (3,) array is read as a sequence of floats
+        return model.spawn(self.client, position, yaw, visual=visual, contact=contact)  # type: ignore[arg-type]
 
     # ----------------------------------------------------------------------------- contacts
 
-    def contact_points(self, bodies, link: str | None = None) -> list[ContactPoint]:
+    def contact_points(self, bodies: Sequence[int], link: str | None = None) -> list[ContactPoint]:
         """The contact points of the last physics step between the robot (or its link
         ``link``) and any of ``bodies``, body by body in PyBullet's order."""
         c = self.client
@@ -414,15 +504,16 @@ class World(HandCommands):
             for hit in p.getContactPoints(self.robot, body, physicsClientId=c, **extra)
         ]
 
-    def table_force(self, bodies) -> float:
+    def table_force(self, bodies: Sequence[int]) -> float:
         """N, the table's summed normal push on ``bodies`` in the last physics step."""
-        return sum(
+        total: float = sum(
             max(hit[9], 0.0)
             for body in bodies
             for hit in p.getContactPoints(body, self.table, physicsClientId=self.client)
         )
+        return total
 
-    def object_mass(self, bodies) -> float:
+    def object_mass(self, bodies: Sequence[int]) -> float:
         """kg, the summed mass of ``bodies`` (every link)."""
         total, c = 0.0, self.client
         for body in bodies:
@@ -430,14 +521,14 @@ class World(HandCommands):
                 total += p.getDynamicsInfo(body, link, physicsClientId=c)[0]
         return total
 
-    def object_friction(self, bodies) -> float:
+    def object_friction(self, bodies: Sequence[int]) -> float:
         """The object's lateral friction coefficient (its base link's; PyBullet multiplies it
         with the skin's for a contact pair)."""
         return float(p.getDynamicsInfo(bodies[0], -1, physicsClientId=self.client)[1])
 
     # ----------------------------------------------------------------------------- robot state
 
-    def reset_joints(self, q_hand=None, q_arm=None) -> None:
+    def reset_joints(self, q_hand: ArrayLike | None = None, q_arm: ArrayLike | None = None) -> None:
         """Teleport joints (no dynamics) and make the motors hold them."""
         c = self.client
         for joints, q in ((self.hand_joints, q_hand), (self.arm_joints, q_arm)):
@@ -449,16 +540,16 @@ class World(HandCommands):
             self._hand_setpoint.reset(q_hand)
         if q_arm is not None:
             self._arm_setpoint.reset(q_arm)
-        self.command(q_hand, q_arm)
+        self.command_positions(q_hand, q_arm)
 
-    def command(
+    def _command(
         self,
-        q_hand=None,
-        q_arm=None,
-        hand_efforts=None,
-        hand_torque=None,
-        hand_gains: tuple[np.ndarray, np.ndarray] | None = None,
-        arm_next=None,
+        q_hand: ArrayLike | None,
+        q_arm: ArrayLike | None,
+        hand_efforts: ArrayLike | None,
+        hand_torque: ArrayLike | None,
+        hand_gains: tuple[ArrayLike, ArrayLike] | None,
+        arm_next: ArrayLike | None,
     ) -> None:
         """Set position targets (rad) for the hand (16,) and/or arm (7,) motors; ``hand_efforts``
         (16,) N*m caps the hand motors below their configured caps for this command (None:
@@ -467,18 +558,20 @@ class World(HandCommands):
         (16, 16) N*m/rad and N*m*s/rad, replace its diagonal gains for this command (None: the
         configured gains). ``arm_next`` (7,) rad: the arm command after this one, when the arm
         follows a planned path (its setpoint is then a C1 curve through the commands,
-        :class:`stages.sim.setpoint.JointSetpoint`)."""
+        :class:`stages.sim.setpoint.JointSetpoint`). The drives' public commands
+        (:meth:`command_positions`, :meth:`command_capped`, :meth:`command_torques`) call it."""
         d = self.config.drive
-        self._refuse_torque_without_pd(hand_torque, hand_gains)
         if q_hand is not None:
             efforts = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
             self._hand_caps = efforts
+            assert self._hand_target is not None
             self._hand_setpoint.command(self._hand_target)
             if not (self._joint_pd or d.smooth_targets):  # held servo target: set it once
                 self._servo_hand(self._hand_target, None)
         if q_arm is not None and self.arm_joints:
             self._arm_setpoint.command(q_arm, arm_next)
             if not d.smooth_targets:
+                assert self._arm_setpoint.target is not None
                 self._servo_arm(self._arm_setpoint.target, None)
 
     def _servo_hand(self, q_ref: np.ndarray, dq_ref: np.ndarray | None) -> None:
@@ -495,7 +588,15 @@ class World(HandCommands):
         self._servo(self.arm_joints, q_ref, dq_ref, self.arm_efforts, d.arm_position_gain,
                     d.arm_velocity_gain)  # fmt: skip
 
-    def _servo(self, joints, q_ref, dq_ref, caps, position_gain, velocity_gain) -> None:
+    def _servo(
+        self,
+        joints: list[int],
+        q_ref: np.ndarray,
+        dq_ref: np.ndarray | None,
+        caps: np.ndarray,
+        position_gain: float,
+        velocity_gain: float,
+    ) -> None:
         """PyBullet's POSITION_CONTROL on ``joints`` towards ``q_ref`` rad at ``dq_ref`` rad/s
         (None: its default zero target velocity) under ``caps`` N*m, with the drive's gains."""
         velocity = {} if dq_ref is None else {"targetVelocities": np.asarray(dq_ref).tolist()}
@@ -534,7 +635,7 @@ class World(HandCommands):
         states = p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)
         return np.array([s[0] for s in states])
 
-    def robot_clear(self, bodies, clearance: float) -> bool:
+    def robot_clear(self, bodies: Sequence[int], clearance: float) -> bool:
         """True when every robot link above the arm's base (whose plate stands on the table)
         keeps ``clearance`` m from each of ``bodies`` at the current joint positions."""
         base = {self.link_index[n] for n in (ARM_BASE_LINK, "lbr4_0_link") if n in self.link_index}
@@ -581,12 +682,12 @@ class World(HandCommands):
         for hook in self._substep_hooks:
             hook()
 
-    def add_substep_hook(self, hook) -> None:
+    def add_substep_hook(self, hook: SubstepHook) -> None:
         """Call ``hook()`` after every physics step from now on (a probe that measures what the
         simulator does between control steps); :meth:`remove_substep_hook` stops it."""
         self._substep_hooks.append(hook)
 
-    def remove_substep_hook(self, hook) -> None:
+    def remove_substep_hook(self, hook: SubstepHook) -> None:
         self._substep_hooks.remove(hook)
 
     def control_step(self) -> np.ndarray | None:
@@ -614,3 +715,8 @@ class World(HandCommands):
                 break
         log.debug("body %d settled after %.2f s", body, t)
         return t
+
+
+def _conforms(world: World) -> SimWorld:
+    """(For the type checker: fails when :class:`World` drifts from the protocol.)"""
+    return world

@@ -6,11 +6,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from stages.sim.config import SimConfig
+from stages.sim.protocol import SimWorld
 
 
-def make_world(config: SimConfig | None = None, **kwargs):
-    """A :class:`stages.sim.world.World` (``engine = "pybullet"``) or a
+def make_world(config: SimConfig | None = None, **kwargs: Any) -> SimWorld:
+    """The world of ``config`` (:class:`stages.sim.protocol.SimWorld`): a
+    :class:`stages.sim.world.World` (``engine = "pybullet"``) or a
     :class:`stages.sim.mujoco_world.MujocoWorld` (``"mujoco"``); ``kwargs`` as theirs
     (``robot``, ``T_world_palm``, ``tactile``, ``seed``)."""
     config = config or SimConfig()

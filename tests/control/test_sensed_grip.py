@@ -80,7 +80,7 @@ def _run(kinematics, grip_on: bool, noise_seed: int = 0):
         q0 = world.hand_joint_positions()
         close = CentroidGrip(q0, GRIPPING, np.zeros(16), RATE, close_cfg, kinematics, CAP, gains)
         for k in range(1, 61):
-            world.command(*_split(close.command(k, world.hand_joint_positions())))
+            world.command_torques(*close.command(k, world.hand_joint_positions()))
             world.control_step()
         T_palm_world = np.linalg.inv(T)
         true = simulated_contacts(world, [box])
@@ -114,7 +114,7 @@ def _run(kinematics, grip_on: bool, noise_seed: int = 0):
             q, torque, gains_now = grip.command(step, world.hand_joint_positions(), reported)
             if not grip_on:
                 torque = np.zeros(16)
-            world.command(q, hand_torque=torque, hand_gains=gains_now)
+            world.command_torques(q, torque, gains_now)
             raw = world.control_step()
 
         for _ in range(grip.ramp_steps):
@@ -134,11 +134,6 @@ def _run(kinematics, grip_on: bool, noise_seed: int = 0):
         )
         touching = simulated_contacts(world, [box]).touching
     return grip, z0 - z1, after_ramp, end, normal, touching
-
-
-def _split(command):
-    q, torque, gains = command
-    return q, None, None, torque, gains
 
 
 @pytest.fixture(scope="module")

@@ -376,28 +376,6 @@ def test_bad_input_raises(solver, sphere_sdf):
         ContactOptions(max_iters=0).validate()
 
 
-def test_sphere_model_cut_gradient_points_where_bullets_distance_grows():
-    """The sphere model's closed-form gradient of the closest pair's clearance (the
-    ``spheres`` cut) agrees in direction with forward differences of Bullet's distance."""
-    from stages.robot.self_collision import HandSelfCollision
-
-    q = HAND_OPEN.copy()
-    q[[0, 1, 4, 5]] = [-0.5, 1.0, 0.5, 1.0]  # index and middle crossed
-    with HandSelfCollision() as checker:
-        hit = checker.check(q)
-        assert not hit.free and hit.closest is not None
-        analytic = contact._sphere_clearance_gradient(q, hit.closest)
-        differences = np.zeros(16)
-        for k in range(8):
-            step = q.copy()
-            step[k] += 1e-3
-            differences[k] = (checker.check(step).min_distance - hit.min_distance) / 1e-3
-    cosine = analytic @ differences / (np.linalg.norm(analytic) * np.linalg.norm(differences))
-    assert cosine > 0.9
-    with pytest.raises(InputError):
-        ContactOptions(clearance_gradient="secant").validate()
-
-
 def test_batched_finger_objectives_equal_the_residuals_row_by_row():
     """The line search's batched per-finger objectives equal finger_objectives(residual_of)
     of every trial exactly (same arithmetic element by element)."""

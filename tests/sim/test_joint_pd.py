@@ -52,7 +52,7 @@ def test_joint_pd_settles_a_step_with_little_overshoot():
     with _hand_world(_pd_config()) as world:
         target = Q_POSE.copy()
         target[[1, 2, 3, 13, 14]] += 0.3
-        world.command(target)
+        world.command_positions(target)
         track = []
         for _ in range(100):
             world.control_step()
@@ -91,14 +91,14 @@ def _stopped_index_finger(config: SimConfig, push: float, feedforward: float | N
         target = Q_POSE.copy()
         target[INDEX_FLEXOR] += push
         if feedforward is None:
-            world.command(target)
+            world.command_positions(target)
         else:
             world.use_hand_joint_pd()
             kp, kd = world.hand_pd_gains()
             kp[INDEX_FLEXOR] = 0.0
             torque = np.zeros(16)
             torque[INDEX_FLEXOR] = feedforward
-            world.command(Q_POSE, hand_torque=torque, hand_gains=(np.diag(kp), np.diag(kd)))
+            world.command_torques(Q_POSE, torque, (np.diag(kp), np.diag(kd)))
         for _ in range(150):
             world.control_step()
         q = world.hand_joint_positions()
@@ -152,7 +152,7 @@ def test_torques_and_gains_need_the_joint_pd():
     with _hand_world(SimConfig()) as world:
         assert not world.hand_joint_pd
         with pytest.raises(ValueError, match="joint PD"):
-            world.command(Q_POSE, hand_torque=np.zeros(16))
+            world.command_torques(Q_POSE, np.zeros(16))
         for _ in range(20):
             world.control_step()
         world.use_hand_joint_pd()  # the switch holds the joints measured now

@@ -110,7 +110,7 @@ def test_the_hand_servo_holds_a_preshape_and_the_pd_switch_holds_the_pose():
             world.control_step()
         assert np.abs(world.hand_joint_positions() - held).max() < 5e-3
         with pytest.raises(ValueError, match="joint PD"):
-            MujocoWorld(MUJOCO, robot="hand").command(q, hand_torque=np.zeros(16))
+            MujocoWorld(MUJOCO, robot="hand").command_torques(q, np.zeros(16))
 
 
 def test_the_arm_follows_its_commands_exactly():
@@ -118,7 +118,7 @@ def test_the_arm_follows_its_commands_exactly():
         world.reset_joints(q_hand=HAND_OPEN, q_arm=np.zeros(7))
         target = np.array([0.3, 0.5, -0.2, -1.0, 0.1, 0.4, 0.0])
         for k in range(1, 51):
-            world.command(HAND_OPEN, target * k / 50)
+            world.command_positions(HAND_OPEN, target * k / 50)
             world.control_step()
         assert np.abs(world.arm_joint_positions() - target).max() < 1e-6  # rad: < 1 um at the hand
 

@@ -90,12 +90,12 @@ def test_a_planned_lift_measured_per_physics_step(smooth):
         q_hand = world.hand_joint_positions()
         world.reset_joints(q_hand, q_arm)
         for _ in range(30):
-            world.command(q_hand, q_arm, arm_next=q_arm)
+            world.command_positions(q_hand, q_arm, arm_next=q_arm)
             world.control_step()
         probe = LiftProbe(world, [world.table])
         world.add_substep_hook(probe)
         for row, nxt in with_next(along_waypoints(lift.q_arm[0], 150)):
-            world.command(q_hand, row, arm_next=nxt)
+            world.command_positions(q_hand, row, arm_next=nxt)
             world.control_step()
         world.remove_substep_hook(probe)
     peak = probe.record()["palm_peak_acceleration_mps2"]

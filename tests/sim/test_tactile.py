@@ -44,7 +44,7 @@ def _press(link: str, point_in_link, joint: int, half_z: float = 0.03, steps: in
     for k in range(steps):
         target = q.copy()
         target[joint] = min(1.0, 0.003 * k)  # a slow ramp: the motor saturates against the wall
-        world.command(target)
+        world.command_positions(target)
         raw.append(world.control_step())
     raw = np.array(raw)
     return world, wall, raw, np.array([world.tactile.tared(r) for r in raw])

@@ -78,7 +78,7 @@ def _closing_run(world: World, spawned) -> np.ndarray:
     world.settle(spawned.body_id)
     rows = []
     for k in range(1, 101):
-        world.command(HAND_OPEN + delta * k / 100, Q_ARM_LOW)
+        world.command_positions(HAND_OPEN + delta * k / 100, Q_ARM_LOW)
         sample = world.control_step()
         rows.append(
             np.concatenate(

@@ -28,8 +28,14 @@ import sys
 from pathlib import Path
 
 WALL_CLOCK_KEYS = ("timing", "compute_time_mean_s", "compute_time_max_s")
-INPUTS = ("scene.json", "cloud.ply", "voxels.npy", "voxels_full.npy", "preshape.json",
-          "contact.json")
+INPUTS = (
+    "scene.json",
+    "cloud.ply",
+    "voxels.npy",
+    "voxels_full.npy",
+    "preshape.json",
+    "contact.json",
+)
 PLAN_METHODS = ("ours", "b3", "heuristic", "oracle")
 EXECUTIONS = (
     # (label, extra execute options, physics file or None); --no-hc: the lift always runs
@@ -86,7 +92,11 @@ def _vtgrasp(args: list[str], pythonpath: str | None, cwd: Path) -> subprocess.C
         env["PYTHONPATH"] = pythonpath
     return subprocess.run(
         [sys.executable, "-m", "vtgrasp_cli", *args],
-        cwd=cwd, env=env, capture_output=True, text=True, check=False,
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
     )
 
 
@@ -135,8 +145,9 @@ def snapshot(
             if (run / artifact).exists():
                 prints[f"{name}/{artifact}"] = json_fingerprint(run / artifact)
     spread = ours[:: max(1, len(ours) // len(EXECUTIONS))]
-    for (label, extra, physics), folder in zip(EXECUTIONS if "execute" in parts else (), spread,
-                                               strict=False):
+    for (label, extra, physics), folder in zip(
+        EXECUTIONS if "execute" in parts else (), spread, strict=False
+    ):
         name = f"execute/{label}-{folder.parent.parent.name}-{folder.parent.name}"
         run = work / name
         shutil.rmtree(run, ignore_errors=True)
@@ -177,8 +188,14 @@ def main() -> int:
     if args.compare:
         return compare(*args.compare)
     repo = Path(args.pythonpath or Path(__file__).resolve().parents[2])
-    prints = snapshot(args.source.resolve(), args.work.resolve(), args.pythonpath, args.plans,
-                      repo, set(args.parts.split(",")))
+    prints = snapshot(
+        args.source.resolve(),
+        args.work.resolve(),
+        args.pythonpath,
+        args.plans,
+        repo,
+        set(args.parts.split(",")),
+    )
     args.out.write_text(json.dumps(prints, indent=1, sort_keys=True) + "\n")
     print(f"{len(prints)} fingerprints -> {args.out}")
     return 0
