@@ -3,7 +3,9 @@
 A run folder holds one episode (ARCHITECTURE §2b): ``vtgrasp scene`` writes ``scene.json``,
 ``plan-preshape`` adds ``preshape.json``, ``plan-contact`` adds ``contact.json``, ``execute``
 adds ``episode.h5`` and ``outcome.json``. Every file carries a ``schema`` key; readers refuse
-anything else with one line (exit code 2 at the CLI). Poses are 4x4 lists (m), joints rad.
+anything else with one line (exit code 2 at the CLI), and every record is validated against
+its schema's model (:mod:`stages.io.records`: types, finite values, rigid poses, joint limits,
+positive sizes, known statuses). Poses are 4x4 lists (m), joints rad.
 
 ``preshape.json`` (schema :data:`PRESHAPE_SCHEMA`):
 
@@ -49,9 +51,11 @@ from stages.io.atomic import write_text
 SCENE_SCHEMA = "vtgrasp.scene/1"
 PRESHAPE_SCHEMA = "vtgrasp.preshape/1"
 CONTACT_SCHEMA = "vtgrasp.contact/1"
+OUTCOME_SCHEMA = "vtgrasp.outcome/1"
 SCENE_FILE = "scene.json"
 PRESHAPE_FILE = "preshape.json"
 CONTACT_FILE = "contact.json"
+OUTCOME_FILE = "outcome.json"
 REGRASP_FILE = "regrasp.json"
 """The attempts of an h_c-rejected grasp and its regrasps (:mod:`stages.regrasp`)."""
 SCENE_FILES = (SCENE_FILE, "rgb.png", "depth.png", "cloud.ply", "voxels.npy", "voxels_full.npy")
@@ -78,12 +82,20 @@ def read_json_file(path: str | Path, schema: str, what: str) -> dict[str, Any]:
     if not isinstance(record, dict) or record.get("schema") != schema:
         found = record.get("schema") if isinstance(record, dict) else type(record).__name__
         raise InputError(f"{path}: schema {found!r}, expected {schema!r}")
-    return record
+    from stages.io.records import validate_record
+
+    return validate_record(record, schema, path)
 
 
 def write_json_file(path: str | Path, schema: str, record: dict[str, Any]) -> Path:
     """Write ``record`` with its ``schema`` key first, atomically."""
     return write_text(path, json.dumps({"schema": schema, **record}, indent=2) + "\n")
+
+
+def read_outcome(run: str | Path) -> dict[str, Any]:
+    """``outcome.json`` of a run folder (written by ``vtgrasp execute``)."""
+    path = Path(run) / OUTCOME_FILE
+    return read_json_file(path, OUTCOME_SCHEMA, "outcome (run vtgrasp execute)")
 
 
 def read_scene(run: str | Path) -> dict[str, Any]:
