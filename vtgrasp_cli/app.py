@@ -1,6 +1,8 @@
 """Typer application: one command per stage. Nothing imports this module but the entry point.
 
-Errors: any :class:`stages.errors.InputError` becomes one line on stderr and exit code 2.
+Errors: any :class:`stages.errors.InputError` becomes one line on stderr and exit code 2;
+SIGINT / SIGTERM stop the command with one line and exit code 130 / 143
+(:mod:`vtgrasp_cli.interrupts`).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from vtgrasp_cli import (
     demo_cmd,
     evaluate_cmd,
     execute_cmd,
+    interrupts,
     plan_cmd,
     robot_cmd,
     scene_cmd,
@@ -68,8 +71,13 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     if args and "--help" not in args:  # a command will run (help imports nothing heavy)
         import_pybullet_quietly()
+    interrupts.install()
+    command = next((a for a in args if not a.startswith("-")), None)
     try:
-        app(args=argv, standalone_mode=False)
+        returned = app(args=argv, standalone_mode=False)
+    except interrupts.Interrupted as err:
+        typer.echo(f"{err.message(command)}", err=True)
+        return err.exit_code
     except InputError as err:
         typer.echo(f"error: {err}", err=True)
         return 2
@@ -84,6 +92,9 @@ def main(argv: list[str] | None = None) -> int:
             typer.echo(f"error: {' '.join(err.format_message().split())}", err=True)
             return err.exit_code
         raise
+    # click returns the exit code of what it handled itself (130 for a KeyboardInterrupt)
+    if isinstance(returned, int) and not isinstance(returned, bool):
+        return returned
     return 0
 
 

@@ -8,13 +8,17 @@ reproducible arm paths. A worker that dies breaks a process pool; :meth:`TaskRun
 reruns the unfinished tasks once in a new pool and then reports them as failed.
 
 Pool workers die with the process that started them (Linux ``PR_SET_PDEATHSIG``): a killed
-``collect`` or ``evaluate`` leaves no worker writing on into its files.
+``collect`` or ``evaluate`` leaves no worker writing on into its files. Workers ignore SIGINT (a
+terminal's Ctrl-C reaches the whole process group): the parent alone handles it, and a pool
+left by an exception or an interrupt is stopped at once, its unstarted tasks cancelled and its
+workers ended (:func:`stop_pool`), instead of computing results nobody will keep.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -28,13 +32,14 @@ _PR_SET_PDEATHSIG = 1
 
 def die_with_parent(parent: int) -> None:
     """Pool initializer: ask the kernel to SIGKILL this worker when its parent dies (Linux;
-    elsewhere nothing), exit at once if the parent is already gone, and import PyBullet
-    without its banner."""
+    elsewhere nothing), exit at once if the parent is already gone, leave SIGINT to the parent,
+    and import PyBullet without its banner."""
     import ctypes
     import signal
-    import sys
 
     from stages.quiet import import_pybullet_quietly
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     if sys.platform.startswith("linux"):
         try:
@@ -45,6 +50,15 @@ def die_with_parent(parent: int) -> None:
     if os.getppid() != parent:
         os._exit(1)
     import_pybullet_quietly()
+
+
+def stop_pool(pool: Any) -> None:
+    """Stop a ``ProcessPoolExecutor`` now: cancel the tasks not started and end its workers
+    (their tasks' results would be discarded; ``shutdown(wait=True)`` would compute them)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's pool
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
 
 
 class TaskRunner:
@@ -147,7 +161,8 @@ class TaskRunner:
         pending = list(range(len(tasks)))
         for attempt in range(2):  # a crashed worker breaks the pool: one fresh pool for the rest
             broken: list[int] = []
-            with self._new_pool() as pool:
+            pool = self._new_pool()
+            try:
                 futures = {pool.submit(self.fn, tasks[i]): i for i in pending}
                 for future in as_completed(futures):
                     i = futures[future]
@@ -160,6 +175,10 @@ class TaskRunner:
                             yield i, None, f"worker died: {err}"
                     except Exception as err:
                         yield i, None, f"{type(err).__name__}: {err}"
+            except BaseException:  # an interrupt, or the consumer stopped early (GeneratorExit)
+                stop_pool(pool)
+                raise
+            pool.shutdown()
             if not broken:
                 return
             log.warning("a worker died; running %d unfinished tasks in a new pool", len(broken))
@@ -180,8 +199,13 @@ class TaskRunner:
                     yield i, None, f"{type(err).__name__}: {err}"
 
     def close(self) -> None:
+        """Shut the pool down (when an exception or an interrupt is on its way, at once:
+        :func:`stop_pool`)."""
         if self._pool is not None:
-            self._pool.shutdown()
+            if sys.exc_info()[0] is not None:
+                stop_pool(self._pool)
+            else:
+                self._pool.shutdown()
             self._pool = None
 
     def __enter__(self) -> TaskRunner:
