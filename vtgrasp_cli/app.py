@@ -76,8 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         returned = app(args=argv, standalone_mode=False)
     except interrupts.Interrupted as err:
-        typer.echo(f"{err.message(command)}", err=True)
-        return err.exit_code
+        interrupts.leave(err, command)
     except InputError as err:
         typer.echo(f"error: {err}", err=True)
         return 2
@@ -94,6 +93,9 @@ def main(argv: list[str] | None = None) -> int:
         typer.echo("aborted", err=True)
         return 130
     except Exception as err:
+        interrupted = interrupts.found_in(err)
+        if interrupted is not None:
+            interrupts.leave(interrupted, command)
         # usage errors of typer's bundled click: their message on one line, their exit code (2)
         if hasattr(err, "format_message") and isinstance(getattr(err, "exit_code", None), int):
             typer.echo(f"error: {' '.join(err.format_message().split())}", err=True)

@@ -10,8 +10,11 @@ Exception`` swallows this one.
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from types import FrameType
+from typing import NoReturn
 
 KEPT = {
     "collect": "the grasps of every finished chunk are kept in --out; rerun the same command "
@@ -56,3 +59,30 @@ def install() -> None:
     """Route SIGINT and SIGTERM of this (main) process to :class:`Interrupted`."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _raise)
+
+
+def found_in(err: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` behind ``err``, if one caused it: an extension module
+    interrupted while it initialises re-raises it as its own error (open3d: ``ImportError:
+    initialization failed``), chained to the interrupt."""
+    seen: set[int] = set()
+    current: BaseException | None = err
+    while current is not None and id(current) not in seen:
+        if isinstance(current, Interrupted):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
+
+
+def leave(interrupted: Interrupted, command: str | None) -> NoReturn:
+    """Print the one line and end the process with the interrupt's exit code, now.
+
+    The interpreter's finalisation is skipped (``os._exit``): the stages' ``finally`` blocks
+    have closed every file and lock by the time this runs, and an extension module whose
+    initialisation the interrupt cut short can exit 1 while it is finalised (open3d prints a
+    leak report and exits 1: measured by interrupting ``import open3d``)."""
+    print(interrupted.message(command), file=sys.stderr)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(interrupted.exit_code)
