@@ -20,6 +20,13 @@ URDF mesh scales: YCB scans are metric, and the eleramp pack shrinks 002_master_
 (reference ``biotac_ycb_contact_facts.md`` §2, "Scaled meshes"), so by default a scale is applied
 only when it converts units (the unscaled mesh is over ``UNIT_SCALE_EXTENT`` across); a resize is
 ignored with a warning. ``apply_urdf_scale=True`` / ``False`` forces either way.
+
+Every file is checked as it is read (``stages.objects.checks``), each failure one
+:class:`InputError` naming the file: vertices finite as stored, a scan that spans a volume, URDF
+scales, origins, masses and inertias finite (scales and masses positive; a ``<mass>`` of 0,
+PyBullet's static body, counts as none given), collision hulls with volume, and a size that fits
+the table and camera (``checks.fit_limits``; a too-large mesh that fits at 1/1000 is said to look
+like millimetres).
 """
 
 from __future__ import annotations
@@ -35,6 +42,7 @@ from scipy.spatial.transform import Rotation
 
 from stages.errors import InputError
 from stages.geometry.rigid import to_matrix
+from stages.objects import checks
 from stages.objects.cache import write_cached
 from stages.objects.model import ObjectModel, RigidObject
 from stages.objects.parts import Part
@@ -155,15 +163,18 @@ class MeshFolderSet:
         if visual is None:  # google_16k layout, or a URDF with collision only
             source = entry.path if entry.layout == "google_16k" else collision[0].file
             visual = _MeshRef(source, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+        checks.check_mesh_vertices(visual.file)  # as stored: trimesh drops a NaN vertex
         raw = _load_mesh(visual.file)
         scale = self._scale(visual, float(max(raw.extents)))
         scan = raw.copy()
         scan.apply_scale(scale)
         scan.apply_transform(to_matrix(visual.position, visual.orientation))
+        _check_size(entry, visual, scan)
 
         if collision:
             parts = []
             for ref in collision:
+                checks.check_mesh_vertices(ref.file)
                 ref_raw = _load_mesh(ref.file, process=False)
                 parts.append(
                     Part(
@@ -180,6 +191,7 @@ class MeshFolderSet:
             parts = [Part("mesh", file=obj)]
 
         hulls = _collision_hulls(parts)
+        checks.check_hull_volume(hulls, str(entry.path))
         info = _ycb_info(entry.name)
         if urdf_mass is not None:
             mass, mass_source = urdf_mass, "URDF <mass>"
@@ -236,10 +248,33 @@ def _load_mesh(path: Path, process: bool = True) -> trimesh.Trimesh:
     return mesh
 
 
+def _check_size(entry: _Entry, visual: _MeshRef, scan: trimesh.Trimesh) -> None:
+    """The scan (object frame, scaled) spans a volume and fits the table and camera
+    (``stages.objects.checks``); InputError naming the file otherwise."""
+    if entry.layout == "urdf":
+        source = f"{entry.path} (mesh {visual.file.name})"
+        unit_fix = 'give the mesh scale="{scale} {scale} {scale}" in the URDF'
+    else:
+        source, unit_fix = str(entry.path), "convert the file to metres"
+    hull = checks.check_solid(np.asarray(scan.vertices), f"mesh {visual.file}")
+    checks.check_fits(hull, source, unit_fix=unit_fix)
+
+
 def _collision_hulls(parts: list[Part]) -> trimesh.Trimesh:
     """Closed convex hulls of every collision piece (one per OBJ object, i.e. per V-HACD hull,
     as PyBullet builds them), concatenated, object frame: the volume used for mass."""
-    hulls = [hull for part in parts for hull in part.hulls()]
+    from scipy.spatial import QhullError
+
+    hulls = []
+    for part in parts:
+        try:
+            with np.errstate(divide="ignore", invalid="ignore"):  # a flat piece: no volume
+                hulls += part.hulls()
+        except QhullError:
+            raise InputError(
+                f"collision mesh {part.file}: a piece has no volume (collinear or coplanar "
+                "vertices)"
+            ) from None
     if not hulls:
         raise InputError(f"collision mesh {parts[0].file} holds no 3-D hull")
     return trimesh.util.concatenate(hulls)
@@ -291,8 +326,29 @@ def _mesh_ref(element: ET.Element, urdf: Path) -> _MeshRef | None:
     origin = element.find("origin")
     xyz = _floats(origin.get("xyz") if origin is not None else None, 3, 0.0)
     rpy = _floats(origin.get("rpy") if origin is not None else None, 3, 0.0)
+    checks.check_origin(xyz, rpy, urdf)
+    scale = _floats(mesh.get("scale"), 3, 1.0)
+    checks.check_scale(scale, urdf, path)
     quat = tuple(float(v) for v in Rotation.from_euler("xyz", rpy).as_quat())
-    return _MeshRef(path, _floats(mesh.get("scale"), 3, 1.0), xyz, quat)
+    return _MeshRef(path, scale, xyz, quat)
+
+
+def _mass_and_inertia(link: ET.Element, urdf: Path) -> float | None:
+    """The link's ``<mass>`` (kg; None when absent), both it and ``<inertia>`` checked
+    (``stages.objects.checks``). ValueError on a malformed number."""
+    mass_el = link.find("inertial/mass")
+    mass = None
+    if mass_el is not None:
+        value = mass_el.get("value")
+        if value is None:
+            raise InputError(f"{urdf}: <mass> has no value")
+        mass = float(value)
+        checks.check_mass(mass, urdf)
+    inertia_el = link.find("inertial/inertia")
+    if inertia_el is not None:
+        given = {k: inertia_el.get(k) for k in checks.INERTIA_KEYS}
+        checks.check_inertia({k: float(v) for k, v in given.items() if v}, mass, urdf)
+    return mass
 
 
 def _parse_urdf(urdf: Path) -> tuple[_MeshRef | None, list[_MeshRef], float | None]:
@@ -312,8 +368,9 @@ def _parse_urdf(urdf: Path) -> tuple[_MeshRef | None, list[_MeshRef], float | No
     try:
         visuals = [r for r in (_mesh_ref(v, urdf) for v in link.findall("visual")) if r]
         collisions = [r for r in (_mesh_ref(c, urdf) for c in link.findall("collision")) if r]
-        mass_el = link.find("inertial/mass")
-        mass = float(mass_el.get("value")) if mass_el is not None else None
+        mass = _mass_and_inertia(link, urdf)
+    except InputError:
+        raise  # (an InputError is a ValueError: it names its own cause)
     except ValueError as err:
         raise InputError(f"{urdf}: malformed number ({err})") from err
     if mass is not None and mass <= 0.0:

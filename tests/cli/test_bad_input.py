@@ -4,6 +4,7 @@ code 2, never a traceback, and no file is changed (contents and mtimes)."""
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 import re
 from collections.abc import Callable
@@ -22,23 +23,72 @@ from vtgrasp_cli.app import main
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _scene(run: Path, name: str) -> None:
+def _pose(xyz=(0.62, 0.0, 0.1)) -> list[list[float]]:
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T.tolist()
+
+
+def _scene_record(name: str, truth: bool = True) -> dict:
+    """A complete, valid ``scene.json`` record of object ``name`` (what ``vtgrasp scene``
+    writes, with round numbers)."""
+    record = {
+        "object": {"set": "ycb-like", "name": name, "yaw_deg": 0.0},
+        "seed": 0,
+        "camera": {
+            "width": 640,
+            "height": 576,
+            "fx": 417.0,
+            "fy": 452.0,
+            "cx": 319.5,
+            "cy": 287.5,
+            "T_world_camera": _pose((1.4, 0.0, 0.9)),
+        },
+        "perception": {
+            "T_world_object": _pose(),
+            "size": [0.08, 0.06, 0.19],
+            "voxel_size": 0.0075,
+            "table_plane": [0.0, 0.0, 1.0, 0.0],
+        },
+    }
+    if truth:
+        record["truth"] = {"T_world_object": _pose(), "extents": [0.08, 0.06, 0.19], "mass": 0.6}
+    return record
+
+
+def _scene(run: Path, name: str, truth: bool = True) -> None:
     run.mkdir(parents=True, exist_ok=True)
-    write_json_file(run / "scene.json", SCENE_SCHEMA, {"object": {"set": "ycb-like", "name": name}})
+    write_json_file(run / "scene.json", SCENE_SCHEMA, _scene_record(name, truth))
+
+
+def _mid_hand() -> list[float]:
+    from stages.robot.description import hand_joint_limits
+
+    return hand_joint_limits().mean(axis=1).tolist()
 
 
 def _preshape(run: Path, tag: int = 0) -> None:
-    T_world_palm = np.eye(4)
-    T_world_palm[:3, 3] = [0.5, 0.0, 0.2]
-    record = {"status": "ok", "q_hand": [0.1] * 16, "T_world_palm": T_world_palm.tolist()}
+    record = {
+        "status": "ok",
+        "method": "ours",
+        "q_hand": _mid_hand(),
+        "q_arm": [0.0] * 7,
+        "arm_path": [[0.0] * 7],
+        "T_world_palm": _pose((0.5, 0.0, 0.2)),
+    }
     path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {**record, "tag": tag})
     write_manifest(path, "plan-preshape", {"tag": tag}, {"scene": run / "scene.json"}, seed=0)
 
 
 def _contact(run: Path) -> None:
-    path = write_json_file(
-        run / "contact.json", CONTACT_SCHEMA, {"status": "converged", "q_target": [0.3] * 16}
-    )
+    record = {
+        "status": "converged",
+        "sdf": "true-mesh",
+        "q_preshape": _mid_hand(),
+        "q_target": _mid_hand(),
+        "contact_points": [[0.6, 0.0, 0.1]] * 4,
+    }
+    path = write_json_file(run / "contact.json", CONTACT_SCHEMA, record)
     inputs = {"scene": run / "scene.json", "preshape": run / "preshape.json"}
     write_manifest(path, "plan-contact", {}, inputs, seed=0)
 
@@ -144,14 +194,7 @@ def _perceived_run(tmp: Path) -> Path:
     import trimesh
 
     run = tmp / "run"
-    run.mkdir(parents=True, exist_ok=True)
-    T = np.eye(4)
-    T[:3, 3] = [0.62, 0.0, 0.1]
-    record = {
-        "object": {"set": "ycb-like", "name": "mustard"},
-        "perception": {"T_world_object": T.tolist(), "size": [0.08, 0.06, 0.19]},
-    }
-    write_json_file(run / "scene.json", SCENE_SCHEMA, record)
+    _scene(run, "mustard")
     grid = np.zeros((32, 32, 32), np.uint8)
     grid[10:20, 10:20, 5:25] = 1
     np.save(run / "voxels.npy", grid)
@@ -462,7 +505,11 @@ def preshape_scene_wrong_schema(tmp: Path, monkeypatch) -> tuple[list[str], str]
 def preshape_scene_missing_keys(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = _perceived_run(tmp)
     write_json_file(run / "scene.json", SCENE_SCHEMA, {"object": {"set": "ycb-like"}})
-    return ["plan-preshape", "--run", str(run)], "no perceived object frame and size"
+    return [
+        "plan-preshape",
+        "--run",
+        str(run),
+    ], r"invalid scene\.json: object\.name: Field required"
 
 
 def preshape_voxels_missing(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -554,20 +601,17 @@ def contact_preshape_wrong_schema(tmp: Path, monkeypatch) -> tuple[list[str], st
 def contact_preshape_malformed(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = tmp / "run"
     _scene(run, "tomato_can")
-    path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "ok", "q_hand": 3})
+    _preshape(run)
+    record = json.loads((run / "preshape.json").read_text())
+    path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {**record, "q_hand": 3})
     write_manifest(path, "plan-preshape", {}, {"scene": run / "scene.json"}, seed=0)
     argv = ["plan-contact", "--run", str(run), "--sdf", "true-mesh"]
-    return argv, "q_hand or T_world_palm is malformed"
+    return argv, r"invalid preshape\.json: q_hand: Input should be a valid list \(got 3\)"
 
 
 def contact_unknown_object(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = tmp / "run"
-    run.mkdir()
-    record = {
-        "object": {"set": "ycb-like", "name": "teapot"},
-        "truth": {"T_world_object": np.eye(4).tolist()},
-    }
-    write_json_file(run / "scene.json", SCENE_SCHEMA, record)
+    _scene(run, "teapot")
     _preshape(run)
     argv = ["plan-contact", "--run", str(run), "--sdf", "true-mesh"]
     return argv, "unknown object 'teapot'"
@@ -575,7 +619,7 @@ def contact_unknown_object(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 def contact_scene_without_truth(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = tmp / "run"
-    _scene(run, "tomato_can")
+    _scene(run, "tomato_can", truth=False)
     _preshape(run)
     argv = ["plan-contact", "--run", str(run), "--sdf", "true-mesh"]
     return argv, r"scene\.json: no object set, name and true pose"
@@ -587,7 +631,7 @@ def contact_preshape_without_status(tmp: Path, monkeypatch) -> tuple[list[str], 
     path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"q_hand": [0.0] * 16})
     write_manifest(path, "plan-preshape", {}, {"scene": run / "scene.json"}, seed=0)
     argv = ["plan-contact", "--run", str(run), "--sdf", "true-mesh"]
-    return argv, r"preshape\.json: no status"
+    return argv, r"invalid preshape\.json: status: Field required"
 
 
 def contact_cloud_nan(tmp: Path, monkeypatch) -> tuple[list[str], str]:
