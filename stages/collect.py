@@ -26,7 +26,7 @@ RUN_ONLY_SETTINGS = ("resume", "workers", "executor", "ray_address")
 interrupted-and-resumed file equals an uninterrupted one."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class CollectConfig:
     """What to collect."""
 
@@ -146,6 +146,55 @@ def _execution_record(config: CollectConfig) -> dict:
     }
 
 
+def _validate(config: CollectConfig) -> tuple[float, ...]:
+    """InputError (one line) for a bad count, back-off or executor; the back-offs."""
+    from stages.runtime.parallel import EXECUTORS
+
+    if config.grasps < 1:
+        raise InputError(f"--grasps must be at least 1, got {config.grasps}")
+    backs = tuple(config.back_offs)
+    if not backs or not all(math.isfinite(b) and 0.0 <= b <= 0.2 for b in backs):
+        raise InputError(f"--back-offs must be metres in [0, 0.2], got {config.back_offs}")
+    if config.executor not in EXECUTORS:  # before the writer creates the file
+        raise InputError(
+            f"--executor must be one of {', '.join(EXECUTORS)}, not {config.executor!r}"
+        )
+    return backs
+
+
+def _chunk_records(config: CollectConfig, records, grasps: int) -> list[dict]:
+    """A chunk's trial records up to the requested number of grasps (``grasps``: in the file
+    before it); a failed trial is logged."""
+    kept = []
+    for record in records:  # stop exactly at the requested number of grasps
+        if grasps >= config.grasps:
+            break
+        kept.append(record)
+        grasps += "q_contact" in record
+        if record["status"] == "error":
+            log.warning("trial skipped: %s", record["message"])
+    return kept
+
+
+def _collect_chunks(config, names, backs, writer, executor, progress) -> None:
+    """Run chunks of trials and append them until the file holds ``config.grasps``."""
+    if progress is not None:
+        progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
+    while writer.n_grasps < config.grasps:
+        specs = trial_specs(
+            config.objects,
+            names,
+            config.seed,
+            writer.trials_done,
+            config.chunk,
+            None if config.physics is None else str(config.physics),
+            backs,
+        )
+        writer.append(_chunk_records(config, executor.map(specs), writer.n_grasps))
+        if progress is not None:
+            progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
+
+
 def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None = None) -> Path:
     """Collect until ``config.grasps`` grasps are in ``config.out``.
 
@@ -154,20 +203,14 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     """
     from stages.io.grasp_dataset import GraspWriter
     from stages.io.manifest import write_manifest
+    from stages.objects.checks import check_physics
     from stages.objects.registry import load_object_set
+    from stages.runtime.parallel import TaskRunner
+    from stages.sim.config import load_sim_config
 
-    if config.grasps < 1:
-        raise InputError(f"--grasps must be at least 1, got {config.grasps}")
-    backs = tuple(config.back_offs)
-    if not backs or not all(math.isfinite(b) and 0.0 <= b <= 0.2 for b in backs):
-        raise InputError(f"--back-offs must be metres in [0, 0.2], got {config.back_offs}")
-    from stages.runtime.parallel import EXECUTORS
-
-    if config.executor not in EXECUTORS:  # before the writer creates the file
-        raise InputError(
-            f"--executor must be one of {', '.join(EXECUTORS)}, not {config.executor!r}"
-        )
+    backs = _validate(config)
     names = list(load_object_set(config.objects))
+    check_physics(load_sim_config(config.physics), config.objects, config.physics)
     execution = _execution_record(config)
     if execution["physics"].get("engine", "pybullet") != "pybullet":
         raise InputError(
@@ -185,8 +228,6 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         config.resume,
         execution=execution,
     )
-    from stages.runtime.parallel import TaskRunner
-
     try:  # workers = 1 runs the trials in this process (no pool to start)
         executor = TaskRunner(
             run_spec,
@@ -197,31 +238,8 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
     except BaseException:
         writer.close()  # and its lock
         raise
-    if progress is not None:
-        progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
     try:
-        while writer.n_grasps < config.grasps:
-            specs = trial_specs(
-                config.objects,
-                names,
-                config.seed,
-                writer.trials_done,
-                config.chunk,
-                None if config.physics is None else str(config.physics),
-                backs,
-            )
-            records = executor.map(specs)
-            kept, grasps = [], writer.n_grasps
-            for record in records:  # stop exactly at the requested number of grasps
-                if grasps >= config.grasps:
-                    break
-                kept.append(record)
-                grasps += "q_contact" in record
-                if record["status"] == "error":
-                    log.warning("trial skipped: %s", record["message"])
-            writer.append(kept)
-            if progress is not None:
-                progress(writer.n_grasps, writer.n_successes(), writer.trials_done)
+        _collect_chunks(config, names, backs, writer, executor, progress)
     finally:
         executor.close()
         writer.close()

@@ -17,11 +17,11 @@ from pathlib import Path
 from stages.errors import InputError
 
 
-@dataclass
+@dataclass(frozen=True)
 class DemoConfig:
     """One demo run."""
 
-    out: Path
+    out: Path = Path("runs/demo")
     """Folder to write into (the run folder is ``out/<object>``)."""
     object: str = "mustard"
     objects: str = "ycb-like"
@@ -41,6 +41,7 @@ def _validate(config: DemoConfig) -> None:
         POINTSDF_FILE,
         default_models_dir,
     )
+    from stages.objects.checks import check_physics
     from stages.objects.registry import get_object
     from stages.sim.config import load_sim_config
 
@@ -48,8 +49,8 @@ def _validate(config: DemoConfig) -> None:
         raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
     if config.seed < 0:
         raise InputError(f"--seed must be 0 or more, got {config.seed}")
-    get_object(config.objects, config.object)
-    load_sim_config(config.physics)
+    model = get_object(config.objects, config.object)
+    check_physics(load_sim_config(config.physics), config.objects, config.physics, model)
     folder = Path(config.models) if config.models is not None else default_models_dir()
     if not folder.is_dir():
         raise InputError(f"models folder not found: {folder}")

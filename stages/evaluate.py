@@ -49,10 +49,11 @@ import time
 import traceback
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from stages.episode.config import EpisodeConfig
 from stages.errors import InputError
 from stages.evaluation.experiments import (
     CONTACT_OBJECTS,
@@ -73,8 +74,11 @@ from stages.evaluation.methods import METHODS
 from stages.evaluation.report import write_report
 from stages.evaluation.results import RESULTS_FILE, write_results
 from stages.evaluation.rows import episode_row, error_rows
+from stages.execute import ExecuteConfig
 from stages.io.atomic import atomic_path, write_text
 from stages.io.run_files import SCENE_FILES
+from stages.plan_contact import PlanContactConfig
+from stages.plan_preshape import PlanPreshapeConfig
 from stages.planning.sdf_sources import TABLE_CLEARANCE
 from stages.runtime.parallel import EXECUTORS
 
@@ -85,9 +89,28 @@ SETTINGS_FILE = "evaluation.json"
 SETTINGS_SCHEMA = "vtgrasp.evaluation/1"
 
 
-@dataclass
+def _preshape_template() -> PlanPreshapeConfig:
+    return PlanPreshapeConfig(run=Path())
+
+
+def _contact_template() -> PlanContactConfig:
+    return PlanContactConfig(run=Path())
+
+
+def _execute_template() -> ExecuteConfig:
+    # h_c recorded on every grasp, never gating: the paper's experiments (execute gates at 0.5)
+    return ExecuteConfig(run=Path(), episode=EpisodeConfig(hc_threshold=0.0))
+
+
+@dataclass(frozen=True)
 class EvaluateConfig:
-    """One evaluation."""
+    """One evaluation: the scenes and methods, and the config of each stage they run.
+
+    ``preshape``, ``contact`` and ``execute`` are templates of the stages' own configs: every
+    method's stage gets its template with the run folder, the scene's seed, the models and
+    physics, and the method's choice (plan-preshape's method, plan-contact's SDF^ source,
+    execute's controller) replaced; every other field (e.g. ``preshape.prefer_opposed``,
+    ``execute.episode.squeeze``) reaches the stage as it is here."""
 
     out: Path
     """Evaluation folder (created): runs/, results.csv, report.md, plots."""
@@ -103,7 +126,7 @@ class EvaluateConfig:
     poses: int | None = None
     """Yaws per object, evenly spaced in [0, 360) deg; None: 3 (grasping) / 5 (contact)."""
     models: Path | None = None
-    """Models folder; None: the shipped checkpoints."""
+    """Models folder of every stage; None: the shipped checkpoints."""
     seed: int = 0
     workers: int = 1
     """Scenes at once, each in a fresh process; 0 = one after the other in this process."""
@@ -111,32 +134,21 @@ class EvaluateConfig:
     """``local`` (process pool) or ``ray``."""
     ray_address: str | None = None
     paper_faithful: bool = False
-    """plan-preshape with the paper's objective (no table-aware term)."""
-    prefer_opposed: int = 4
-    """ours' plan-preshape takes, of its first N feasible candidates, the one whose checked
-    contacts oppose best (:attr:`stages.plan_preshape.PlanPreshapeConfig.prefer_opposed`;
-    1: the first, the paper's order)."""
-    approach_sdf: bool = False
-    """plan-preshape keeps the hand off SDF^ at the preshape and on the final approach
-    (:attr:`stages.plan_preshape.PlanPreshapeConfig.approach_sdf`; opt-in)."""
-    pool_score: str = "opposition"
-    """How ours' plan-preshape ranks its pool
-    (:attr:`stages.plan_preshape.PlanPreshapeConfig.pool_score`)."""
+    """The paper's planners: plan-preshape's objective (``preshape.paper_faithful``) and Eq. 5
+    on SDF^ alone (:meth:`stages.plan_contact.PlanContactConfig.paper_faithful`)."""
     contact_sdf: str = "pointsdf"
     """SDF^ of the contact plans and controller of every method but B4."""
-    hc_threshold: float = 0.0
-    """Lift only if h_c >= this; 0 records h_c without gating (the paper's experiments)."""
-    regrasp: int = 0
-    """After an h_c rejection, replan and try again up to this many times (beyond the paper;
-    :mod:`stages.regrasp`); the row is the last attempt's."""
-    squeeze: str = "normal"
-    """The squeeze of every method: ``normal``, ``joints`` (the paper's increments) or ``force``
-    (:mod:`stages.control.squeeze`), or ``centroid`` / ``balanced``
-    (:mod:`stages.control.centroid_grip`, :mod:`stages.control.balanced_grip`)."""
-    pictures: bool = True
-    """execute's grasp.png / tactile.png per episode."""
     physics: Path | None = None
     """Physics config file of every scene and episode (None: the defaults)."""
+    preshape: PlanPreshapeConfig = field(default_factory=_preshape_template)
+    """plan-preshape's config of every method that plans one (its ``run``, ``models``,
+    ``method`` and ``seed`` are set per scene and method)."""
+    contact: PlanContactConfig = field(default_factory=_contact_template)
+    """plan-contact's config (its ``run``, ``sdf``, ``models`` and ``seed`` set per scene)."""
+    execute: ExecuteConfig = field(default_factory=_execute_template)
+    """execute's config (its ``run``, controller, ``seed``, ``models`` and ``physics`` set per
+    scene and method): the h_c threshold (0: recorded, never gating), ``regrasp``, the squeeze,
+    ``pictures``."""
     command: str | None = None
     """The command line, for report.md."""
 
@@ -179,20 +191,38 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
 
 
 def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
+    """What ``evaluation.json`` records: the settings that change the files."""
+    preshape, episode = config.preshape, config.execute.episode
     return {
         "seed": config.seed,
         "models": str(models),
         "objects": str(config.objects),
         "paper_faithful": config.paper_faithful,
         "contact_sdf": config.contact_sdf,
-        "hc_threshold": config.hc_threshold,
-        "squeeze": config.squeeze,
+        "hc_threshold": episode.hc_threshold,
+        "squeeze": episode.squeeze.mode,
         "physics": _physics_record(config.physics),
-        "prefer_opposed": config.prefer_opposed,
-        **({"approach_sdf": True} if config.approach_sdf else {}),
-        **({"pool_score": config.pool_score} if config.pool_score != "opposition" else {}),
-        **({"regrasp": config.regrasp} if config.regrasp else {}),
+        "prefer_opposed": preshape.prefer_opposed,
+        **({"approach_sdf": True} if preshape.approach_sdf else {}),
+        **({"pool_score": preshape.pool_score} if preshape.pool_score != "opposition" else {}),
+        **({"regrasp": config.execute.regrasp} if config.execute.regrasp else {}),
+        "checkpoints": checkpoint_hashes(models),
     }
+
+
+def checkpoint_hashes(models: Path) -> dict[str, str]:
+    """sha256 of every checkpoint of the models folder (the files' own bytes: a checkpoint
+    replaced in the same folder changes the plans)."""
+    import hashlib
+
+    from stages.models.bundle import AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE
+
+    hashes = {}
+    for name in (AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE):
+        path = Path(models) / name
+        if path.is_file():
+            hashes[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return hashes
 
 
 def _physics_record(path: Path | None) -> dict[str, Any]:
@@ -201,16 +231,15 @@ def _physics_record(path: Path | None) -> dict[str, Any]:
     return load_sim_config(path).record()
 
 
-def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
-    """Validate ``config``; the scenes in table order and the settings. InputError (one line)
-    for an unknown experiment, method or object, or a bad number."""
-    from stages.objects.registry import get_object, load_object_set
-    from stages.planning.sdf_sources import SDF_SOURCES
+def _one_of(value: str, choices, option: str) -> None:
+    """InputError unless ``value`` is one of ``choices`` (``option`` names it)."""
+    if value not in choices:
+        raise InputError(f"{option} must be one of {', '.join(choices)}, got {value!r}")
 
-    if config.experiment not in EXPERIMENTS:
-        raise InputError(
-            f"--experiment must be one of {', '.join(EXPERIMENTS)}, got {config.experiment!r}"
-        )
+
+def _check_methods(config: EvaluateConfig) -> tuple[str, ...]:
+    """The experiment's methods (or those named), each once; InputError for an unknown one."""
+    _one_of(config.experiment, EXPERIMENTS, "--experiment")
     methods = tuple(dict.fromkeys(config.methods or DEFAULT_METHODS[config.experiment]))
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
@@ -218,47 +247,82 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
             f"--methods must be a comma list of {', '.join(METHODS)}, got "
             f"{', '.join(unknown) or 'none'}"
         )
+    return methods
+
+
+def _check_stage_options(config: EvaluateConfig) -> None:
+    """InputError (one line) for a bad count, executor, pool score, SDF^ source, squeeze, h_c
+    threshold or regrasp count."""
+    from stages.control.squeezes import SQUEEZE_MODES
+    from stages.plan_preshape import POOL_SCORES
+    from stages.planning.sdf_sources import SDF_SOURCES
+
+    if config.workers < 0:
+        raise InputError(f"--workers must be 0 or more, got {config.workers}")
+    _one_of(config.executor, EXECUTORS, "--executor")
+    if config.preshape.prefer_opposed < 1:
+        raise InputError(
+            f"--prefer-opposed must be at least 1, got {config.preshape.prefer_opposed}"
+        )
+    _one_of(config.preshape.pool_score, POOL_SCORES, "--pool-score")
+    _one_of(config.contact_sdf, SDF_SOURCES, "--contact-sdf")
+    episode, regrasp = config.execute.episode, config.execute.regrasp
+    _one_of(episode.squeeze.mode, SQUEEZE_MODES, "--squeeze")
+    threshold = episode.hc_threshold
+    if not (isinstance(threshold, int | float) and 0.0 <= threshold <= 1.0):
+        raise InputError(f"--hc-threshold must be in [0, 1], got {threshold}")
+    if not (isinstance(regrasp, int) and regrasp >= 0):
+        raise InputError(f"--regrasp must be 0 or more, got {regrasp}")
+    if regrasp and threshold == 0.0:
+        raise InputError("--regrasp needs the h_c gate: give --hc-threshold above 0")
+
+
+def _object_names(config: EvaluateConfig) -> list[str]:
+    """The objects named, else the experiment's."""
+    from stages.objects.registry import load_object_set
+
+    if config.object_names:
+        return list(config.object_names)
+    if config.experiment == "contact":
+        return list(CONTACT_OBJECTS)
+    return load_object_set(config.objects)
+
+
+def _stage_templates(config: EvaluateConfig, models_dir: Path, physics: str | None):
+    """The stage configs every scene starts from: models and physics set, the paper-faithful
+    preset applied (``(preshape, contact, execute)``)."""
+    models = Path(models_dir)
+    preshape = replace(config.preshape, models=models)
+    contact = replace(config.contact, models=models)
+    if config.paper_faithful:
+        preshape = replace(preshape, paper_faithful=True)
+        contact = contact.paper_faithful()
+    execute = replace(
+        config.execute,
+        models=models,
+        physics=None if physics is None else Path(physics),
+        episode=replace(
+            config.execute.episode, hc_threshold=float(config.execute.episode.hc_threshold)
+        ),
+    )
+    return preshape, contact, execute
+
+
+def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
+    """Validate ``config``; the scenes in table order and the settings. InputError (one line)
+    for an unknown experiment, method or object, or a bad number."""
+    from stages.objects.registry import get_object
+
+    methods = _check_methods(config)
     poses = config.poses if config.poses is not None else DEFAULT_POSES[config.experiment]
     if poses < 1:
         raise InputError(f"--poses must be at least 1, got {poses}")
-    if config.workers < 0:
-        raise InputError(f"--workers must be 0 or more, got {config.workers}")
-    if config.executor not in EXECUTORS:
-        raise InputError(
-            f"--executor must be one of {', '.join(EXECUTORS)}, got {config.executor!r}"
-        )
-    if config.prefer_opposed < 1:
-        raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
-    from stages.plan_preshape import POOL_SCORES
-
-    if config.pool_score not in POOL_SCORES:
-        raise InputError(
-            f"--pool-score must be one of {', '.join(POOL_SCORES)}, got {config.pool_score!r}"
-        )
-    if config.contact_sdf not in SDF_SOURCES:
-        raise InputError(
-            f"--contact-sdf must be one of {', '.join(SDF_SOURCES)}, got {config.contact_sdf!r}"
-        )
-    from stages.control.squeezes import SQUEEZE_MODES
-
-    if config.squeeze not in SQUEEZE_MODES:
-        raise InputError(
-            f"--squeeze must be one of {', '.join(SQUEEZE_MODES)}, got {config.squeeze!r}"
-        )
-    if not (isinstance(config.hc_threshold, int | float) and 0.0 <= config.hc_threshold <= 1.0):
-        raise InputError(f"--hc-threshold must be in [0, 1], got {config.hc_threshold}")
-    if not (isinstance(config.regrasp, int) and config.regrasp >= 0):
-        raise InputError(f"--regrasp must be 0 or more, got {config.regrasp}")
-    if config.regrasp and config.hc_threshold == 0.0:
-        raise InputError("--regrasp needs the h_c gate: give --hc-threshold above 0")
-    if config.object_names:
-        names = list(config.object_names)
-    elif config.experiment == "contact":
-        names = list(CONTACT_OBJECTS)
-    else:
-        names = load_object_set(config.objects)
+    _check_stage_options(config)
+    names = _object_names(config)
     models_dir = _models_dir(config, methods)
     out = Path(config.out).resolve()
+    physics = None if config.physics is None else str(Path(config.physics).resolve())
+    preshape, contact, execute = _stage_templates(config, models_dir, physics)
     tasks, seen = [], set()
     for name in names:
         try:
@@ -284,19 +348,28 @@ def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:
                     folder=str(out / "runs" / model.name / yaw_label(yaw)),
                     out=str(out),
                     models=str(models_dir),
-                    paper_faithful=config.paper_faithful,
-                    prefer_opposed=config.prefer_opposed,
-                    approach_sdf=config.approach_sdf,
-                    pool_score=config.pool_score,
                     contact_sdf=config.contact_sdf,
-                    hc_threshold=float(config.hc_threshold),
-                    regrasp=config.regrasp,
-                    squeeze=config.squeeze,
-                    pictures=config.pictures,
-                    physics=None if config.physics is None else str(Path(config.physics).resolve()),
+                    preshape=preshape,
+                    contact=contact,
+                    execute=execute,
+                    physics=physics,
                 )
             )
     return tasks, _settings(config, models_dir)
+
+
+def _check_checkpoints(out: Path, old: dict[str, str] | None, now: dict[str, str]) -> None:
+    """InputError naming the first checkpoint whose sha256 differs from the one the evaluation
+    in ``out`` began with (None: not recorded, an older evaluation)."""
+    if old is None:
+        return
+    for name in sorted(set(old) | set(now)):
+        if old.get(name) != now.get(name):
+            was, new = (old.get(name) or "none")[:12], (now.get(name) or "none")[:12]
+            raise InputError(
+                f"{out} holds an evaluation planned with another {name} (sha256 {was}..., now "
+                f"{new}...); use the same models or another --out"
+            )
 
 
 def _check_settings(out: Path, settings: dict[str, Any]) -> None:
@@ -311,6 +384,13 @@ def _check_settings(out: Path, settings: dict[str, Any]) -> None:
                 f"{path}: schema {stored.get('schema')!r}, expected {SETTINGS_SCHEMA!r}"
             )
         old = stored.get("settings", {})
+        _check_checkpoints(out, old.get("checkpoints"), settings["checkpoints"])
+        if "checkpoints" not in old:  # an evaluation begun before they were recorded
+            log.warning(
+                "%s records no checkpoint hashes (an older evaluation); recording them", path
+            )
+            old = {**old, "checkpoints": settings["checkpoints"]}
+            write_text(path, json.dumps({**stored, "settings": old}, indent=2) + "\n")
         # both ways: an opt-in setting is recorded only when on (``approach_sdf``)
         keys = list(settings) + [k for k in old if k not in settings]
         diff = [k for k in keys if old.get(k) != settings.get(k)]
@@ -364,30 +444,14 @@ def _plan_preshape(run: Path, task: SceneTask, method: str) -> None:
     from stages import plan_preshape
 
     if not (run / "preshape.json").is_file():
-        plan_preshape.run(
-            plan_preshape.PlanPreshapeConfig(
-                run=run,
-                models=Path(task.models),
-                method=method,
-                seed=task.scene_seed,
-                paper_faithful=task.paper_faithful,
-                prefer_opposed=task.prefer_opposed,
-                approach_sdf=task.approach_sdf,
-                pool_score=task.pool_score,
-            )
-        )
+        plan_preshape.run(replace(task.preshape, run=run, method=method, seed=task.scene_seed))
 
 
 def _plan_contact(run: Path, task: SceneTask, sdf: str) -> None:
     from stages import plan_contact
 
     if not (run / "contact.json").is_file():
-        config = plan_contact.PlanContactConfig(
-            run=run, sdf=sdf, models=Path(task.models), seed=task.scene_seed
-        )
-        if task.paper_faithful:
-            config = config.paper_faithful()
-        plan_contact.run(config)
+        plan_contact.run(replace(task.contact, run=run, sdf=sdf, seed=task.scene_seed))
 
 
 ORACLE = {
@@ -404,11 +468,12 @@ heuristic preshapes, those clear of the table and of self-collision go to the ar
 feasible ones the first ``choose`` get contact plans, the one that holds the most weight kept
 (set before any run: twice the contact-check budget of plan-preshape, and enough draws that most
 tall scenes have eight); Eq. 5 with the links kept off the true mesh and the mesh cut 15 mm
-above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): on the first oracle run
-without them, 21 of 42 closings ended with fewer than two skins on the object and distal links
-on it instead. Each draw is also tried backed off 1.5, 3 and 4.5 cm along its approach (set
-before any run): without it side approaches had their distal links in the object, and the
-tuna can, the jellos and the chain had no preshape at all."""
+above the table, as plan-contact cuts SDF^ (``TABLE_CLEARANCE``): without them, closings
+often ended with fewer than two skins on the object and distal links on it instead (measured:
+docs/design-measurements.md, "The oracle's Eq. 5"). Each draw is also tried backed off 1.5,
+3 and 4.5 cm along its approach (set before any run): without it side approaches had their
+distal links in the object, and the tuna can, the jellos and the chain had no preshape at
+all."""
 
 
 def _plan_oracle(run: Path, task: SceneTask) -> None:
@@ -453,26 +518,11 @@ def _plan_oracle(run: Path, task: SceneTask) -> None:
 
 def _execute(run: Path, task: SceneTask, method: str) -> None:
     from stages import execute
-    from stages.control.squeeze import SqueezeConfig
-    from stages.episode.config import EpisodeConfig
 
     if episode_done(run, task.regrasp):
         return
-    episode = EpisodeConfig(
-        controller=METHODS[method].controller,
-        hc_threshold=task.hc_threshold,
-        squeeze=SqueezeConfig(mode=task.squeeze),
-    )
-    config = execute.ExecuteConfig(
-        run=run,
-        episode=episode,
-        seed=task.scene_seed,
-        sdf="plan",
-        models=Path(task.models),
-        physics=None if task.physics is None else Path(task.physics),
-        pictures=task.pictures,
-        regrasp=task.regrasp,
-    )
+    episode = replace(task.execute.episode, controller=METHODS[method].controller)
+    config = replace(task.execute, run=run, episode=episode, seed=task.scene_seed)
     if not (run / "outcome.json").is_file():
         execute.run(config)
     else:  # the first attempt was rejected and its regrasps did not finish (interrupted)
@@ -592,8 +642,11 @@ def run(config: EvaluateConfig, progress: Progress | None = None) -> EvaluateRes
     meanwhile: a second evaluation into it is refused with the pid.
     """
     from stages.io.lock import ArtifactLock
+    from stages.objects.checks import check_physics
+    from stages.sim.config import load_sim_config
 
     tasks, settings = resolve(config)
+    check_physics(load_sim_config(config.physics), config.objects, config.physics)
     out = Path(config.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder")

@@ -190,7 +190,12 @@ def _stored_outcome(path: Path, key: dict) -> dict | None:
         and existing.get("schema") == OUTCOME_SCHEMA
         and existing.get("config") == key
     ):
-        return existing
+        from stages.io.records import record_problem
+
+        problem = record_problem(existing, OUTCOME_SCHEMA)
+        if problem is None:
+            return existing
+        log.warning("%s is invalid (%s): executing again", path, problem)
     return None
 
 
@@ -244,12 +249,14 @@ def execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
 def _execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     from stages.io.lineage import check_plans
     from stages.io.run_files import read_contact, read_preshape, read_scene, write_json_file
+    from stages.objects.checks import check_physics
     from stages.sim.config import load_sim_config
 
     run_dir = Path(cfg.run)
     scene, preshape, contact = read_scene(run_dir), read_preshape(run_dir), read_contact(run_dir)
     check_plans(run_dir)  # the plans were made from this scene (a stale one: one line, exit 2)
     sim = load_sim_config(cfg.physics)
+    check_physics(sim, scene["object"]["set"], cfg.physics)
     physics = sim.record()
     key = outcome_key(cfg, run_dir, physics)
     outcome_path = run_dir / OUTCOME_FILE
@@ -322,20 +329,13 @@ def _table_height(scene: dict, preshape: dict) -> float | None:
     return -(a * x + b * y + d) / c
 
 
-def _execute(
-    cfg: ExecuteConfig, sim, run_dir: Path, scene: dict, preshape: dict, contact: dict
-) -> dict[str, Any]:
-    from stages.episode.engine import EpisodePlan, run_episode
-    from stages.episode.pictures import png_bytes, tactile_png
-    from stages.episode.scene import SETTLE_TIME, rebuild_scene
-    from stages.io.atomic import write_bytes
-    from stages.io.episode import EPISODE_FILE, write_episode
-    from stages.robot.kinematics import shared_robot_kinematics
-    from stages.sim.worlds import make_world
+def _episode_plan(run_dir: Path, scene: dict, preshape: dict, contact: dict):
+    """The :class:`~stages.episode.engine.EpisodePlan` of the run folder's plans (InputError,
+    one line, for a missing or malformed array)."""
+    from stages.episode.engine import EpisodePlan
 
-    t_start = time.perf_counter()
     pre_path, con_path = str(run_dir / "preshape.json"), str(run_dir / "contact.json")
-    plan = EpisodePlan(
+    return EpisodePlan(
         q_preshape=_array(preshape, "q_hand", (16,), pre_path),
         arm_path=_array(preshape, "arm_path", (-1, 7), pre_path),
         q_target=_array(contact, "q_target", (16,), con_path),
@@ -350,15 +350,27 @@ def _execute(
         table_z=_table_height(scene, preshape),
         **_perceived_box(scene),
     )
-    sdf, sdf_source = _controller_sdf(cfg, run_dir, scene, contact)
-    gate = None
-    if cfg.gate_on():
-        from stages.models.bundle import hc_gate_for_run
 
-        gate = hc_gate_for_run(run_dir, cfg.models)
-    # only PyBullet renders: a MuJoCo episode draws no grasp.png / tactile.png
-    pictures = cfg.pictures and sim.engine == "pybullet"
-    episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if pictures else ())
+
+def _hc_gate(cfg: ExecuteConfig, run_dir: Path):
+    """h_c as the lift's gate (``q -> probability``), or None when the gate is off."""
+    if not cfg.gate_on():
+        return None
+    from stages.models.bundle import hc_gate_for_run
+
+    return hc_gate_for_run(run_dir, cfg.models)
+
+
+def _run_in_world(
+    cfg: ExecuteConfig, sim, run_dir: Path, scene: dict, plan, episode_cfg, sdf, gate
+):
+    """Rebuild the scene (moved by ``object_offset``) and run the episode:
+    ``(episode, scene check, BioTac config)``."""
+    from stages.episode.engine import run_episode
+    from stages.episode.scene import SETTLE_TIME, rebuild_scene
+    from stages.robot.kinematics import shared_robot_kinematics
+    from stages.sim.worlds import make_world
+
     kinematics = shared_robot_kinematics()
     with make_world(sim, robot="full", seed=cfg.seed) as world:
         _, spawned, check = rebuild_scene(world, scene, where=str(run_dir / "scene.json"))
@@ -374,6 +386,46 @@ def _execute(
             world, spawned, plan, episode_cfg, sdf=sdf, hc_gate=gate, kinematics=kinematics
         )
         biotac = world.tactile.config
+    return episode, check, biotac
+
+
+def _write_pictures(
+    cfg: ExecuteConfig, run_dir: Path, scene: dict, episode, result, arrays, biotac
+):
+    """grasp.png (the hand at the end of closing, above it after the hold) and tactile.png;
+    the names written."""
+    from stages.episode.pictures import png_bytes, tactile_png
+    from stages.io.atomic import write_bytes
+
+    if "closed" not in episode.pictures:
+        return []
+    views = [episode.pictures[k] for k in ("closed", "lifted") if k in episode.pictures]
+    write_bytes(run_dir / "grasp.png", png_bytes(np.concatenate(views, axis=0)))
+    tips = result["fingertips_in_contact"]["tactile"]
+    title = (
+        f"{scene['object'].get('name')} / {cfg.controller}: {result['status']}, "
+        f"tips in contact (tactile) {tips}"
+    )
+    write_bytes(
+        run_dir / "tactile.png",
+        tactile_png(arrays, biotac.pascal_per_count, biotac.threshold_counts, title),
+    )
+    return ["grasp.png", "tactile.png"]
+
+
+def _execute(
+    cfg: ExecuteConfig, sim, run_dir: Path, scene: dict, preshape: dict, contact: dict
+) -> dict[str, Any]:
+    from stages.io.episode import EPISODE_FILE, write_episode
+
+    t_start = time.perf_counter()
+    plan = _episode_plan(run_dir, scene, preshape, contact)
+    sdf, sdf_source = _controller_sdf(cfg, run_dir, scene, contact)
+    gate = _hc_gate(cfg, run_dir)
+    # only PyBullet renders: a MuJoCo episode draws no grasp.png / tactile.png
+    pictures = cfg.pictures and sim.engine == "pybullet"
+    episode_cfg = replace(cfg.episode, snapshots=("closed", "lifted") if pictures else ())
+    episode, check, biotac = _run_in_world(cfg, sim, run_dir, scene, plan, episode_cfg, sdf, gate)
     result = {"scene_check": asdict(check), **episode.record}
     result["sdf"] = sdf_source
     result["hc_gate"] = gate is not None
@@ -391,19 +443,8 @@ def _execute(
         },
     )
     files = [EPISODE_FILE]
-    if pictures and "closed" in episode.pictures:
-        views = [episode.pictures[k] for k in ("closed", "lifted") if k in episode.pictures]
-        write_bytes(run_dir / "grasp.png", png_bytes(np.concatenate(views, axis=0)))
-        tips = result["fingertips_in_contact"]["tactile"]
-        title = (
-            f"{scene['object'].get('name')} / {cfg.controller}: {result['status']}, "
-            f"tips in contact (tactile) {tips}"
-        )
-        write_bytes(
-            run_dir / "tactile.png",
-            tactile_png(arrays, biotac.pascal_per_count, biotac.threshold_counts, title),
-        )
-        files += ["grasp.png", "tactile.png"]
+    if pictures:
+        files += _write_pictures(cfg, run_dir, scene, episode, result, arrays, biotac)
     result["files"] = files
     if pictures:
         from stages.show import SHOW_FILE

@@ -49,7 +49,7 @@ ALPHAS = ("inverse_square", "zero")
 """Values of ``--alpha`` (:attr:`stages.planning.contact.ContactOptions.alpha`)."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanContactConfig:
     """One contact plan."""
 
@@ -62,9 +62,9 @@ class PlanContactConfig:
     polish: bool = True
     """When the solve does not converge, solve with alpha = 0 from its result and from the
     preshape and keep whichever of the three ends with the smallest worst fingertip |SDF^|
-    (beyond the paper: on 14 survey scenes with PointSDF, the 1/j² schedule alone put all four
-    tips within 5 mm in 4, alpha = 0 in 12; this keeps the paper's alignment where it
-    converges and the contacts where it does not)."""
+    (beyond the paper: the 1/j² schedule alone puts all four tips within 5 mm far less often
+    than alpha = 0, measured: README, "Planning (issue 6 survey)"; this keeps the paper's
+    alignment where it converges and the contacts where it does not)."""
     seed: int = 0
     """Seeds PointSDF's resampling of the cloud to 1000 points."""
     table_clearance: float | None = TABLE_CLEARANCE
@@ -74,9 +74,10 @@ class PlanContactConfig:
     link_clearance: bool = False
     """Beyond the paper (opt-in, ``--link-clearance``): keep the distal links, the BioTac base
     and the skin off SDF^ except at the pad
-    (:attr:`stages.planning.contact.ContactOptions.link_clearance`). Measured on 18 true-mesh
-    scenes: non-skin links on the object after closing 9/18 -> 0/18, >= 3 skins on it 7/18 ->
-    16/18, but all tips within 5 mm of SDF^ 17/18 -> 12/18 and solves 3.4x slower."""
+    (:attr:`stages.planning.contact.ContactOptions.link_clearance`). It keeps the links off
+    the object and more skins on it after closing, but fewer plans end with every tip within
+    5 mm of SDF^ and solves are slower (measured: README, "The pipeline, stage by stage",
+    ``plan-contact --link-clearance``)."""
 
     def contact_options(self, alpha: str | None = None):
         """The :class:`~stages.planning.contact.ContactOptions` of this plan's solves (alpha
@@ -97,16 +98,88 @@ class PlanContactConfig:
         return bool(self.link_clearance)
 
 
-def run(config: PlanContactConfig) -> dict:
-    """Plan and write ``contact.json``; returns its record."""
-    from stages.planning.contact import solve_contact
-    from stages.planning.opposition import opposition_angle
-    from stages.robot.self_collision import HandSelfCollision
-
+def _validate(config: PlanContactConfig) -> None:
+    """InputError (one line) for an unknown SDF^ source or alpha schedule."""
     if config.sdf not in SDF_SOURCES:
         raise InputError(f"--sdf must be one of {', '.join(SDF_SOURCES)}, got {config.sdf!r}")
     if config.alpha not in ALPHAS:
         raise InputError(f"--alpha must be one of {', '.join(ALPHAS)}, got {config.alpha!r}")
+
+
+def _preshape_hand(preshape: dict, run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The preshape's hand joints q (16,) rad and palm pose (4, 4) world; InputError (one
+    line) when either is missing or malformed."""
+    try:
+        q0 = np.asarray(preshape["q_hand"], dtype=float)
+        T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        q0 = T_world_palm = np.zeros(0)
+    if (
+        q0.shape != (16,)
+        or T_world_palm.shape != (4, 4)
+        or not (np.isfinite(q0).all() and np.isfinite(T_world_palm).all())
+    ):
+        raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
+    return q0, T_world_palm
+
+
+def _solve(config: PlanContactConfig, q0: np.ndarray, T_world_palm: np.ndarray, sdf):
+    """Eq. 5 from the preshape, polished with alpha = 0 when it does not converge
+    (:attr:`PlanContactConfig.polish`): ``(result, first solve's summary, polished)``."""
+    from stages.planning.contact import solve_contact
+    from stages.robot.self_collision import HandSelfCollision
+
+    with HandSelfCollision() as self_collision:
+        result = solve_contact(
+            q0,
+            T_world_palm,
+            sdf,
+            config.contact_options(),
+            self_collision=self_collision,
+        )
+        first = {
+            "status": str(result.status),
+            "iterations": int(result.iterations),
+            "worst_tip_sdf": float(np.abs(result.sdf_at_fingertips).max()),
+        }
+        polished = config.polish and str(result.status) != "converged"
+        if polished:  # alpha = 0 from the unconverged result and from the preshape: best
+            zero = config.contact_options("zero")
+            tries = [
+                solve_contact(start, T_world_palm, sdf, zero, self_collision=self_collision)
+                for start in (result.q, q0)
+            ]
+            result = min([result, *tries], key=lambda r: float(np.abs(r.sdf_at_fingertips).max()))
+    return result, first, polished
+
+
+def _solution_record(result, sdf, q0: np.ndarray, first: dict, polished: bool) -> dict:
+    """``contact.json``'s fields of a solve: opposition, status, joints, contacts, residual."""
+    from stages.planning.opposition import opposition_angle
+
+    tips = np.asarray(result.fingertip_points, dtype=float)
+    record: dict = {"opposition_deg": opposition_angle(tips, sdf.query(tips).gradients)}
+    record.update(
+        status=str(result.status),
+        message=result.message,
+        q_preshape=q0.tolist(),
+        q_target=result.q.tolist(),
+        contact_points=result.points.tolist(),
+        fingertip_points=result.fingertip_points.tolist(),
+        fingertip_normals=result.fingertip_normals.tolist(),
+        sdf_at_fingertips=result.sdf_at_fingertips.tolist(),
+        residual=float(result.residual),
+        link_gap=result.as_dict()["link_gap"],
+        iterations=int(result.iterations),
+        first_solve=first,
+        polished=polished,
+    )
+    return record
+
+
+def run(config: PlanContactConfig) -> dict:
+    """Plan and write ``contact.json``; returns its record."""
+    _validate(config)
     run_dir = Path(config.run)
     t0 = time.perf_counter()
     scene = read_scene(run_dir)
@@ -126,68 +199,20 @@ def run(config: PlanContactConfig) -> dict:
     if preshape["status"] not in EXECUTABLE_PRESHAPES:
         record.update(status="no_preshape", timing={"total": time.perf_counter() - t0})
     else:
-        try:
-            q0 = np.asarray(preshape["q_hand"], dtype=float)
-            T_world_palm = np.asarray(preshape["T_world_palm"], dtype=float)
-        except (KeyError, TypeError, ValueError):
-            q0 = T_world_palm = np.zeros(0)
-        if (
-            q0.shape != (16,)
-            or T_world_palm.shape != (4, 4)
-            or not (np.isfinite(q0).all() and np.isfinite(T_world_palm).all())
-        ):
-            raise InputError(f"{run_dir}/preshape.json: q_hand or T_world_palm is malformed")
+        q0, T_world_palm = _preshape_hand(preshape, run_dir)
         sdf, sdf_inputs = build_sdf(
             config.sdf, scene, run_dir, config.models, config.seed, config.table_clearance
         )
         inputs.update(sdf_inputs)
         t1 = time.perf_counter()
-        with HandSelfCollision() as self_collision:
-            result = solve_contact(
-                q0,
-                T_world_palm,
-                sdf,
-                config.contact_options(),
-                self_collision=self_collision,
-            )
-            first = {
-                "status": str(result.status),
-                "iterations": int(result.iterations),
-                "worst_tip_sdf": float(np.abs(result.sdf_at_fingertips).max()),
-            }
-            polished = config.polish and str(result.status) != "converged"
-            if polished:  # alpha = 0 from the unconverged result and from the preshape: best
-                zero = config.contact_options("zero")
-                tries = [
-                    solve_contact(start, T_world_palm, sdf, zero, self_collision=self_collision)
-                    for start in (result.q, q0)
-                ]
-                result = min(
-                    [result, *tries], key=lambda r: float(np.abs(r.sdf_at_fingertips).max())
-                )
+        result, first, polished = _solve(config, q0, T_world_palm, sdf)
         solve_time = time.perf_counter() - t1
-        tips = np.asarray(result.fingertip_points, dtype=float)
-        record["opposition_deg"] = opposition_angle(tips, sdf.query(tips).gradients)
-        record.update(
-            status=str(result.status),
-            message=result.message,
-            q_preshape=q0.tolist(),
-            q_target=result.q.tolist(),
-            contact_points=result.points.tolist(),
-            fingertip_points=result.fingertip_points.tolist(),
-            fingertip_normals=result.fingertip_normals.tolist(),
-            sdf_at_fingertips=result.sdf_at_fingertips.tolist(),
-            residual=float(result.residual),
-            link_gap=result.as_dict()["link_gap"],
-            iterations=int(result.iterations),
-            first_solve=first,
-            polished=polished,
-            timing={
-                "build_sdf": t1 - t0,
-                "solve": solve_time,
-                "total": time.perf_counter() - t0,
-            },
-        )
+        record.update(_solution_record(result, sdf, q0, first, polished))
+        record["timing"] = {
+            "build_sdf": t1 - t0,
+            "solve": solve_time,
+            "total": time.perf_counter() - t0,
+        }
     path = write_json_file(run_dir / CONTACT_FILE, CONTACT_SCHEMA, record)
     write_manifest(path, "plan-contact", config, inputs, config.seed)
     return record

@@ -33,15 +33,13 @@ import functools
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from stages.episode.config import LIFT_HEIGHT
 from stages.errors import InputError
-from stages.io.grasp_dataset import PRESHAPE_JOINT_INDICES, palm_pose_vector
 from stages.io.manifest import write_manifest
 from stages.io.run_files import (
     PRESHAPE_FILE,
@@ -66,7 +64,7 @@ the back-offs of ``make dataset`` (``collect --back-offs``), so ``heuristic`` pl
 preshapes the training labels come from."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanPreshapeConfig:
     """One preshape plan."""
 
@@ -78,9 +76,9 @@ class PlanPreshapeConfig:
     seed: int = 0
     samples: int = 32
     """Preshapes drawn from the MDN (starts of the optimiser for ``ours``; ``heuristic`` draws
-    :data:`HEURISTIC_DRAWS`, as collection does). With 16 draws and 8
-    candidates, 8 of 54 ycb-like survey scenes (all tall objects, whose best-scored preshapes
-    are often out of the arm's reach) got none; 32 and 32 planned 7 of those 8."""
+    :data:`HEURISTIC_DRAWS`, as collection does). Tall objects' best-scored preshapes are
+    often out of the arm's reach, so fewer draws and candidates leave scenes with none
+    (measured: docs/design-measurements.md, "PlanPreshapeConfig.samples")."""
     max_iterations: int = 60
     """L-BFGS-B iterations (all starts together)."""
     prior_weight: float = 0.5
@@ -99,9 +97,10 @@ class PlanPreshapeConfig:
     valid arm goal included) are checked by solving Eq. 5 with alpha = 0 on PointSDF from their
     hand joints, and one whose four fingertips do not all reach SDF^'s zero level within
     ``contact_tolerance`` is passed over. After this many such failures the next feasible
-    candidate is taken unchecked; if there is none, the best-ranked checked one is. In the
-    first full evaluation 20 of 54 contact plans stalled, most with the thumb 4-15 cm short
-    (out of its reach from the chosen palm pose). 0 turns the check off."""
+    candidate is taken unchecked; if there is none, the best-ranked checked one is. Without
+    it, contact plans stalled with the thumb out of its reach from the chosen palm pose
+    (measured: docs/design-measurements.md, "PlanPreshapeConfig.contact_checks"). 0 turns the
+    check off."""
     contact_tolerance: float = 0.005
     """m; the worst fingertip |SDF^| the check accepts (issue 6's 5 mm)."""
     opposition: bool = False
@@ -110,21 +109,21 @@ class PlanPreshapeConfig:
     approach would touch the object) or whose checked contacts do not oppose (the thumb
     against the fingers' virtual finger, outside the friction cone of the planning friction
     0.8, :mod:`stages.planning.opposition`; ``not_opposed``) is passed over as well, using up
-    the same budget. Measured (18 objects x 3 yaws, true-mesh contact plans, budget 8): 15/54
-    lifted against 14/54 without; the learned preshapes seldom give opposed contacts (most
-    scenes spend the budget), and the lower-ranked candidates it then takes touch the object
-    on the approach more often (9 approach failures against 1). Off until the preshape
-    optimiser itself aims for opposition."""
+    the same budget. The learned preshapes seldom give opposed contacts (most scenes spend the
+    budget), and the lower-ranked candidates it then takes touch the object on the approach
+    more often, so it lifts no more (measured: docs/design-measurements.md,
+    "PlanPreshapeConfig.opposition"). Off until the preshape optimiser itself aims for
+    opposition."""
     prefer_opposed: int = 4
     """Beyond the paper (``--prefer-opposed N``; off with ``paper_faithful`` or without the
     contact check, which measures the opposition: ``ours`` only): draw up to N
     candidates that pass every filter and take the one whose checked contacts oppose best
     (smallest ``contact_check_opposition_deg``, :mod:`stages.planning.opposition`; an
     unchecked one scores 180); 1: the first that passes (the paper's order). N = 4 was set
-    before any run, equal to the contact-check budget, not swept. Chosen as the default on the
-    grasping evaluation (18 objects x 3 yaws): ours lifted 23/54 against 11/54 with N = 1
-    (PointSDF contact plans) and 24/54 against 13/54 (true-mesh plans); plan-preshape takes
-    about 2 s longer (more arm paths)."""
+    before any run, equal to the contact-check budget, not swept; it is the default because
+    ours lifted about twice as many grasps with it on the grasping evaluation, for about 2 s
+    more of plan-preshape (more arm paths; measured: docs/design-measurements.md,
+    "PlanPreshapeConfig.prefer_opposed")."""
     approach_sdf: bool = False
     """Beyond the paper, opt-in (``--approach-sdf``; off with ``paper_faithful``): a candidate
     whose hand at the preshape comes within ``clearance`` of SDF^ (PointSDF) is passed over
@@ -132,9 +131,9 @@ class PlanPreshapeConfig:
     :class:`~stages.planning.preshape_candidates.ApproachClearanceFilter`), and its arm path's
     final approach keeps that clearance where the box rule exempts the distal finger links
     (:mod:`stages.planning.arm_path`; the 3 cm trigger and the clearance were set before any
-    run). Measured on 2026-12-24 (see the README): fewer approaches that touch the object, but
-    other preshapes, and on the 54 survey scenes 50 of 53 Eq. 5 plans within 5 mm (52 of 54
-    without) and plan-preshape 0.67 -> 0.92 s (median), so it is not the default."""
+    run). It gives fewer approaches that touch the object, but other preshapes, whose Eq. 5
+    plans end within 5 mm less often, and plan-preshape takes longer, so it is not the default
+    (measured: README, "Approach checked against SDF^")."""
     pool_score: str = "opposition"
     """How ``prefer_opposed``'s pool is ranked (``--pool-score``): ``opposition``, the smallest
     opposition angle of the checked contacts; or ``weight`` (beyond the paper, opt-in), the
@@ -193,6 +192,7 @@ def heuristic_draws(
     HandKinematics`) stays above ``table_floor`` (m, world z) are kept, in draw order. Rows:
     palm pose in the perceived object frame (xyz m + URDF rpy rad) and the 8 proximal joints
     (rad; the distal joints are filled in as for every method)."""
+    from stages.io.grasp_dataset import PRESHAPE_JOINT_INDICES, palm_pose_vector
     from stages.planning.heuristic_preshape import draws_backed_off
 
     rng = np.random.default_rng(seed)
@@ -217,6 +217,8 @@ def heuristic_draws(
 def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_object, kin):
     """Step 1: draw from the prior (g for ours, g_pos for B3; Lu's geometric sampler for the
     heuristic) and optimise (ours)."""
+    import torch
+
     from stages.planning import preshape_optimiser as po
     from stages.sim.world import World
 
@@ -316,6 +318,8 @@ def _chosen_record(chosen, ranked: _Ranked, T_object_palm, T_world_palm, q_arms)
     """``preshape.json``'s fields of the chosen candidate: its status, palm pose (object and
     world frame), joints (rad), arm path (W, 7) from ``ARM_HOME`` and objective terms.
     ``T_object_palm``, ``T_world_palm`` (C, 4, 4) and ``q_arms`` (C, 7) are over the ranks."""
+    from stages.io.grasp_dataset import palm_pose_vector
+
     rank, k = chosen.rank, chosen.sample
     terms = _objective_terms(ranked, k)
     return {
@@ -339,9 +343,22 @@ def _chosen_record(chosen, ranked: _Ranked, T_object_palm, T_world_palm, q_arms)
     }
 
 
-def replan_config(record: dict, run: Path, models: Path | None, seed: int) -> PlanPreshapeConfig:
-    """The config that plans another preshape as ``record`` (a ``preshape.json``) was planned:
-    its method, objective and selection settings, into run folder ``run`` with ``seed``."""
+def replan_config(
+    record: dict, run: Path, models: Path | None, seed: int, recorded: dict | None = None
+) -> PlanPreshapeConfig:
+    """The config that plans another preshape as ``record`` (a ``preshape.json``) was planned,
+    into run folder ``run`` with ``seed``: ``recorded``, the config its manifest records, with
+    every plan-preshape option kept (``models`` replaces the recorded folder when given); for a
+    preshape without a manifest (a folder older than manifests), the settings ``record``
+    itself holds."""
+    if recorded is not None:
+        from stages.config import config_from_record
+
+        config = config_from_record(PlanPreshapeConfig, recorded, where="preshape manifest")
+        changes: dict = {"run": run, "seed": seed}
+        if models is not None:
+            changes["models"] = models
+        return replace(config, **changes)
     return PlanPreshapeConfig(
         run=run,
         models=models,
@@ -356,20 +373,20 @@ def replan_config(record: dict, run: Path, models: Path | None, seed: int) -> Pl
     )
 
 
-def run(config: PlanPreshapeConfig) -> dict:
-    """Plan and write ``preshape.json`` into the run folder; returns its record."""
-    from stages.models.bundle import POINTSDF_FILE, default_models_dir, load_planning_models
-    from stages.planning import preshape_candidates as pc
-    from stages.planning import preshape_optimiser as po
-    from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
-    from stages.planning.opposition import friction_cone_deg
-    from stages.robot.arm_ik import ArmIK
-    from stages.robot.joints import ARM_HOME
-    from stages.robot.kinematics import shared_robot_kinematics
-    from stages.robot.lift import plan_lift
-    from stages.robot.self_collision import HandSelfCollision
-    from stages.sim.world import World
+def recorded_config(run_dir: Path) -> dict | None:
+    """The config record of ``run_dir``'s ``preshape.json`` manifest, when plan-preshape
+    wrote one (None: no manifest, or another stage's, e.g. the oracle's)."""
+    from stages.io.manifest import read_manifest
 
+    manifest = read_manifest(Path(run_dir) / PRESHAPE_FILE)
+    if manifest is None or manifest.get("stage") != "plan-preshape":
+        return None
+    config = manifest.get("config")
+    return config if isinstance(config, dict) else None
+
+
+def _validate(config: PlanPreshapeConfig) -> None:
+    """InputError (one line) for an unknown method or pool score, or a bad count."""
     if config.method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got {config.method!r}")
     if config.samples < 1 or config.candidates < 1:
@@ -382,25 +399,58 @@ def run(config: PlanPreshapeConfig) -> dict:
         raise InputError(
             f"--pool-score must be one of {', '.join(POOL_SCORES)}, got {config.pool_score!r}"
         )
+
+
+@dataclass
+class _Inputs:
+    """What a plan reads: the run folder's scene, voxels and perceived box, and the models."""
+
+    run_dir: Path
+    scene: dict
+    voxels: np.ndarray
+    T_world_object: np.ndarray
+    size: np.ndarray
+    models_dir: Path
+    models: object
+
+
+def _read_inputs(config: PlanPreshapeConfig) -> _Inputs:
+    """The run folder's scene, voxels and perceived box, and the planning models."""
+    from stages.models.bundle import default_models_dir, load_planning_models
+
     run_dir = Path(config.run)
-    t0 = time.perf_counter()
-    timing: dict[str, float] = {}
     scene = read_scene(run_dir)
     voxels = read_voxels(run_dir)
     T_world_object, size = _check_scene(scene, run_dir)
     models_dir = Path(config.models) if config.models is not None else default_models_dir()
     models = load_planning_models(models_dir)
-    timing["load"] = time.perf_counter() - t0
+    return _Inputs(run_dir, scene, voxels, T_world_object, size, models_dir, models)
 
-    # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
-    t1 = time.perf_counter()
-    kin = shared_robot_kinematics()
-    ranked = _rank_preshapes(config, models, voxels, size, T_world_object, kin)
+
+@dataclass
+class _Poses:
+    """The ranked preshapes tried, over the ranks: ``order`` (C,) sample indices,
+    ``T_object_palm`` / ``T_world_palm`` (C, 4, 4), ``q_hands`` (C, 16), the batched arm IK
+    ``ik`` and the lift plan ``lift`` (None when not checked)."""
+
+    order: np.ndarray
+    T_object_palm: np.ndarray
+    T_world_palm: np.ndarray
+    q_hands: np.ndarray
+    ik: object
+    lift: object
+
+
+def _candidate_poses(config: PlanPreshapeConfig, ranked: _Ranked, T_world_object, kin) -> _Poses:
+    """The best-ranked preshapes' palm poses and hand joints, one batched arm IK of them and
+    the lift from each IK solution."""
+    import torch
+
+    from stages.planning import preshape_optimiser as po
+    from stages.robot.arm_ik import ArmIK
+    from stages.robot.lift import plan_lift
+
     x = ranked.x
-    timing["optimise"] = time.perf_counter() - t1
-
-    # 2. the first candidate that passes every check (preshape_candidates) and has an arm path
-    t2 = time.perf_counter()
     limit = HEURISTIC_CANDIDATES if config.method == "heuristic" else config.candidates
     order = ranked.order[:limit]
     T_object_palm = po.pose_matrix(torch.as_tensor(x[order, :6])).numpy()
@@ -410,6 +460,11 @@ def run(config: PlanPreshapeConfig) -> dict:
     # the lift must be executable from the grasp configuration too (beyond the paper: 11 of 54
     # executed grasps of the first full evaluation could not lift, a joint at its limit)
     lift = plan_lift(ik.q_arm, config.lift_height, kin) if config.lift_height > 0 else None
+    return _Poses(order, T_object_palm, T_world_palm, q_hands, ik, lift)
+
+
+def _start_record(config: PlanPreshapeConfig, models_dir: Path) -> dict:
+    """``preshape.json``'s settings before any candidate is tried (status ``no_preshape``)."""
     record: dict = {
         "status": "no_preshape",
         "method": config.method,
@@ -419,19 +474,34 @@ def run(config: PlanPreshapeConfig) -> dict:
         "candidates": [],
     }
     record["contact_checks"] = budget = _contact_budget(config, models_dir)
-    record["approach_sdf"] = approach_sdf = _approach_sdf(config, models_dir)
+    record["approach_sdf"] = _approach_sdf(config, models_dir)
     if config.pool_score != "opposition":
         record["pool_score"] = config.pool_score
     record["prefer_opposed"] = config.prefer_opposed if budget else 1
     record["opposition_check"] = bool(budget and config.opposition)
+    return record
+
+
+def _select(config: PlanPreshapeConfig, inputs: _Inputs, ranked: _Ranked, poses: _Poses, record):
+    """Try the candidates in rank order through the filter chain
+    (:mod:`stages.planning.preshape_candidates`); ``(selection, contact filter)``."""
+    from stages.planning import preshape_candidates as pc
+    from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
+    from stages.planning.opposition import friction_cone_deg
+    from stages.robot.joints import ARM_HOME
+    from stages.robot.self_collision import HandSelfCollision
+    from stages.sim.world import World
+
+    budget, approach_sdf = record["contact_checks"], record["approach_sdf"]
+    q_hands = poses.q_hands
     with HandSelfCollision() as self_collision, World(robot="full", seed=config.seed) as world:
 
         @functools.cache
         def reach_check() -> pc.ContactReachCheck:
             return pc.ContactReachCheck(
-                run_dir,
-                scene,
-                models_dir,
+                inputs.run_dir,
+                inputs.scene,
+                inputs.models_dir,
                 config.seed,
                 self_collision,
                 weigh=config.pool_score == "weight",
@@ -444,16 +514,18 @@ def run(config: PlanPreshapeConfig) -> dict:
                 if approach_sdf
                 else None
             )
-            return ArmPathPlanner(world, T_world_object, size, q_hands[rank], options, clearance)
+            return ArmPathPlanner(
+                world, inputs.T_world_object, inputs.size, q_hands[rank], options, clearance
+            )
 
         def candidates():
-            for rank, k in enumerate(order):
+            for rank, k in enumerate(poses.order):
                 yield pc.Candidate(
                     rank=rank,
                     sample=int(k),
                     q_hand=q_hands[rank],
-                    T_world_palm=T_world_palm[rank],
-                    q_arm=ik.q_arm[rank],
+                    T_world_palm=poses.T_world_palm[rank],
+                    q_arm=poses.ik.q_arm[rank],
                     entry={"rank": rank, "sample": int(k), **_objective_terms(ranked, k)},
                     make_planner=functools.partial(make_planner, rank),
                 )
@@ -467,8 +539,8 @@ def run(config: PlanPreshapeConfig) -> dict:
         )
         filters = [
             pc.SelfCollisionFilter(self_collision),
-            pc.ArmReachFilter(ik.reachable),
-            *([pc.LiftFilter(lift)] if lift is not None else []),
+            pc.ArmReachFilter(poses.ik.reachable),
+            *([pc.LiftFilter(poses.lift)] if poses.lift is not None else []),
             pc.TableFilter(reject=not config.paper_faithful),
             pc.ArmGoalFilter(),
             *([pc.ApproachClearanceFilter(reach_check, config.clearance)] if approach_sdf else []),
@@ -482,23 +554,69 @@ def run(config: PlanPreshapeConfig) -> dict:
             score=_pool_score(config.pool_score),
             after_ranking=1,  # the arm path: planned for the pool's best first, not for all
         )
-    timing["arm"] = time.perf_counter() - t2
+    return selection, contact_filter
+
+
+def _record_selection(record: dict, selection, ranked: _Ranked, poses: _Poses) -> None:
+    """The candidates tried and the chosen one (or why none) into ``record``."""
+    from stages.planning import preshape_candidates as pc
+
     record["candidates"] = [c.entry for c in selection.tried]
     chosen = selection.chosen
     if chosen is not None:
-        record.update(_chosen_record(chosen, ranked, T_object_palm, T_world_palm, ik.q_arm))
+        record.update(
+            _chosen_record(chosen, ranked, poses.T_object_palm, poses.T_world_palm, poses.ik.q_arm)
+        )
     elif any(v.rejected in pc.PATH_FAILURES for v in selection.verdicts):
         record["status"] = "no_path"
+
+
+def _write(config: PlanPreshapeConfig, inputs: _Inputs, record: dict, contact_used: bool) -> None:
+    """``preshape.json`` and its manifest (the PointSDF and cloud among the inputs when the
+    contact or approach check read them)."""
+    from stages.models.bundle import POINTSDF_FILE
+
+    run_dir, models_dir = inputs.run_dir, inputs.models_dir
+    path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
+    manifest_inputs = {
+        "scene": run_dir / "scene.json",
+        "voxels": run_dir / "voxels.npy",
+        **{name: models_dir / name for name in inputs.models.checksums},
+    }
+    if contact_used or record["approach_sdf"]:
+        manifest_inputs.update(
+            {"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"}
+        )
+    write_manifest(path_out, "plan-preshape", config, manifest_inputs, config.seed)
+
+
+def run(config: PlanPreshapeConfig) -> dict:
+    """Plan and write ``preshape.json`` into the run folder; returns its record."""
+    from stages.robot.kinematics import shared_robot_kinematics
+
+    _validate(config)
+    t0 = time.perf_counter()
+    timing: dict[str, float] = {}
+    inputs = _read_inputs(config)
+    timing["load"] = time.perf_counter() - t0
+
+    # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
+    t1 = time.perf_counter()
+    kin = shared_robot_kinematics()
+    ranked = _rank_preshapes(
+        config, inputs.models, inputs.voxels, inputs.size, inputs.T_world_object, kin
+    )
+    timing["optimise"] = time.perf_counter() - t1
+
+    # 2. the first candidate that passes every check (preshape_candidates) and has an arm path
+    t2 = time.perf_counter()
+    poses = _candidate_poses(config, ranked, inputs.T_world_object, kin)
+    record = _start_record(config, inputs.models_dir)
+    selection, contact_filter = _select(config, inputs, ranked, poses, record)
+    timing["arm"] = time.perf_counter() - t2
+    _record_selection(record, selection, ranked, poses)
     record["optimiser"] = ranked.optimiser
     timing["total"] = time.perf_counter() - t0
     record["timing"] = timing
-    path_out = write_json_file(run_dir / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
-    inputs = {
-        "scene": run_dir / "scene.json",
-        "voxels": run_dir / "voxels.npy",
-        **{name: models_dir / name for name in models.checksums},
-    }
-    if contact_filter.used or approach_sdf:
-        inputs.update({"pointsdf": models_dir / POINTSDF_FILE, "cloud": run_dir / "cloud.ply"})
-    write_manifest(path_out, "plan-preshape", config, inputs, config.seed)
+    _write(config, inputs, record, contact_filter.used)
     return record

@@ -3,12 +3,13 @@
 The paper's controller rejects a grasp whose closed hand h_c scores below the threshold and
 stops there. With ``regrasp = N``, a rejected attempt is followed by up to N new attempts,
 each in its own run folder ``DIR/regrasp-k/`` holding a copy of the scene: a new preshape
-(``plan-preshape`` with seed ``seed + k`` and the first attempt's method and settings, as its
-``preshape.json`` records them: new draws, so a different optimum), a new contact plan on the
-same SDF^ source, and a fresh execution with the same settings (the world is rebuilt from the
-scene, as if the hand had opened and backed off). It stops at the first attempt that is not
-rejected. ``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json`` stays the first
-attempt's. A first preshape that no plan-preshape method made (the oracle's) is not replanned.
+(``plan-preshape`` with seed ``seed + k`` and every other option of the first attempt's
+plan, as its ``preshape.json`` manifest records them: new draws, so a different optimum), a
+new contact plan on the same SDF^ source, and a fresh execution with the same settings (the
+world is rebuilt from the scene, as if the hand had opened and backed off). It stops at the
+first attempt that is not rejected. ``DIR/regrasp.json`` lists the attempts;
+``DIR/outcome.json`` stays the first attempt's. A first preshape that no plan-preshape method
+made (the oracle's) is not replanned.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
     run = Path(config.run)
     sdf_source = read_contact(run).get("sdf") or "pointsdf"
     first_preshape = read_preshape(run)
+    recorded = plan_preshape.recorded_config(run)  # every plan-preshape option of the first
     history = [
         {
             "attempt": 0,
@@ -59,7 +61,7 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
                 shutil.copy2(run / name, folder / name)
         seed = config.seed + k
         pre = plan_preshape.run(
-            plan_preshape.replan_config(first_preshape, folder, config.models, seed)
+            plan_preshape.replan_config(first_preshape, folder, config.models, seed, recorded)
         )
         con = plan_contact.run(
             plan_contact.PlanContactConfig(

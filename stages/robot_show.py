@@ -29,7 +29,7 @@ def _arm_home() -> list[float]:
     return ARM_HOME.tolist()
 
 
-@dataclass
+@dataclass(frozen=True)
 class RobotShowConfig:
     """What to render."""
 

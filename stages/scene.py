@@ -41,7 +41,7 @@ SCENE_SCHEMA = "vtgrasp.scene/1"
 SCENE_FILE = "scene.json"
 
 
-@dataclass
+@dataclass(frozen=True)
 class SceneConfig:
     """One scene."""
 
@@ -138,7 +138,9 @@ def run(config: SceneConfig) -> SceneResult:
     """Build the world, settle the object, render and perceive; write the run folder (locked
     while this runs: a second ``scene`` on the same folder is refused with the pid)."""
     from stages.io.lock import ArtifactLock
+    from stages.objects.checks import check_physics
     from stages.objects.registry import get_object
+    from stages.sim.config import load_sim_config
 
     if not math.isfinite(config.yaw_deg):
         raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
@@ -146,25 +148,19 @@ def run(config: SceneConfig) -> SceneResult:
         raise InputError(f"--seed must be 0 or more, got {config.seed}")
     if Path(config.run).exists() and not Path(config.run).is_dir():
         raise InputError(f"--run {config.run} is a file, not a folder")
-    get_object(config.objects, config.object)  # an unknown object: one line, nothing written
+    model = get_object(config.objects, config.object)  # unknown: one line, nothing written
+    check_physics(load_sim_config(config.physics), config.objects, config.physics, model)
     with ArtifactLock(Path(config.run) / SCENE_FILE, what=f"run folder {config.run}"):
         return _run(config)
 
 
-def _run(config: SceneConfig) -> SceneResult:
+def _render(config: SceneConfig, model, sim_config):
+    """Settle the object on the table and render it once: ``(frame, camera target (3,) m,
+    true object pose (4, 4) world, settle time s)``."""
     from stages.episode.scene import place_object
-    from stages.objects.registry import get_object
-    from stages.perception.perceive import perceive, view_warnings
     from stages.sim.camera import CameraConfig, render
-    from stages.sim.config import load_sim_config
     from stages.sim.world import World
 
-    if not math.isfinite(config.yaw_deg):
-        raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
-    model = get_object(config.objects, config.object)
-    sim_config = load_sim_config(config.physics)
-    run_dir = Path(config.run)
-    run_dir.mkdir(parents=True, exist_ok=True)
     with World(sim_config, robot="full", seed=config.seed) as world:
         sim = world.config
         xy = sim.object_xy
@@ -175,16 +171,13 @@ def _run(config: SceneConfig) -> SceneResult:
         target = np.array([xy[0], xy[1], sim.table.top_z + 0.5 * model.height])
         camera = CameraConfig.looking_at(target, noise=config.noise, seed=config.seed)
         frame = render(world.client, camera)
-    perception = perceive(
-        frame.depth, frame.intrinsics, frame.T_world_camera, expected_object_xyz=target
-    )
-    warnings = view_warnings(perception.object_cloud_world, perception.table_plane)
-    for line in warnings:
-        log.warning("%s/%s: %s", config.objects, model.name, line)
-    mesh_world = model.surface_mesh().apply_transform(T_world_obj_true)
-    full = perception.full_voxels(mesh_world, mesh_frame="world")
+    return frame, target, T_world_obj_true, settle_time
+
+
+def _scene_record(config: SceneConfig, model, frame, perception, warnings, truth, sim_config):
+    """``scene.json``: the object, the camera, what was perceived and the truth."""
     intr = frame.intrinsics
-    scene = {
+    return {
         "schema": SCENE_SCHEMA,
         "object": {
             "set": config.objects,
@@ -213,15 +206,39 @@ def _run(config: SceneConfig) -> SceneResult:
             "n_scene_points": int(len(perception.cloud_world)),
             "warnings": warnings,
         },
-        "truth": {
-            "T_world_object": T_world_obj_true.tolist(),
-            "extents": model.extents.tolist(),
-            "mass": model.mass,
-            "settle_time": settle_time,
-        },
+        "truth": truth,
         "extra": config.extra,
         "physics": replace(sim_config, engine="pybullet").record(),  # (only PyBullet renders)
     }
+
+
+def _run(config: SceneConfig) -> SceneResult:
+    from stages.objects.registry import get_object
+    from stages.perception.perceive import perceive, view_warnings
+    from stages.sim.config import load_sim_config
+
+    if not math.isfinite(config.yaw_deg):
+        raise InputError(f"--yaw must be a finite number of degrees, got {config.yaw_deg}")
+    model = get_object(config.objects, config.object)
+    sim_config = load_sim_config(config.physics)
+    run_dir = Path(config.run)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    frame, target, T_world_obj_true, settle_time = _render(config, model, sim_config)
+    perception = perceive(
+        frame.depth, frame.intrinsics, frame.T_world_camera, expected_object_xyz=target
+    )
+    warnings = view_warnings(perception.object_cloud_world, perception.table_plane)
+    for line in warnings:
+        log.warning("%s/%s: %s", config.objects, model.name, line)
+    mesh_world = model.surface_mesh().apply_transform(T_world_obj_true)
+    full = perception.full_voxels(mesh_world, mesh_frame="world")
+    truth = {
+        "T_world_object": T_world_obj_true.tolist(),
+        "extents": model.extents.tolist(),
+        "mass": model.mass,
+        "settle_time": settle_time,
+    }
+    scene = _scene_record(config, model, frame, perception, warnings, truth, sim_config)
     scene_text = json.dumps(scene, indent=2) + "\n"
     _remove_downstream(run_dir, scene_text.encode("utf-8"))
     write_bytes(run_dir / "rgb.png", _png_bytes(frame.rgb))

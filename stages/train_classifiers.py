@@ -53,7 +53,7 @@ CLASSIFIERS = ("h_p", "h_c")
 MDNS = ("g", "g_pos")
 
 
-@dataclass
+@dataclass(frozen=True)
 class TrainClassifiersConfig:
     """One classifier + MDN training run."""
 
@@ -247,17 +247,9 @@ def build_models(latent_dim: int, pose_encoding: str = "rpy") -> dict[str, torch
     }
 
 
-def run(
-    config: TrainClassifiersConfig, progress: Callable[[int, int, dict], None] | None = None
-) -> Path:
-    """Train (or resume) h_p, h_c, g and g_pos; returns the checkpoint path."""
-    import torch
-
-    from stages.models.training import Schedule, TrainingRun, set_lr
-
-    table = load_table(Path(config.data))
-    encoder, ae_record = load_encoder(Path(config.autoencoder))
-    latent_dim = encoder.latent_dim
+def _subsets(config: TrainClassifiersConfig, table):
+    """The rows each model trains and validates on (split by object): ``(subsets, split
+    record)``; the classifiers' rows are the reachable ones, g_pos' the successful ones."""
     split_seed = config.seed if config.split_seed is None else config.split_seed
     train_all, val_all = split_by_object(table.names, config.val_fraction, split_seed)
     if config.train_grasps is not None:
@@ -279,6 +271,106 @@ def run(
         "val_objects": len(set(table.names[val_all])),
         **{f"{k}_rows": [len(a), len(b)] for k, (a, b) in subsets.items()},
     }
+    return subsets, split
+
+
+def _fit_normalisers(models: dict, data: dict) -> None:
+    """Each model's input normaliser from its training rows."""
+    import torch
+
+    clf_train = data["classifier"][0]
+    for name in CLASSIFIERS:
+        idx = np.arange(len(clf_train))
+        _, size, palm, joints = clf_train.take(idx, name)
+        models[name].fit_normaliser(torch.cat([palm, joints], dim=1), size)
+    for name in MDNS:
+        models[name].fit_normaliser(data[name][0].preshape, data[name][0].size)
+
+
+def _train_model_epoch(config, name: str, model, optimiser, subset, rng) -> float:
+    """One epoch of model ``name`` over its training rows in ``rng``'s order; the mean loss."""
+    model.train()
+    batch = config.classifier_batch if name in CLASSIFIERS else config.mdn_batch
+    order = rng.permutation(len(subset))
+    total = 0.0
+    for start in range(0, len(order), batch):
+        idx = order[start : start + batch]
+        if name in CLASSIFIERS:
+            loss = model.loss(*subset.take(idx, name), subset.label[idx])
+        else:
+            loss = model.nll_loss(subset.latent[idx], subset.size[idx], subset.preshape[idx])
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        total += loss.item() * len(idx)
+    return total / len(order)
+
+
+def _train_epochs(config, training, models, optimisers, data, model_config, split, progress):
+    """The epochs left of the schedule (every model in turn), each checkpointed."""
+    from stages.models.training import Schedule, set_lr
+
+    schedule = Schedule.scaled(config.epochs, config.lr)
+    for epoch in range(training.start_epoch, config.epochs):
+        rng = training.epoch_rng(epoch)
+        row = {"lr": schedule.lr_at(epoch)}
+        for name, model in models.items():
+            set_lr(optimisers[name], schedule.lr_at(epoch))
+            subset = data["classifier" if name in CLASSIFIERS else name][0]
+            row[f"{name}_train_loss"] = _train_model_epoch(
+                config, name, model, optimisers[name], subset, rng
+            )
+        val = data["classifier"][1]
+        for name in CLASSIFIERS:
+            p = _probabilities(models[name], val, name)
+            row[f"{name}_val_accuracy"] = float(((p >= 0.5) == val.label.numpy()).mean())
+        for name in MDNS:
+            row[f"{name}_val_nll"] = _nll(models[name], data[name][1])
+        training.end_epoch(row, models, model_config, optimisers, split)
+        if progress is not None:
+            progress(epoch + 1, config.epochs, row)
+
+
+def _final_metrics(models: dict, data: dict, ae_record: dict) -> dict:
+    """Validation metrics and training accuracy / NLL of every model."""
+    metrics: dict = {}
+    for name in CLASSIFIERS:
+        val, train = data["classifier"][1], data["classifier"][0]
+        metrics[name] = classification_metrics(
+            _probabilities(models[name], val, name), val.label.numpy()
+        )
+        metrics[name]["train_accuracy"] = float(
+            ((_probabilities(models[name], train, name) >= 0.5) == train.label.numpy()).mean()
+        )
+    for name in MDNS:
+        metrics[name] = {
+            "val_nll": _nll(models[name], data[name][1]),
+            "train_nll": _nll(models[name], data[name][0]),
+        }
+    metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
+    return metrics
+
+
+TRAINING_CURVES = {
+    "classifier loss": ["h_p_train_loss", "h_c_train_loss"],
+    "validation accuracy": ["h_p_val_accuracy", "h_c_val_accuracy"],
+    "MDN NLL": ["g_train_loss", "g_val_nll", "g_pos_train_loss", "g_pos_val_nll"],
+}
+"""The checkpoint's training-curve plots: title -> history columns."""
+
+
+def run(
+    config: TrainClassifiersConfig, progress: Callable[[int, int, dict], None] | None = None
+) -> Path:
+    """Train (or resume) h_p, h_c, g and g_pos; returns the checkpoint path."""
+    import torch
+
+    from stages.models.training import TrainingRun
+
+    table = load_table(Path(config.data))
+    encoder, ae_record = load_encoder(Path(config.autoencoder))
+    latent_dim = encoder.latent_dim
+    subsets, split = _subsets(config, table)
     training = TrainingRun(
         config.out,
         "classifiers",
@@ -293,13 +385,7 @@ def run(
         k: (_Inputs(table, latents, a), _Inputs(table, latents, b)) for k, (a, b) in subsets.items()
     }
     models = build_models(latent_dim, config.pose_encoding)
-    clf_train = data["classifier"][0]
-    for name in CLASSIFIERS:
-        idx = np.arange(len(clf_train))
-        _, size, palm, joints = clf_train.take(idx, name)
-        models[name].fit_normaliser(torch.cat([palm, joints], dim=1), size)
-    for name in MDNS:
-        models[name].fit_normaliser(data[name][0].preshape, data[name][0].size)
+    _fit_normalisers(models, data)
     preshape = data["g"][0].preshape.numpy()
     model_config = {
         "latent_dim": latent_dim,
@@ -319,57 +405,6 @@ def run(
     if training.complete:
         log.info("%s is already trained (%d epochs)", config.out, training.start_epoch)
         return Path(config.out)
-    schedule = Schedule.scaled(config.epochs, config.lr)
-    for epoch in range(training.start_epoch, config.epochs):
-        rng = training.epoch_rng(epoch)
-        row = {"lr": schedule.lr_at(epoch)}
-        for name, model in models.items():
-            set_lr(optimisers[name], schedule.lr_at(epoch))
-            model.train()
-            subset = data["classifier" if name in CLASSIFIERS else name][0]
-            batch = config.classifier_batch if name in CLASSIFIERS else config.mdn_batch
-            order = rng.permutation(len(subset))
-            total = 0.0
-            for start in range(0, len(order), batch):
-                idx = order[start : start + batch]
-                if name in CLASSIFIERS:
-                    loss = model.loss(*subset.take(idx, name), subset.label[idx])
-                else:
-                    loss = model.nll_loss(
-                        subset.latent[idx], subset.size[idx], subset.preshape[idx]
-                    )
-                optimisers[name].zero_grad()
-                loss.backward()
-                optimisers[name].step()
-                total += loss.item() * len(idx)
-            row[f"{name}_train_loss"] = total / len(order)
-        val = data["classifier"][1]
-        for name in CLASSIFIERS:
-            p = _probabilities(models[name], val, name)
-            row[f"{name}_val_accuracy"] = float(((p >= 0.5) == val.label.numpy()).mean())
-        for name in MDNS:
-            row[f"{name}_val_nll"] = _nll(models[name], data[name][1])
-        training.end_epoch(row, models, model_config, optimisers, split)
-        if progress is not None:
-            progress(epoch + 1, config.epochs, row)
-    metrics: dict = {}
-    for name in CLASSIFIERS:
-        val, train = data["classifier"][1], data["classifier"][0]
-        metrics[name] = classification_metrics(
-            _probabilities(models[name], val, name), val.label.numpy()
-        )
-        metrics[name]["train_accuracy"] = float(
-            ((_probabilities(models[name], train, name) >= 0.5) == train.label.numpy()).mean()
-        )
-    for name in MDNS:
-        metrics[name] = {
-            "val_nll": _nll(models[name], data[name][1]),
-            "train_nll": _nll(models[name], data[name][0]),
-        }
-    metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
-    curves = {
-        "classifier loss": ["h_p_train_loss", "h_c_train_loss"],
-        "validation accuracy": ["h_p_val_accuracy", "h_c_val_accuracy"],
-        "MDN NLL": ["g_train_loss", "g_val_nll", "g_pos_train_loss", "g_pos_val_nll"],
-    }
-    return training.finish(metrics, models, model_config, split, curves)
+    _train_epochs(config, training, models, optimisers, data, model_config, split, progress)
+    metrics = _final_metrics(models, data, ae_record)
+    return training.finish(metrics, models, model_config, split, TRAINING_CURVES)

@@ -124,12 +124,12 @@ def network_sizes(**sizes: int | None) -> PointSDFConfig:
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class TrainSDFConfig:
     """One PointSDF training run.
 
-    CPU budget (one torch thread, a 2-core machine with another training on the other core,
-    2026-12-24): 1,005 views (907 train / 98 validation), 60 epochs took about 5 s per epoch
+    CPU budget (one torch thread, a 2-core machine with another training on the other core):
+    1,005 views (907 train / 98 validation), 60 epochs took about 5 s per epoch
     with the default :class:`PointSDFConfig` (128-wide decoder) and about 11 s with the
     256-wide one shipped before (whose step cost about 16 ms per view at 8 views x 256 queries,
     the encoder's 1000 points and the decoder's queries about equally). Small batches of 8
@@ -526,18 +526,9 @@ def labels_cache_path(out: str | Path) -> Path:
     return out.with_name(out.stem + ".labels.npz")
 
 
-def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
-    """Train (or resume) PointSDF as configured; returns the checkpoint path.
-
-    ``progress(epoch, epochs, row)`` is called after every finished epoch (1-based ``epoch``)
-    with that epoch's history row (``train_loss`` and the ``val_*`` metrics, metres).
-    A checkpoint that is already complete (same settings and data) is returned as is.
-    """
-    import torch
-
-    from stages.models.pointsdf import PointSDF
-    from stages.models.training import Schedule, TrainingRun, set_lr
-
+def _check_inputs(config: TrainSDFConfig) -> Path:
+    """Validate the settings, the dataset's schema and the evaluation set before anything is
+    hashed or labelled; the dataset's path."""
     config.validate()
     data = Path(config.data)
     read_views(data)  # schema and fields first: a bad file fails before hashing or labelling
@@ -546,23 +537,14 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
 
         if not load_object_set(config.eval_objects):  # an unknown set fails now, not at the end
             raise InputError(f"--eval-objects {config.eval_objects}: no objects found")
-    training = TrainingRun(
-        config.out,
-        "pointsdf",
-        config.training_settings(),
-        {"data": data},
-        config.seed,
-        restart=config.restart,
-    )
-    if training.complete:
-        log.info("train-sdf: %s is already complete", config.out)
-        return Path(config.out)
-    views = build_views(
-        data, config.seed, labels_cache_path(config.out), training.inputs["data"]["sha256"]
-    )
+    return data
+
+
+def _split_views(config: TrainSDFConfig, views):
+    """Train, validation and per-epoch validation views (split by object) and the split's
+    record."""
     train_idx, val_idx = split_by_object(views.names, config.val_fraction, config.seed)
     train_views, val_views = views.subset(train_idx), views.subset(val_idx)
-    epoch_val_views = val_views.thinned(EPOCH_VAL_STRIDE)
     split = {
         "train_rows": len(train_idx),
         "val_rows": len(val_idx),
@@ -571,10 +553,15 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
         "fraction": config.val_fraction,
         "seed": config.seed,
     }
-    torch.manual_seed(config.seed)
-    model = PointSDF(config.network)
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
-    training.restore({"pointsdf": model}, {"pointsdf": optimiser})
+    return train_views, val_views, val_views.thinned(EPOCH_VAL_STRIDE), split
+
+
+def _train_epochs(
+    config, training, model, optimiser, train_views, epoch_val_views, split, progress
+):
+    """The epochs left of the schedule, each checkpointed (resumable)."""
+    from stages.models.training import Schedule, set_lr
+
     schedule = Schedule.scaled(config.epochs, config.lr)
     model_config = {"pointsdf": config.network.to_dict()}
     for epoch in range(training.start_epoch, config.epochs):
@@ -602,6 +589,10 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
         )
         if progress is not None:
             progress(epoch + 1, config.epochs, row)
+
+
+def _final_metrics(config: TrainSDFConfig, model, val_views) -> dict[str, Any]:
+    """The trained model on the whole validation split and on the rendered evaluation set."""
     metrics: dict[str, Any] = {
         "validation": evaluate_views(model, val_views, config.loss),
         "near_surface_m": NEAR_SURFACE_M,
@@ -613,12 +604,53 @@ def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
             "yaws_deg": list(config.eval_yaws_deg),
             **evaluate_objects(model, rendered, config.loss),
         }
-    curves = {
-        "loss (tanh units)": ["train_loss", "val_loss"],
-        "validation error (m)": ["val_mae_m", "val_near_mae_m"],
-        "validation sign accuracy": ["val_sign_acc", "val_near_sign_acc"],
-    }
-    return training.finish(metrics, {"pointsdf": model}, model_config, split, curves)
+    return metrics
+
+
+TRAINING_CURVES = {
+    "loss (tanh units)": ["train_loss", "val_loss"],
+    "validation error (m)": ["val_mae_m", "val_near_mae_m"],
+    "validation sign accuracy": ["val_sign_acc", "val_near_sign_acc"],
+}
+"""The checkpoint's training-curve plots: title -> history columns."""
+
+
+def run(config: TrainSDFConfig, progress: Progress | None = None) -> Path:
+    """Train (or resume) PointSDF as configured; returns the checkpoint path.
+
+    ``progress(epoch, epochs, row)`` is called after every finished epoch (1-based ``epoch``)
+    with that epoch's history row (``train_loss`` and the ``val_*`` metrics, metres).
+    A checkpoint that is already complete (same settings and data) is returned as is.
+    """
+    import torch
+
+    from stages.models.pointsdf import PointSDF
+    from stages.models.training import TrainingRun
+
+    data = _check_inputs(config)
+    training = TrainingRun(
+        config.out,
+        "pointsdf",
+        config.training_settings(),
+        {"data": data},
+        config.seed,
+        restart=config.restart,
+    )
+    if training.complete:
+        log.info("train-sdf: %s is already complete", config.out)
+        return Path(config.out)
+    views = build_views(
+        data, config.seed, labels_cache_path(config.out), training.inputs["data"]["sha256"]
+    )
+    train_views, val_views, epoch_val_views, split = _split_views(config, views)
+    torch.manual_seed(config.seed)
+    model = PointSDF(config.network)
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    training.restore({"pointsdf": model}, {"pointsdf": optimiser})
+    _train_epochs(config, training, model, optimiser, train_views, epoch_val_views, split, progress)
+    metrics = _final_metrics(config, model, val_views)
+    model_config = {"pointsdf": config.network.to_dict()}
+    return training.finish(metrics, {"pointsdf": model}, model_config, split, TRAINING_CURVES)
 
 
 # ---------------------------------------------------------------------------- evaluation only
@@ -654,7 +686,7 @@ def evaluate_checkpoint(
     }
 
 
-@dataclass
+@dataclass(frozen=True)
 class EvalSDFConfig:
     """One real-mesh evaluation of a finished PointSDF (``vtgrasp eval-sdf``)."""
 

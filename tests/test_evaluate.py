@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import shutil
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from stages.io.run_files import (
     SCENE_SCHEMA,
     write_json_file,
 )
+from stages.robot.joints import HAND_OPEN
 
 # ------------------------------------------------------------------------------------ fakes
 
@@ -84,6 +86,13 @@ def fake_stages(monkeypatch):
             "palm_pose": [0.0] * 6,
             "timing": {"total": 1.5},
         }
+        if status == "ok":  # what its reader requires of a plan (stages.io.records)
+            record.update(
+                T_world_palm=np.eye(4).tolist(),
+                q_hand=HAND_OPEN.tolist(),
+                q_arm=[0.0] * 7,
+                arm_path=[[0.0] * 7],
+            )
         write_json_file(Path(config.run) / PRESHAPE_FILE, PRESHAPE_SCHEMA, record)
         return record
 
@@ -92,7 +101,9 @@ def fake_stages(monkeypatch):
         record = {
             "status": "converged",
             "sdf": config.sdf,
-            "q_target": [0.1] * 16,
+            "q_preshape": HAND_OPEN.tolist(),
+            "q_target": HAND_OPEN.tolist(),
+            "contact_points": [[0.0] * 3] * 4,
             "timing": {"total": 0.5},
         }
         write_json_file(Path(config.run) / CONTACT_FILE, CONTACT_SCHEMA, record)
@@ -152,7 +163,27 @@ def _config(out, models, **kw):
         contact_sdf="true-mesh",
         methods=("ours", "b1"),
     )
-    return evaluate.EvaluateConfig(**{**base, **kw})
+    return _evaluate_config(**{**base, **kw})
+
+
+STAGE_OPTIONS = {
+    "prefer_opposed": "preshape.prefer_opposed",
+    "approach_sdf": "preshape.approach_sdf",
+    "pool_score": "preshape.pool_score",
+    "hc_threshold": "execute.episode.hc_threshold",
+    "regrasp": "execute.regrasp",
+    "squeeze": "execute.episode.squeeze.mode",
+    "pictures": "execute.pictures",
+}
+"""The evaluate options that set a field of a stage's config, as the command line maps them."""
+
+
+def _evaluate_config(**kw):
+    """An EvaluateConfig from evaluate's option names (the stage options into their configs)."""
+    from stages.config import config_from_record, nest
+
+    flat = {STAGE_OPTIONS.get(k, k): v for k, v in kw.items()}
+    return config_from_record(evaluate.EvaluateConfig, nest(flat))
 
 
 # ------------------------------------------------------------------------------------ tests
@@ -478,8 +509,9 @@ def test_cli_command_runs_and_refuses_bad_input(tmp_path, dummy_models, fake_sta
     assert "2 episodes" in result.output
     assert [r["method"] for r in read_results(out / "results.csv")] == ["ours", "b2"]
     report = (out / "report.md").read_text()
-    assert "`vtgrasp evaluate --experiment grasping --methods ours,b2" in report
-    assert "--object spam" in report
+    # the options given, in the command's order (the config's own options, no hand-built line)
+    assert f"`vtgrasp evaluate --out {out} --methods ours,b2 --object spam --poses 1" in report
+    assert "--workers 0 --contact-sdf true-mesh`" in report
     result = CliRunner().invoke(app, args[:-2] + ["--contact-sdf", "true-mesh", "--methods", "x"])
     assert isinstance(result.exception, InputError)
 
@@ -535,7 +567,7 @@ def oracle_preshape(monkeypatch):
 @pytest.mark.slow
 def test_real_stages_one_scene(tmp_path, tiny_models, oracle_preshape):
     out = tmp_path / "eval"
-    config = evaluate.EvaluateConfig(
+    config = _evaluate_config(
         out=out,
         object_names=("pringles",),
         poses=1,
@@ -561,7 +593,7 @@ def test_real_stages_one_scene(tmp_path, tiny_models, oracle_preshape):
 @pytest.mark.slow
 def test_process_pool_runs_scenes_in_fresh_workers(tmp_path, tiny_models):
     out = tmp_path / "eval"
-    config = evaluate.EvaluateConfig(
+    config = _evaluate_config(
         out=out,
         object_names=("domino",),
         poses=2,
@@ -580,19 +612,67 @@ def test_process_pool_runs_scenes_in_fresh_workers(tmp_path, tiny_models):
 
 
 @pytest.mark.parametrize("paper_faithful", [False, True])
-def test_paper_faithful_reaches_plan_contact(tmp_path, monkeypatch, paper_faithful):
+def test_paper_faithful_reaches_plan_contact(tmp_path, dummy_models, monkeypatch, paper_faithful):
     """--paper-faithful plans contacts with the paper's Eq. 5 on SDF^ alone (no table cut)."""
     from stages import plan_contact
-    from stages.evaluation.experiments import SceneTask
 
     seen = []
     monkeypatch.setattr(plan_contact, "run", lambda config: seen.append(config))
-    task = SceneTask(
-        "grasping", "ycb-like", "domino", "domino", "tall", 0.0, 0, 1, ("ours",),
-        str(tmp_path), str(tmp_path), str(tmp_path), paper_faithful, "pointsdf", 0.0,
-        "normal", False,
-    )  # fmt: skip
+    config = _evaluate_config(
+        out=tmp_path,
+        paper_faithful=paper_faithful,
+        contact_sdf="true-mesh",
+        object_names=("domino",),
+    )
+    task = evaluate.resolve(replace(config, models=dummy_models))[0][0]
     evaluate._plan_contact(tmp_path, task, "pointsdf")
     (config,) = seen
     assert (config.table_clearance is None) == paper_faithful
     assert not config.link_clearance
+
+
+def test_scenes_carry_the_stage_configs_whole(tmp_path, dummy_models):
+    """Every field of the stage configs reaches the scene's stages (no option re-threaded):
+    the defaults are the stages' own (prefer_opposed 4), any field can be set."""
+    from stages.plan_preshape import PlanPreshapeConfig
+
+    (task,) = evaluate.resolve(_config(tmp_path, dummy_models))[0]
+    assert task.preshape.prefer_opposed == PlanPreshapeConfig.prefer_opposed == 4
+    config = _config(tmp_path, dummy_models)
+    config = replace(
+        config,
+        preshape=replace(config.preshape, samples=7, candidates=5),
+        execute=replace(config.execute, episode=replace(config.execute.episode, hold_time=2.0)),
+    )
+    (task,) = evaluate.resolve(config)[0]
+    assert (task.preshape.samples, task.preshape.candidates) == (7, 5)
+    assert task.preshape.models == dummy_models.resolve()
+    assert task.execute.episode.hold_time == 2.0 and task.execute.episode.hc_threshold == 0.0
+
+
+def test_a_rerun_from_the_results_manifest_repeats_the_evaluation(
+    tmp_path, dummy_models, fake_stages
+):
+    """``--from OUT/results.csv.manifest.json``: the recorded config, nested stage configs and
+    all (into another folder with ``--out``), gives the same settings and rows."""
+    from vtgrasp_cli.app import main
+
+    first, second = tmp_path / "first", tmp_path / "second"
+    args = ["--object", "spam", "--poses", "1", "--methods", "ours,b1", "--workers", "0"]
+    args += ["--models", str(dummy_models), "--contact-sdf", "true-mesh", "--squeeze", "joints"]
+    args += ["--prefer-opposed", "2", "--pool-score", "weight", "--hc-threshold", "0.4"]
+    assert main(["evaluate", "--out", str(first), *args]) == 0
+    manifest = first / "results.csv.manifest.json"
+    assert main(["evaluate", "--from", str(manifest), "--out", str(second)]) == 0
+    settings = [json.loads((d / "evaluation.json").read_text()) for d in (first, second)]
+    assert settings[0] == settings[1]
+    assert settings[0]["settings"]["squeeze"] == "joints"
+    assert settings[0]["settings"]["prefer_opposed"] == 2
+    rows = [read_results(d / "results.csv") for d in (first, second)]
+    assert [r["outcome_status"] for r in rows[0]] == [r["outcome_status"] for r in rows[1]]
+    configs = [
+        json.loads((d / "results.csv.manifest.json").read_text())["config"] for d in (first, second)
+    ]
+    for config in configs:
+        config.pop("out"), config.pop("command")
+    assert configs[0] == configs[1] and configs[0]["preshape"]["pool_score"] == "weight"

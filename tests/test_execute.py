@@ -34,24 +34,56 @@ def _gate(monkeypatch, probability: float) -> None:
     monkeypatch.setattr(bundle, "hc_gate_for_run", lambda run, models: lambda q: probability)
 
 
+IDENTITY = np.eye(4).tolist()
+MINIMAL_SCENE = {
+    "object": {"set": "ycb-like", "name": "spam", "yaw_deg": 0.0},
+    "seed": 0,
+    "camera": {
+        "width": 64,
+        "height": 48,
+        "fx": 50.0,
+        "fy": 50.0,
+        "cx": 32.0,
+        "cy": 24.0,
+        "T_world_camera": IDENTITY,
+    },
+    "perception": {
+        "T_world_object": IDENTITY,
+        "size": [0.1, 0.06, 0.08],
+        "voxel_size": 0.005,
+        "table_plane": [0.0, 0.0, 1.0, 0.0],
+    },
+}
+"""The least ``scene.json`` its reader accepts (:mod:`stages.io.records`)."""
+
+
 def _minimal_run(tmp_path, preshape_status="ok", contact_status="converged"):
-    write_json_file(
-        tmp_path / "scene.json", SCENE_SCHEMA, {"object": {"set": "ycb-like", "name": "spam"}}
-    )
-    write_json_file(tmp_path / "preshape.json", PRESHAPE_SCHEMA, {"status": preshape_status})
-    write_json_file(
-        tmp_path / "contact.json",
-        CONTACT_SCHEMA,
-        {"status": contact_status, "q_target": HAND_OPEN.tolist()},
-    )
+    """A run folder whose plan is never simulated (an unusable status, or a test that stops
+    first): valid records with the statuses given."""
+    write_json_file(tmp_path / "scene.json", SCENE_SCHEMA, MINIMAL_SCENE)
+    preshape = {"status": preshape_status, "method": "ours"}
+    if preshape_status in ("ok", "table_collision"):
+        preshape.update(
+            T_world_palm=IDENTITY,
+            q_hand=HAND_OPEN.tolist(),
+            q_arm=[0.0] * 7,
+            arm_path=[[0.0] * 7],
+        )
+    write_json_file(tmp_path / "preshape.json", PRESHAPE_SCHEMA, preshape)
+    contact = {"status": contact_status, "q_target": HAND_OPEN.tolist()}
+    if contact_status in ("converged", "stalled"):
+        contact.update(
+            sdf="true-mesh", q_preshape=HAND_OPEN.tolist(), contact_points=[[0.0] * 3] * 4
+        )
+    write_json_file(tmp_path / "contact.json", CONTACT_SCHEMA, contact)
     return tmp_path
 
 
 def test_unusable_plan_is_not_executed(tmp_path):
-    run = _minimal_run(tmp_path, preshape_status="unreachable")
+    run = _minimal_run(tmp_path, preshape_status="no_path")
     outcome = execute.run(execute.ExecuteConfig(run=run))
     assert outcome["status"] == "not_executed" and outcome["success"] is False
-    assert "unreachable" in outcome["reason"]
+    assert "no_path" in outcome["reason"]
     stored = json.loads((run / "outcome.json").read_text())
     assert stored["schema"] == execute.OUTCOME_SCHEMA and stored["status"] == "not_executed"
     assert not (run / "episode.h5").exists()
@@ -160,7 +192,7 @@ def test_the_gate_rejects(planned_run, tmp_path, monkeypatch):
 
 
 def test_the_physics_file_is_recorded_and_keys_the_outcome(tmp_path):
-    run = _minimal_run(tmp_path, preshape_status="unreachable")
+    run = _minimal_run(tmp_path, preshape_status="no_path")
     physics = tmp_path / "physics.toml"
     physics.write_text("[robot_contact]\nskin_lateral_friction = 1.5\n")
     first = execute.run(execute.ExecuteConfig(run=run, physics=physics))
@@ -194,3 +226,57 @@ def test_a_changed_friction_changes_the_episode(planned_run, tmp_path):
     a, b = outcomes
     assert b["physics"]["robot_contact"]["skin_lateral_friction"] == 0.1
     assert a["object_final_position"] != b["object_final_position"]
+
+
+WALL_CLOCK_KEYS = ("timing", "compute_time_mean_s", "compute_time_max_s")
+
+
+def _strip_wall_clock(value):
+    if isinstance(value, dict):
+        return {k: _strip_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
+    if isinstance(value, list):
+        return [_strip_wall_clock(v) for v in value]
+    return value
+
+
+def _without_timing(path):
+    """The JSON at ``path`` without its wall-clock fields (tests/tools/behaviour_snapshot.py)."""
+    return _strip_wall_clock(json.loads(path.read_text()))
+
+
+def _rerun_from_manifest(first, tmp_path):
+    from vtgrasp_cli.app import main
+
+    copy = tmp_path / "copy"
+    shutil.copytree(first, copy)
+    for name in ("outcome.json", "episode.h5"):
+        (copy / name).unlink(missing_ok=True)
+    assert main(["execute", "--from", str(copy / "outcome.json.manifest.json")]) == 0
+    return copy
+
+
+def test_a_rerun_from_the_manifest_keeps_every_option(planned_run, tmp_path):
+    from vtgrasp_cli.app import main
+
+    first = _copy(planned_run, tmp_path, "first")  # a plan not executed: the config, quickly
+    preshape = json.loads((first / "preshape.json").read_text())
+    (first / "preshape.json").write_text(json.dumps({**preshape, "status": "no_path"}))
+    args = ["--controller", "b1", "--seed", "3", "--squeeze", "joints", "--no-pictures"]
+    args += ["--hc-threshold", "0.7", "--object-offset", "0,0.01,0", "--no-hc"]
+    assert main(["execute", "--run", str(first), *args]) == 0
+    copy = _rerun_from_manifest(first, tmp_path)
+    assert _without_timing(copy / "outcome.json") == _without_timing(first / "outcome.json")
+    config = json.loads((copy / "outcome.json.manifest.json").read_text())["config"]
+    assert config["episode"]["squeeze"]["mode"] == "joints" and config["hc"] is False
+    assert config["object_offset"] == [0.0, 0.01, 0.0] and config["run"] == str(copy)
+
+
+@pytest.mark.slow
+def test_a_rerun_from_the_manifest_gives_the_same_episode(planned_run, tmp_path):
+    first = _copy(planned_run, tmp_path, "first")
+    execute.run(_config(first, "b5", seed=2, pictures=False))
+    copy = _rerun_from_manifest(first, tmp_path)
+    assert _without_timing(copy / "outcome.json") == _without_timing(first / "outcome.json")
+    a, b = read_episode(first / "episode.h5")[0], read_episode(copy / "episode.h5")[0]
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])

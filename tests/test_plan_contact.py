@@ -55,7 +55,7 @@ def test_contact_plan_reaches_the_sdf_zero_level(preshaped_run, tmp_path, source
 def test_an_unusable_preshape_gives_a_no_preshape_plan(preshaped_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(preshaped_run, run)
-    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "no_path"})
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "no_path", "method": "ours"})
     record = plan_contact.run(plan_contact.PlanContactConfig(run=run, sdf="true-mesh"))
     assert record["status"] == "no_preshape" and "q_target" not in record
 
@@ -100,3 +100,26 @@ def test_fingertips_are_not_planned_below_the_table_clearance(tmp_path):
         assert record["table_clearance"] == clearance
         heights[name] = np.asarray(record["fingertip_points"])[:, 2] - table_z
     assert heights["cut"].min() >= TABLE_CLEARANCE - 1e-3
+
+
+def test_a_rerun_from_the_manifest_writes_the_same_contact_plan(preshaped_run, tmp_path):
+    from vtgrasp_cli.app import main
+
+    first = tmp_path / "first"
+    shutil.copytree(preshaped_run, first)
+    args = ["--sdf", "true-mesh", "--seed", "2", "--no-polish", "--table-clearance", "0.02"]
+    assert main(["plan-contact", "--run", str(first), *args]) == 0
+    copy = tmp_path / "copy"
+    shutil.copytree(first, copy)
+    (copy / "contact.json").unlink()
+    assert main(["plan-contact", "--from", str(copy / "contact.json.manifest.json")]) == 0
+
+    def without_timing(path):
+        record = json.loads(path.read_text())
+        record.pop("timing")
+        return record
+
+    assert without_timing(copy / "contact.json") == without_timing(first / "contact.json")
+    config = json.loads((copy / "contact.json.manifest.json").read_text())["config"]
+    assert (config["sdf"], config["seed"], config["polish"]) == ("true-mesh", 2, False)
+    assert config["table_clearance"] == 0.02 and config["run"] == str(copy)

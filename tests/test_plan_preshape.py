@@ -188,7 +188,7 @@ def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
     scene = json.loads((broken / "scene.json").read_text())
     scene["perception"]["size"] = [float("nan")] * 3
     (broken / "scene.json").write_text(json.dumps(scene))
-    with pytest.raises(InputError, match="malformed"):
+    with pytest.raises(InputError, match="size"):
         plan_preshape.run(plan_preshape.PlanPreshapeConfig(run=broken, models=tiny_models))
 
 
@@ -294,7 +294,8 @@ def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
 
 
 def test_cli_defaults_are_the_configs():
-    """plan_cmd cannot import the config (torch) at help time: its literals must match."""
+    """plan_cmd reads its defaults from the config (tests/cli/test_config_options.py checks
+    every option of every command)."""
     import inspect
 
     from vtgrasp_cli.plan_cmd import plan_preshape_command
@@ -370,3 +371,66 @@ def test_the_approach_check_needs_pointsdf_and_is_off_when_paper_faithful(tmp_pa
     assert not _approach_sdf(PlanPreshapeConfig(run=tmp_path), tmp_path)  # opt-in
     assert not _approach_sdf(dataclasses.replace(asked, paper_faithful=True), tmp_path)
     assert not _approach_sdf(asked, empty)  # no PointSDF there
+
+
+def _cli(*args):
+    """``vtgrasp`` in a fresh process (OMPL is seeded once per process)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "vtgrasp_cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    return out
+
+
+def _without_timing(path):
+    record = json.loads(path.read_text())
+    record.pop("timing", None)
+    return record
+
+
+def test_a_rerun_from_the_manifest_writes_the_same_preshape(tiny_models, scene_run, tmp_path):
+    first = tmp_path / "first"
+    shutil.copytree(scene_run, first)
+    _cli("plan-preshape", "--run", first, "--models", tiny_models, "--samples", 5)
+    _cli("plan-preshape", "--run", first, "--models", tiny_models, "--samples", 5, "--seed", 1)
+    copy = tmp_path / "copy"
+    shutil.copytree(first, copy)
+    (copy / "preshape.json").unlink()
+    _cli("plan-preshape", "--from", copy / "preshape.json.manifest.json")
+    assert _without_timing(copy / "preshape.json") == _without_timing(first / "preshape.json")
+    manifests = [json.loads((d / "preshape.json.manifest.json").read_text()) for d in (first, copy)]
+    assert manifests[1]["config"] == {**manifests[0]["config"], "run": str(copy)}
+    assert manifests[1]["config"]["samples"] == 5 and manifests[1]["config"]["seed"] == 1
+
+
+def test_a_regrasp_keeps_every_plan_preshape_option(tiny_models, scene_run, tmp_path, monkeypatch):
+    from stages import execute, plan_contact
+    from stages.io.manifest import jsonable
+    from stages.regrasp import regrasp
+
+    run = tmp_path / "run"
+    shutil.copytree(scene_run, run)
+    _cli(
+        "plan-preshape", "--run", run, "--models", tiny_models, "--samples", 7,
+        "--contact-checks", 2, "--no-opposition",
+    )  # fmt: skip
+    from stages.io.run_files import write_json_file
+
+    write_json_file(run / "contact.json", "vtgrasp.contact/1", {"status": "no_preshape"})
+    planned = []
+    monkeypatch.setattr(plan_preshape, "run", lambda c: planned.append(c) or {"status": "ok"})
+    monkeypatch.setattr(plan_contact, "run", lambda c: {"status": "converged"})
+    monkeypatch.setattr(execute, "execute_once", lambda c: {"status": "rejected"})
+    regrasp(execute.ExecuteConfig(run=run, seed=3, regrasp=1), {"status": "rejected"})
+    (config,) = planned
+    recorded = json.loads((run / "preshape.json.manifest.json").read_text())["config"]
+    assert config.samples == 7 and config.contact_checks == 2
+    assert config.seed == 4 and config.run == run / "regrasp-1"
+    expected = {**recorded, "run": str(run / "regrasp-1"), "seed": 4}
+    assert jsonable(config) == expected

@@ -9,12 +9,14 @@ from stages.regrasp import regrasp
 
 
 def _run_folder(tmp_path, method="ours"):
+    """A first attempt's folder: only the preshape's method and the contact plan's SDF^ source
+    are read (the stages are fakes), so the plans record no plan ("no_path")."""
     (tmp_path / "scene.json").write_text("{}")
     (tmp_path / "preshape.json").write_text(
-        json.dumps({"schema": "vtgrasp.preshape/1", "method": method, "status": "ok"})
+        json.dumps({"schema": "vtgrasp.preshape/1", "method": method, "status": "no_path"})
     )
     (tmp_path / "contact.json").write_text(
-        json.dumps({"schema": "vtgrasp.contact/1", "sdf": "pointsdf", "status": "converged"})
+        json.dumps({"schema": "vtgrasp.contact/1", "sdf": "pointsdf", "status": "no_preshape"})
     )
     return tmp_path
 

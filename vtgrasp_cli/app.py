@@ -80,12 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as err:
         typer.echo(f"error: {err}", err=True)
         return 2
-    except (PermissionError, IsADirectoryError, NotADirectoryError) as err:
-        # an output the file system refuses (read-only folder, a folder where a file goes):
-        # the atomic writes leave nothing half-written
+    except (PermissionError, IsADirectoryError, NotADirectoryError, FileExistsError) as err:
+        # an output the file system refuses (read-only folder, a folder where a file goes, a
+        # file where a folder goes): the atomic writes leave nothing half-written
         target = err.filename2 or err.filename  # an atomic write's rename names the target 2nd
         where = f"{target}: " if target else ""
-        typer.echo(f"error: {where}{err.strerror or err}", err=True)
+        why = err.strerror or str(err)
+        if isinstance(err, FileExistsError):
+            why += " (a file where a folder is needed)"
+        typer.echo(f"error: {where}{why}", err=True)
         return 2
     except typer.Exit as err:
         return err.exit_code

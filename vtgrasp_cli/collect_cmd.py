@@ -10,12 +10,57 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from stages.collect import CollectConfig
 from vtgrasp_cli.options import default
+from vtgrasp_cli.stage_config import (
+    StageOptions,
+    artifact_out,
+    build_config,
+    config_option,
+    from_option,
+)
+
+
+def _back_offs(text: str) -> tuple[float, ...]:
+    """``"0,0.015"`` -> ``(0.0, 0.015)``; InputError (one line) for anything else."""
+    from stages.errors import InputError
+
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--back-offs must be a comma list of metres, got {text!r}") from None
+
+
+COLLECT = StageOptions(
+    stage="collect",
+    config_class=CollectConfig,
+    fields={
+        **{
+            name: name
+            for name in (
+                "objects",
+                "grasps",
+                "out",
+                "seed",
+                "workers",
+                "executor",
+                "resume",
+                "chunk",
+                "physics",
+                "back_offs",
+            )
+        },
+        "address": "ray_address",
+    },
+    convert={"back_offs": _back_offs},
+    location=artifact_out,
+)
+"""Which option sets which field of :class:`CollectConfig`."""
 
 
 def collect_command(
-    objects: str = typer.Option(..., "--objects", help="Object set (train, ycb-like) or folder."),
-    grasps: int = typer.Option(..., "--grasps", help="Executed grasps to collect."),
-    out: Path = typer.Option(..., "--out", help="grasps.h5 to write."),
+    ctx: typer.Context,
+    objects: str = typer.Option(None, "--objects", help="Object set (train, ycb-like) or folder."),
+    grasps: int = typer.Option(None, "--grasps", help="Executed grasps to collect."),
+    out: Path = typer.Option(None, "--out", help="grasps.h5 to write."),
     seed: int = typer.Option(default(CollectConfig, "seed"), "--seed", help="Random seed."),
     workers: int = typer.Option(
         default(CollectConfig, "workers"),
@@ -28,7 +73,9 @@ def collect_command(
         default(CollectConfig, "executor"), "--executor", help="local (process pool) or ray."
     ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted file."),
+    resume: bool = typer.Option(
+        default(CollectConfig, "resume"), "--resume", help="Continue an interrupted file."
+    ),
     chunk: int = typer.Option(
         default(CollectConfig, "chunk"), "--chunk", min=1, help="Trials per written chunk."
     ),
@@ -36,34 +83,26 @@ def collect_command(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
     back_offs: str = typer.Option(
-        "0",
+        ",".join(f"{v:g}" for v in default(CollectConfig, "back_offs")),
         "--back-offs",
         help="m, comma list: each heuristic preshape is also tried this much further back "
         "along its approach, in order (e.g. 0,0.015,0.03,0.045; default 0: Lu's standoffs).",
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A), each
     executed by the episode engine as `vtgrasp execute --controller b5` would."""
-    from stages import collect
-    from stages.errors import InputError
 
-    try:
-        backs = tuple(float(v) for v in back_offs.split(","))
-    except ValueError:
-        raise InputError(f"--back-offs must be a comma list of metres, got {back_offs!r}") from None
-    config = CollectConfig(
-        objects=objects,
-        grasps=grasps,
-        out=out,
-        seed=seed,
-        workers=workers,
-        executor=executor,
-        ray_address=address,
-        resume=resume,
-        chunk=chunk,
-        physics=physics,
-        back_offs=backs,
-    )
+    config = build_config(ctx, COLLECT)
+    path = _collect_with_progress(config)
+    typer.echo(f"wrote {path}")
+
+
+def _collect_with_progress(config: CollectConfig) -> Path:
+    """Collect under a progress bar (grasps, rate of this run, success ratio)."""
+    from stages import collect
+
     start = time.perf_counter()
     columns = (
         TextColumn("[bold]collect"),
@@ -73,7 +112,7 @@ def collect_command(
         TimeElapsedColumn(),
     )
     with Progress(*columns) as bar:
-        task = bar.add_task("collect", total=grasps, rate=0.0, ratio=0.0)
+        task = bar.add_task("collect", total=config.grasps, rate=0.0, ratio=0.0)
         baseline: dict[str, int] = {}  # grasps already in a resumed file
 
         def report(n_grasps: int, n_success: int, trials: int) -> None:
@@ -86,5 +125,4 @@ def collect_command(
                 ratio=n_success / max(n_grasps, 1),
             )
 
-        path = collect.run(config, progress=report)
-    typer.echo(f"wrote {path}")
+        return collect.run(config, progress=report)

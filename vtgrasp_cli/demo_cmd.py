@@ -8,10 +8,28 @@ import typer
 
 from stages.demo import DemoConfig
 from vtgrasp_cli.options import default
+from vtgrasp_cli.stage_config import StageOptions, build_config, config_option
+
+DEMO = StageOptions(
+    stage="demo",
+    config_class=DemoConfig,
+    fields={
+        "out": "out",
+        "object": "object",
+        "objects": "objects",
+        "yaw": "yaw_deg",
+        "seed": "seed",
+        "models": "models",
+        "physics": "physics",
+    },
+)
+"""Which option sets which field of :class:`DemoConfig` (the demo writes no manifest of its
+own, so ``--config`` only; each stage's artifact has its own)."""
 
 
 def demo_command(
-    out: Path = typer.Option(Path("runs/demo"), "--out", help="Folder to write into."),
+    ctx: typer.Context,
+    out: Path = typer.Option(default(DemoConfig, "out"), "--out", help="Folder to write into."),
     object: str = typer.Option(default(DemoConfig, "object"), "--object", help="Object name."),
     objects: str = typer.Option(
         default(DemoConfig, "objects"), "--objects", help="Object set or mesh folder."
@@ -22,6 +40,7 @@ def demo_command(
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
+    config_file: Path = config_option(),
 ) -> None:
     """Scene -> plan-preshape -> plan-contact (PointSDF) -> execute, on shipped checkpoints."""
     from stages import demo
@@ -29,19 +48,9 @@ def demo_command(
     def report(stage: str, summary: dict) -> None:
         typer.echo(f"  {stage:<14} " + "  ".join(f"{k} {v}" for k, v in summary.items()))
 
-    typer.echo(f"vtgrasp demo: {object} at {yaw:g} deg")
-    result = demo.run(
-        DemoConfig(
-            out=out,
-            object=object,
-            objects=objects,
-            yaw_deg=yaw,
-            seed=seed,
-            models=models,
-            physics=physics,
-        ),
-        progress=report,
-    )
+    config = build_config(ctx, DEMO)
+    typer.echo(f"vtgrasp demo: {config.object} at {config.yaw_deg:g} deg")
+    result = demo.run(config, progress=report)
     o = result["outcome"]
     tips = o.get("fingertips_in_contact") or {}
     line = f"outcome: {o['status']}"

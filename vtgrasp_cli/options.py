@@ -3,23 +3,16 @@ parsing of list-valued options. Imports nothing heavy (``vtgrasp --help`` stays 
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
+from stages.config import field_default
 from stages.errors import InputError
 
 
 def default(config_class: type, name: str) -> Any:
-    """The default of field ``name`` of the dataclass ``config_class`` (the one place it is
-    set)."""
-    for f in dataclasses.fields(config_class):
-        if f.name == name:
-            if f.default is not dataclasses.MISSING:
-                return f.default
-            if f.default_factory is not dataclasses.MISSING:
-                return f.default_factory()
-            break
-    raise KeyError(f"{config_class.__name__} has no default for {name!r}")
+    """The default of field ``name`` (dotted through nested dataclasses, e.g.
+    ``episode.squeeze.mode``) of the dataclass ``config_class``: the one place it is set."""
+    return field_default(config_class, name)
 
 
 def parse_methods(text: str | None) -> tuple[str, ...] | None:

@@ -8,13 +8,40 @@ import typer
 
 from stages import robot_show
 from vtgrasp_cli.options import default, parse_numbers
+from vtgrasp_cli.stage_config import (
+    StageOptions,
+    artifact_out,
+    build_config,
+    config_option,
+    from_option,
+)
+
+ROBOT_SHOW = StageOptions(
+    stage="robot-show",
+    config_class=robot_show.RobotShowConfig,
+    fields={
+        "out": "out",
+        "joints": "hand_joints",
+        "arm": "arm_joints",
+        "width": "width",
+        "height": "height",
+    },
+    # the joint counts and limits are checked by the stage, which names the option in its error
+    convert={
+        "joints": lambda text: list(parse_numbers(text, "--joints")),
+        "arm": lambda text: list(parse_numbers(text, "--arm")),
+    },
+    location=artifact_out,
+)
+"""Which option sets which field of :class:`~stages.robot_show.RobotShowConfig`."""
 
 app = typer.Typer(help="Inspect the LBR4 + Allegro + BioTac robot model.", no_args_is_help=True)
 
 
 @app.command("show")
 def show(
-    out: Path = typer.Option(..., "--out", help="PNG to write."),
+    ctx: typer.Context,
+    out: Path = typer.Option(None, "--out", help="PNG to write."),
     joints: str = typer.Option(
         None,
         "--joints",
@@ -41,22 +68,9 @@ def show(
         max=4096,
         help="Height (pixels).",
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Render the robot (whole arm + hand close-up) to a PNG."""
-    # the joint counts and limits are checked by the stage, which names the option in its error
-    config = robot_show.RobotShowConfig(
-        out=out,
-        hand_joints=(
-            list(parse_numbers(joints, "--joints"))
-            if joints is not None
-            else default(robot_show.RobotShowConfig, "hand_joints")
-        ),
-        arm_joints=(
-            list(parse_numbers(arm, "--arm"))
-            if arm is not None
-            else default(robot_show.RobotShowConfig, "arm_joints")
-        ),
-        width=width,
-        height=height,
-    )
+    config = build_config(ctx, ROBOT_SHOW)
     typer.echo(f"wrote {robot_show.run(config)}")

@@ -8,11 +8,28 @@ import typer
 
 from stages.scene import SceneConfig
 from vtgrasp_cli.options import default
+from vtgrasp_cli.stage_config import StageOptions, build_config, config_option, from_option
+
+SCENE = StageOptions(
+    stage="scene",
+    config_class=SceneConfig,
+    fields={
+        "object_name": "object",
+        "run": "run",
+        "objects": "objects",
+        "yaw": "yaw_deg",
+        "seed": "seed",
+        "noise": "noise",
+        "physics": "physics",
+    },
+)
+"""Which option sets which field of :class:`SceneConfig`."""
 
 
 def scene_command(
-    object_name: str = typer.Option(..., "--object", help="Object name, e.g. mustard."),
-    run: Path = typer.Option(..., "--run", help="Run folder to write."),
+    ctx: typer.Context,
+    object_name: str = typer.Option(None, "--object", help="Object name, e.g. mustard."),
+    run: Path = typer.Option(None, "--run", help="Run folder to write."),
     objects: str = typer.Option(
         default(SceneConfig, "objects"),
         "--objects",
@@ -30,19 +47,13 @@ def scene_command(
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Write DIR/scene.json, rgb.png, depth.png, cloud.ply, voxels.npy."""
     from stages import scene
 
-    config = SceneConfig(
-        object=object_name,
-        run=run,
-        objects=objects,
-        yaw_deg=yaw,
-        seed=seed,
-        noise=noise,
-        physics=physics,
-    )
+    config = build_config(ctx, SCENE)
     result = scene.run(config)
     perceived = result.scene["perception"]
     size = ", ".join(f"{s * 100:.1f}" for s in perceived["size"])

@@ -12,6 +12,44 @@ from stages import train_autoencoder, train_classifiers
 from stages.train_autoencoder import TrainAutoencoderConfig
 from stages.train_classifiers import TrainClassifiersConfig
 from vtgrasp_cli.options import default
+from vtgrasp_cli.stage_config import (
+    StageOptions,
+    artifact_out,
+    build_config,
+    config_option,
+    from_option,
+)
+
+TRAIN_AUTOENCODER = StageOptions(
+    stage="train-autoencoder",
+    config_class=TrainAutoencoderConfig,
+    fields={
+        name: name
+        for name in ("data", "out", "epochs", "batch_size", "val_fraction", "seed", "restart")
+    },
+    location=artifact_out,
+)
+TRAIN_CLASSIFIERS = StageOptions(
+    stage="train-classifiers",
+    config_class=TrainClassifiersConfig,
+    fields={
+        name: name
+        for name in (
+            "data",
+            "autoencoder",
+            "out",
+            "epochs",
+            "val_fraction",
+            "seed",
+            "split_seed",
+            "train_grasps",
+            "restart",
+        )
+    },
+    location=artifact_out,
+)
+"""Which option sets which field of the trainers' configs (their manifests record the
+training settings, not the data: ``--from`` a checkpoint's manifest needs ``--data``)."""
 
 
 def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progress, Callable]:
@@ -34,8 +72,9 @@ def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progr
 
 
 def train_autoencoder_command(
-    data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
-    out: Path = typer.Option(..., "--out", help="autoencoder.pt to write."),
+    ctx: typer.Context,
+    data: Path = typer.Option(None, "--data", help="grasps.h5 from vtgrasp collect."),
+    out: Path = typer.Option(None, "--out", help="autoencoder.pt to write."),
     epochs: int = typer.Option(
         default(TrainAutoencoderConfig, "epochs"), "--epochs", min=1, help="Training epochs."
     ),
@@ -58,27 +97,22 @@ def train_autoencoder_command(
         "--restart",
         help="Ignore an existing checkpoint.",
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Pretrain the voxel autoencoder on 3D reconstruction (Lu et al.); resumes by default."""
-    config = TrainAutoencoderConfig(
-        data=data,
-        out=out,
-        epochs=epochs,
-        batch_size=batch_size,
-        val_fraction=val_fraction,
-        seed=seed,
-        restart=restart,
-    )
-    bar, report = epoch_progress("autoencoder", epochs, ("train_loss", "val_iou"))
+    config = build_config(ctx, TRAIN_AUTOENCODER)
+    bar, report = epoch_progress("autoencoder", config.epochs, ("train_loss", "val_iou"))
     with bar:
         path = train_autoencoder.run(config, progress=report)
     typer.echo(f"wrote {path}")
 
 
 def train_classifiers_command(
-    data: Path = typer.Option(..., "--data", help="grasps.h5 from vtgrasp collect."),
-    autoencoder: Path = typer.Option(..., "--autoencoder", help="Trained autoencoder.pt."),
-    out: Path = typer.Option(..., "--out", help="classifiers.pt to write."),
+    ctx: typer.Context,
+    data: Path = typer.Option(None, "--data", help="grasps.h5 from vtgrasp collect."),
+    autoencoder: Path = typer.Option(None, "--autoencoder", help="Trained autoencoder.pt."),
+    out: Path = typer.Option(None, "--out", help="classifiers.pt to write."),
     epochs: int = typer.Option(
         default(TrainClassifiersConfig, "epochs"),
         "--epochs",
@@ -99,7 +133,7 @@ def train_classifiers_command(
         help="Seed of the split by object (default: --seed).",
     ),
     train_grasps: int = typer.Option(
-        None,
+        default(TrainClassifiersConfig, "train_grasps"),
         "--train-grasps",
         help="Train on the first N grasps of the training objects only (the validation "
         "objects stay the whole file's: a learning curve).",
@@ -109,20 +143,14 @@ def train_classifiers_command(
         "--restart",
         help="Ignore an existing checkpoint.",
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""
-    config = TrainClassifiersConfig(
-        data=data,
-        autoencoder=autoencoder,
-        out=out,
-        epochs=epochs,
-        val_fraction=val_fraction,
-        seed=seed,
-        split_seed=split_seed,
-        train_grasps=train_grasps,
-        restart=restart,
+    config = build_config(ctx, TRAIN_CLASSIFIERS)
+    bar, report = epoch_progress(
+        "classifiers", config.epochs, ("h_p_val_accuracy", "h_c_val_accuracy")
     )
-    bar, report = epoch_progress("classifiers", epochs, ("h_p_val_accuracy", "h_c_val_accuracy"))
     with bar:
         path = train_classifiers.run(config, progress=report)
     typer.echo(f"wrote {path}")

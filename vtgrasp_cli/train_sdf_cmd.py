@@ -12,6 +12,13 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from stages import train_sdf
 from stages.train_sdf import EvalSDFConfig, TrainSDFConfig
 from vtgrasp_cli.options import default, parse_numbers
+from vtgrasp_cli.stage_config import (
+    StageOptions,
+    artifact_out,
+    build_config,
+    config_option,
+    from_option,
+)
 
 
 def _degrees(values: Sequence[float]) -> str:
@@ -19,9 +26,63 @@ def _degrees(values: Sequence[float]) -> str:
     return ",".join(f"{v:g}" for v in values)
 
 
+TRAIN_SDF = StageOptions(
+    stage="train-pointsdf",
+    config_class=TrainSDFConfig,
+    fields={
+        **{
+            name: name
+            for name in (
+                "data",
+                "out",
+                "epochs",
+                "seed",
+                "restart",
+                "eval_objects",
+                "batch_size",
+                "queries",
+                "lr",
+                "val_fraction",
+                "loss",
+            )
+        },
+        "eval_yaws": "eval_yaws_deg",
+        "decoder_width": "network.decoder_width",
+        "decoder_layers": "network.decoder_layers",
+        "query_embed": "network.query_embed_dim",
+    },
+    convert={
+        "eval_yaws": lambda text: parse_numbers(text, "--eval-yaws"),
+        # None: PointSDFConfig's size (its module imports torch: not read for --help)
+        "decoder_width": int,
+        "decoder_layers": int,
+        "query_embed": int,
+    },
+    location=artifact_out,
+)
+"""Which option sets which field of :class:`TrainSDFConfig` (its manifest records the
+training settings, not the data: ``--from`` a checkpoint's manifest needs ``--data``)."""
+EVAL_SDF = StageOptions(
+    stage="eval-sdf",
+    config_class=EvalSDFConfig,
+    fields={
+        "model": "model",
+        "objects": "objects",
+        "out": "out",
+        "yaws": "yaws_deg",
+        "seed": "seed",
+    },
+    convert={"yaws": lambda text: parse_numbers(text, "--yaws")},
+    location=artifact_out,
+)
+"""Which option sets which field of :class:`EvalSDFConfig` (it writes no manifest: no
+``--from``)."""
+
+
 def train_sdf_command(
-    data: Path = typer.Option(..., "--data", help="grasps.h5 whose partial views to learn from."),
-    out: Path = typer.Option(..., "--out", help="pointsdf.pt to write (resumed if it exists)."),
+    ctx: typer.Context,
+    data: Path = typer.Option(None, "--data", help="grasps.h5 whose partial views to learn from."),
+    out: Path = typer.Option(None, "--out", help="pointsdf.pt to write (resumed if it exists)."),
     epochs: int = typer.Option(
         default(TrainSDFConfig, "epochs"), "--epochs", help="Epochs (lr x0.1 at 1/3 and 2/3)."
     ),
@@ -63,33 +124,31 @@ def train_sdf_command(
         default(TrainSDFConfig, "loss"), "--loss", help="l1 or mse, on the tanh outputs."
     ),
     decoder_width: int | None = typer.Option(
-        None, "--decoder-width", help="Width of the decoder's layers (default: PointSDFConfig's)."
+        None,
+        "--decoder-width",
+        help="Width of the decoder's layers (default: PointSDFConfig's).",
     ),
     decoder_layers: int | None = typer.Option(
-        None, "--decoder-layers", help="Hidden layers of the decoder (default: PointSDFConfig's)."
+        None,
+        "--decoder-layers",
+        help="Hidden layers of the decoder (default: PointSDFConfig's).",
     ),
     query_embed: int | None = typer.Option(
-        None, "--query-embed", help="Width of the query embedding (default: PointSDFConfig's)."
+        None,
+        "--query-embed",
+        help="Width of the query embedding (default: PointSDFConfig's).",
     ),
+    config_file: Path = config_option(),
+    from_manifest: Path = from_option(),
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
-    config = TrainSDFConfig(
-        data=data,
-        out=out,
-        epochs=epochs,
-        batch_size=batch_size,
-        queries=queries,
-        lr=lr,
-        seed=seed,
-        val_fraction=val_fraction,
-        restart=restart,
-        loss=loss,
-        network=train_sdf.network_sizes(
-            decoder_width=decoder_width, decoder_layers=decoder_layers, query_embed_dim=query_embed
-        ),
-        eval_objects=eval_objects,
-        eval_yaws_deg=parse_numbers(eval_yaws, "--eval-yaws"),
-    )
+    config = build_config(ctx, TRAIN_SDF)
+    path = _train_with_progress(config)
+    typer.echo(f"wrote {path}")
+
+
+def _train_with_progress(config: TrainSDFConfig) -> Path:
+    """Train under a progress bar (epoch, loss, validation near-surface MAE and sign)."""
     columns = (
         TextColumn("[bold]train-sdf"),
         BarColumn(),
@@ -103,7 +162,11 @@ def train_sdf_command(
     )
     with Progress(*columns) as bar:
         task = bar.add_task(
-            "train-sdf", total=epochs, loss=float("nan"), near=float("nan"), sign=float("nan")
+            "train-sdf",
+            total=config.epochs,
+            loss=float("nan"),
+            near=float("nan"),
+            sign=float("nan"),
         )
 
         def report(epoch: int, total: int, row: dict[str, float]) -> None:
@@ -116,14 +179,14 @@ def train_sdf_command(
                 sign=row["val_sign_acc"],
             )
 
-        path = train_sdf.run(config, progress=report)
-    typer.echo(f"wrote {path}")
+        return train_sdf.run(config, progress=report)
 
 
 def eval_sdf_command(
-    model: Path = typer.Option(..., "--model", help="A finished pointsdf.pt."),
-    objects: str = typer.Option(..., "--objects", help="Object set or mesh folder to render."),
-    out: Path = typer.Option(..., "--out", help="Metrics JSON to write."),
+    ctx: typer.Context,
+    model: Path = typer.Option(None, "--model", help="A finished pointsdf.pt."),
+    objects: str = typer.Option(None, "--objects", help="Object set or mesh folder to render."),
+    out: Path = typer.Option(None, "--out", help="Metrics JSON to write."),
     yaws: str = typer.Option(
         _degrees(default(EvalSDFConfig, "yaws_deg")),
         "--yaws",
@@ -132,20 +195,15 @@ def eval_sdf_command(
     seed: int = typer.Option(
         default(EvalSDFConfig, "seed"), "--seed", help="Camera noise and label sampling seed."
     ),
+    config_file: Path = config_option(),
 ) -> None:
     """Measure a trained PointSDF on rendered partial views of real meshes (no training)."""
-    config = EvalSDFConfig(
-        model=model,
-        objects=objects,
-        out=out,
-        yaws_deg=parse_numbers(yaws, "--yaws"),
-        seed=seed,
-    )
+    config = build_config(ctx, EVAL_SDF)
     result = train_sdf.run_eval(config)
     mean = result["mean"]
     typer.echo(
         f"{len(result['per_object'])} objects: near-surface MAE {1e3 * mean['near_mae_m']:.2f} mm"
         f" (predicting 0: {1e3 * mean['zero_near_mae_m']:.2f} mm), sign accuracy"
         f" {mean['sign_acc']:.3f} (uniform queries {mean['uniform_sign_acc']:.3f},"
-        f" inside IoU {mean['uniform_inside_iou']:.3f}); wrote {out}"
+        f" inside IoU {mean['uniform_inside_iou']:.3f}); wrote {config.out}"
     )

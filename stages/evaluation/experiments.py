@@ -7,14 +7,17 @@ the seed of each scene, and the folder layout of an evaluation.
 
 from __future__ import annotations
 
-import json
+import logging
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from stages.io.run_files import REGRASP_FILE
+
+log = logging.getLogger(__name__)
 
 EXPERIMENTS = ("grasping", "contact")
 DEFAULT_METHODS = {"grasping": ("ours", "b1", "b2", "b3", "b4"), "contact": ("ours", "b1", "b5")}
@@ -30,7 +33,14 @@ LOW_PROFILE_HEIGHT = 0.10
 
 @dataclass(frozen=True)
 class SceneTask:
-    """One scene and the methods to run on it (picklable: sent to workers)."""
+    """One scene and the methods to run on it (picklable: sent to workers).
+
+    ``preshape``, ``contact`` and ``execute`` are the evaluation's stage configs
+    (:class:`~stages.evaluate.EvaluateConfig`), resolved: models and physics set, the paper-
+    faithful preset applied. Each method's stage gets its template with only the run folder, the
+    method's own choices (method, SDF^ source, controller) and the scene's seed replaced, so
+    every option of a stage reaches it without being named here.
+    """
 
     experiment: str
     object_set: str
@@ -45,16 +55,24 @@ class SceneTask:
     """OUT/runs/<object>/yaw<deg>, absolute."""
     out: str
     models: str
-    paper_faithful: bool
     contact_sdf: str
-    hc_threshold: float
-    squeeze: str
-    pictures: bool
+    # the stages' configs (stages.plan_preshape.PlanPreshapeConfig,
+    # stages.plan_contact.PlanContactConfig, stages.execute.ExecuteConfig): a part package does
+    # not import the stage modules above it, not even for their types
+    preshape: Any
+    contact: Any
+    execute: Any
     physics: str | None = None
-    prefer_opposed: int = 1
-    approach_sdf: bool = False
-    pool_score: str = "opposition"
-    regrasp: int = 0
+
+    @property
+    def regrasp(self) -> int:
+        """Replanned attempts after an h_c rejection (the execute config's)."""
+        return self.execute.regrasp
+
+    @property
+    def hc_threshold(self) -> float:
+        """The h_c gate's threshold (the execute config's episode's)."""
+        return self.execute.episode.hc_threshold
 
     def method_dir(self, method: str) -> Path:
         return Path(self.folder) / method
@@ -65,18 +83,21 @@ class SceneTask:
 
 
 def episode_done(run: Path, regrasp: int = 0) -> bool:
-    """The method folder ``run`` holds its ``outcome.json`` and, when the first attempt was
-    rejected and ``regrasp`` attempts may follow, the ``regrasp.json`` written after them."""
-    outcome = Path(run) / "outcome.json"
-    if not outcome.is_file():
+    """The method folder ``run`` holds a valid ``outcome.json`` (:mod:`stages.io.records`; an
+    invalid or truncated one is run again, with one warning line) and, when the first attempt
+    was rejected and ``regrasp`` attempts may follow, the ``regrasp.json`` written after
+    them."""
+    from stages.errors import InputError
+    from stages.io.run_files import read_outcome
+
+    if not (Path(run) / "outcome.json").is_file():
         return False
-    if not regrasp or (Path(run) / REGRASP_FILE).is_file():
-        return True
     try:
-        status = json.loads(outcome.read_text()).get("status")
-    except (OSError, ValueError, AttributeError):
+        status = read_outcome(run)["status"]
+    except InputError as err:
+        log.warning("%s: running the episode again", err)
         return False
-    return status != "rejected"
+    return not regrasp or (Path(run) / REGRASP_FILE).is_file() or status != "rejected"
 
 
 def yaws(poses: int) -> list[float]:

@@ -164,7 +164,7 @@ class GraspWriter:
             if self.path.exists() and not resume:  # made while we waited for the lock
                 raise InputError(_exists_message(self.path))
             if self.path.exists():
-                self.file = self._resume(object_set, seed, execution)
+                self.file = self._resume(object_set, seed, execution, config)
             else:
                 self.file = self._create(object_set, seed, config, execution)
         except BaseException:
@@ -201,16 +201,19 @@ class GraspWriter:
         file.flush()
         return file
 
-    def _resume(self, object_set: str, seed: int, execution: dict | None) -> h5py.File:
+    def _resume(
+        self, object_set: str, seed: int, execution: dict | None, config: dict
+    ) -> h5py.File:
         resume_fix = "cannot resume (remove it or use another --out)"
         with _open_h5(self.path, "r", resume_fix) as file:
             check_schema(file, self.path)
             for key, value in (("object_set", object_set), ("seed", seed)):
                 if file.attrs.get(key) != value:
                     raise InputError(
-                        f"{self.path} was collected with {key}="
-                        f"{file.attrs.get(key)!r}, not {value!r}; cannot resume"
+                        f"{self.path} was collected with {key} "
+                        f"{_plain(file.attrs.get(key))}, not {_plain(value)}; cannot resume"
                     )
+            _check_settings(self.path, file.attrs.get("config"), config)
             stored = file.attrs.get("execution")
             if execution is not None and stored is not None:
                 _check_execution(self.path, stored, execution)
@@ -290,6 +293,42 @@ def check_schema(file: h5py.File, path: Path) -> None:
     if schema != GRASPS_SCHEMA:
         raise InputError(
             f"{path}: not a vtgrasp grasp dataset (schema {schema!r}, expected {GRASPS_SCHEMA!r})"
+        )
+
+
+RESUME_MAY_CHANGE = ("grasps", "out", "chunk")
+"""Recorded settings a resume may change: the target count (a file can be extended), where
+the file lies, and the chunk size (trials are indexed by their number, not their chunk)."""
+
+
+def _plain(value) -> str:
+    """A recorded value as a reader writes it (``0``, not ``np.int64(0)``)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, bytes):
+        value = value.decode()
+    return str(value)
+
+
+def _check_settings(path: Path, stored, config: dict) -> None:
+    """InputError naming the first setting of the collection ``config`` (what a new file would
+    record) that differs from the file's recorded ``config`` attribute ``stored`` (JSON), but
+    for :data:`RESUME_MAY_CHANGE`; a setting recorded on one side only differs too (a default
+    is recorded by leaving it out)."""
+    try:
+        old = json.loads(stored) if stored is not None else {}
+    except (json.JSONDecodeError, TypeError):
+        old = None
+    if not isinstance(old, dict):
+        raise InputError(f"{path} is damaged: its config attribute is not a JSON object")
+    for key in sorted(set(old) | set(config)):
+        if key in RESUME_MAY_CHANGE or old.get(key) == config.get(key):
+            continue
+        was = old.get(key, "(the default)")
+        now = config.get(key, "(the default)")
+        raise InputError(
+            f"{path} was collected with {key} {_plain(was)}, this run asks for {_plain(now)}; "
+            "cannot resume (use the same settings, or another --out)"
         )
 
 

@@ -23,6 +23,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from stages.config import SEED_MAX
 from stages.errors import InputError
 
 JOINT_LIMIT_TOLERANCE = 1e-3
@@ -31,8 +32,6 @@ JSON round trip keeps 17 significant digits, so anything further out was not pla
 RIGID_TOLERANCE = 1e-4
 """How far a stored pose's rotation may be from orthonormal (max |R^T R - I|) and its last row
 from (0, 0, 0, 1): a 4 x 4 written from float64 is rigid to ~1e-15."""
-SEED_MAX = 2**63 - 1
-"""The largest seed a record (and a stage's ``--seed``) may hold: NumPy's and HDF5's int64."""
 
 PRESHAPE_STATUSES = ("ok", "table_collision", "no_preshape", "no_path", "no_holding_plan")
 """``preshape.json`` statuses (:mod:`stages.plan_preshape`); only ``ok`` carries a plan that
@@ -198,7 +197,8 @@ class ContactRecord(_Record):
 
     schema_: Literal["vtgrasp.contact/1"] = Field(alias="schema")
     status: Literal[CONTACT_STATUSES]  # type: ignore[valid-type]
-    sdf: str | None = None
+    sdf: Literal["pointsdf", "visible-mesh", "true-mesh"] | None = None
+    """The SDF^ the contacts were planned on (``execute --sdf plan`` uses it)."""
     q_preshape: HandJoints | None = None
     q_target: HandJoints | None = None
     contact_points: Points4x3 | None = None

@@ -15,10 +15,13 @@ from stages.execute import OUTCOME_SCHEMA
 from stages.io.atomic import write_bytes
 from stages.io.episode import EpisodeLog, write_episode
 from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, read_cloud, write_json_file
+from stages.robot.description import hand_joint_limits
 from vtgrasp_cli import app as app_module
 from vtgrasp_cli.show_cmd import show_command
 
 MIN_WIDTH_PX = 1400
+MID_HAND = hand_joint_limits().mean(axis=1).tolist()
+"""(16,) rad, the middle of every hand joint's range (a valid plan's joints)."""
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +41,22 @@ def planned_run(scene_run):
     shutil.copytree(scene_run, run)
     cloud = read_cloud(run)
     points = cloud[np.linspace(0, len(cloud) - 1, 4).astype(int)]
-    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "ok", "method": "ours"})
+    T_world_palm = np.eye(4)
+    T_world_palm[:3, 3] = points.mean(axis=0) + [0.0, 0.0, 0.1]
+    preshape = {
+        "status": "ok",
+        "method": "ours",
+        "q_hand": MID_HAND,
+        "q_arm": [0.0] * 7,
+        "arm_path": [[0.0] * 7],
+        "T_world_palm": T_world_palm.tolist(),
+    }
+    write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, preshape)
     contact = {
         "status": "converged",
         "sdf": "true-mesh",
-        "q_target": [0.3] * 16,
+        "q_preshape": MID_HAND,
+        "q_target": MID_HAND,
         "contact_points": points.tolist(),
         "fingertip_points": (points + 0.001).tolist(),
         "sdf_at_fingertips": [0.001, 0.0, -0.0005, 0.0],
@@ -108,6 +122,8 @@ def executed_run(planned_run):
         "status": "lifted",
         "success": True,
         "controller": "ours",
+        "seed": 0,
+        "config": {"episode": {"controller": "ours"}},
         "lost_in": None,
         "grip": grip,
         "object_tilt_deg": 1.2,

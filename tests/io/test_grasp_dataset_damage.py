@@ -24,6 +24,8 @@ from tests.conftest import write_synthetic_grasps
 
 REPO = Path(__file__).resolve().parents[2]
 SET, SEED = "synthetic", 0
+SETTINGS = {"synthetic": True}
+"""What the synthetic files record as their collection config (tests/conftest.py)."""
 
 
 def _state(path: Path) -> tuple[int, str, list[str]]:
@@ -39,7 +41,7 @@ def _state(path: Path) -> tuple[int, str, list[str]]:
 def _refused(path: Path, resume: bool = True) -> str:
     before = _state(path)
     with pytest.raises(InputError) as err:
-        GraspWriter(path, SET, SEED, {}, resume=resume)
+        GraspWriter(path, SET, SEED, SETTINGS, resume=resume)
     assert _state(path) == before
     message = str(err.value)
     assert "\n" not in message
@@ -113,17 +115,35 @@ def test_another_object_set_or_seed_is_refused_unchanged(grasps):
     before = _state(grasps)
     for object_set, seed in (("ycb-like", SEED), (SET, 1)):
         with pytest.raises(InputError, match="cannot resume"):
-            GraspWriter(grasps, object_set, seed, {}, resume=True)
+            GraspWriter(grasps, object_set, seed, SETTINGS, resume=True)
     assert _state(grasps) == before
 
 
 def test_other_execution_settings_are_refused_before_anything_changes(grasps):
-    writer = GraspWriter(grasps, SET, SEED, {}, resume=True, execution={"physics": {"dt": 1}})
+    writer = GraspWriter(grasps, SET, SEED, SETTINGS, resume=True, execution={"physics": {"dt": 1}})
     writer.close()  # an older file: the settings are recorded now
     before = _state(grasps)
     with pytest.raises(InputError, match="other physics settings"):
-        GraspWriter(grasps, SET, SEED, {}, resume=True, execution={"physics": {"dt": 2}})
+        GraspWriter(grasps, SET, SEED, SETTINGS, resume=True, execution={"physics": {"dt": 2}})
     assert _state(grasps) == before
+
+
+def test_other_collection_settings_are_refused_naming_the_first(grasps):
+    """A resume with other back-offs (or any recorded setting) is refused in plain values;
+    the target count, the file's place and the chunk size may change."""
+    before = _state(grasps)
+    other = {**SETTINGS, "back_offs": "(0.045,)"}
+    with pytest.raises(InputError) as err:
+        GraspWriter(grasps, SET, SEED, other, resume=True)
+    message = str(err.value)
+    assert "back_offs (the default), this run asks for (0.045,)" in message
+    assert "\n" not in message and _state(grasps) == before
+    with pytest.raises(InputError, match="synthetic True, this run asks for False"):
+        GraspWriter(grasps, SET, SEED, {"synthetic": False}, resume=True)
+    with pytest.raises(InputError, match="seed 0, not 1; cannot resume"):  # not np.int64(0)
+        GraspWriter(grasps, SET, 1, SETTINGS, resume=True)
+    moved = {**SETTINGS, "grasps": "99", "out": "elsewhere.h5", "chunk": "3"}
+    GraspWriter(grasps, SET, SEED, moved, resume=True).close()
 
 
 def test_uncommitted_rows_of_a_damaged_last_chunk_are_dropped(full_chunk, caplog):
@@ -131,7 +151,7 @@ def test_uncommitted_rows_of_a_damaged_last_chunk_are_dropped(full_chunk, caplog
     with h5py.File(full_chunk, "r") as f, pytest.raises(OSError):
         f["cloud"][64:70]  # the damage is real: that chunk cannot be read
     with caplog.at_level(logging.WARNING, logger="stages.io.grasp_dataset"):
-        writer = GraspWriter(full_chunk, SET, SEED, {}, resume=True)
+        writer = GraspWriter(full_chunk, SET, SEED, SETTINGS, resume=True)
     warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert len(warnings) == 1 and "dropped 6 uncommitted rows" in warnings[0]
     assert "64 committed rows" in warnings[0]
@@ -154,7 +174,7 @@ def test_a_killed_writer_can_be_resumed_at_once(grasps):
         f"""
         import time
         from stages.io.grasp_dataset import GraspWriter
-        writer = GraspWriter({str(grasps)!r}, {SET!r}, {SEED}, {{}}, resume=True)
+        writer = GraspWriter({str(grasps)!r}, {SET!r}, {SEED}, {SETTINGS!r}, resume=True)
         print("writing", flush=True)
         time.sleep(60)
         """
@@ -172,7 +192,7 @@ def test_a_killed_writer_can_be_resumed_at_once(grasps):
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
     assert lock_path(grasps).exists()  # left behind by the killed writer
-    writer = GraspWriter(grasps, SET, SEED, {}, resume=True)
+    writer = GraspWriter(grasps, SET, SEED, SETTINGS, resume=True)
     assert writer.n_grasps == 8
     writer.close()
     assert not lock_path(grasps).exists()

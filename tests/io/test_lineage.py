@@ -23,11 +23,44 @@ from stages.io.run_files import (
 
 
 def _scene(run: Path, name: str) -> None:
-    write_json_file(run / "scene.json", SCENE_SCHEMA, {"object": {"set": "ycb-like", "name": name}})
+    """The least ``scene.json`` its reader accepts (:mod:`stages.io.records`), of object
+    ``name``."""
+    identity = np.eye(4).tolist()
+    record = {
+        "object": {"set": "ycb-like", "name": name, "yaw_deg": 0.0},
+        "seed": 0,
+        "camera": {
+            "width": 64,
+            "height": 48,
+            "fx": 50.0,
+            "fy": 50.0,
+            "cx": 32.0,
+            "cy": 24.0,
+            "T_world_camera": identity,
+        },
+        "perception": {
+            "T_world_object": identity,
+            "size": [0.1, 0.06, 0.08],
+            "voxel_size": 0.005,
+            "table_plane": [0.0, 0.0, 1.0, 0.0],
+        },
+    }
+    write_json_file(run / "scene.json", SCENE_SCHEMA, record)
 
 
 def _preshape(run: Path, tag: int = 0) -> None:
-    path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, {"status": "ok", "tag": tag})
+    from stages.robot.joints import HAND_OPEN
+
+    record = {
+        "status": "ok",
+        "method": "ours",
+        "tag": tag,
+        "T_world_palm": np.eye(4).tolist(),
+        "q_hand": HAND_OPEN.tolist(),
+        "q_arm": [0.0] * 7,
+        "arm_path": [[0.0] * 7],
+    }
+    path = write_json_file(run / "preshape.json", PRESHAPE_SCHEMA, record)
     inputs = {"scene": run / "scene.json", "voxels": run / "voxels.npy"}
     write_manifest(path, "plan-preshape", {"tag": tag}, inputs, seed=0)
 

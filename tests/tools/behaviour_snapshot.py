@@ -4,8 +4,9 @@ Reruns ``plan-preshape`` and ``plan-contact`` on stored scenes and ``execute`` o
 folders (PyBullet and MuJoCo, every squeeze and controller), each through the command line in
 a fresh process, and writes one JSON of sha256 fingerprints per artifact. Wall-clock fields
 (``timing``, ``compute_time_*``) and manifests (dates, commits, paths) are left out of the
-fingerprint; everything else of ``preshape.json``, ``contact.json``, ``outcome.json`` and every
-dataset of ``episode.h5`` is in it.
+fingerprint, and a path into the checkout (the shipped models folder) reads ``<repo>``;
+everything else of ``preshape.json``, ``contact.json``, ``outcome.json`` and every dataset of
+``episode.h5`` is in it.
 
     python tests/tools/behaviour_snapshot.py --source runs/s14/grasping_9poses/runs \\
         --work /tmp/before --out before.json
@@ -36,7 +37,7 @@ INPUTS = (
     "preshape.json",
     "contact.json",
 )
-PLAN_METHODS = ("ours", "b3", "heuristic", "oracle")
+PLAN_METHODS = ("ours", "b3", "heuristic")
 EXECUTIONS = (
     # (label, extra execute options, physics file or None); --no-hc: the lift always runs
     ("normal", [], None),
@@ -54,16 +55,18 @@ EXECUTIONS = (
 )
 
 
-def _strip(value):
+def _strip(value, repo: str):
     if isinstance(value, dict):
-        return {k: _strip(v) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
+        return {k: _strip(v, repo) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
     if isinstance(value, list):
-        return [_strip(v) for v in value]
+        return [_strip(v, repo) for v in value]
+    if isinstance(value, str):  # a path into the checkout (the shipped models) is its own
+        return value.replace(repo, "<repo>")
     return value
 
 
-def json_fingerprint(path: Path) -> str:
-    record = _strip(json.loads(path.read_text()))
+def json_fingerprint(path: Path, repo: Path) -> str:
+    record = _strip(json.loads(path.read_text()), str(repo))
     text = json.dumps(record, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -143,7 +146,7 @@ def snapshot(
                 break
         for artifact in ("preshape.json", "contact.json"):
             if (run / artifact).exists():
-                prints[f"{name}/{artifact}"] = json_fingerprint(run / artifact)
+                prints[f"{name}/{artifact}"] = json_fingerprint(run / artifact, repo)
     spread = ours[:: max(1, len(ours) // len(EXECUTIONS))]
     for (label, extra, physics), folder in zip(
         EXECUTIONS if "execute" in parts else (), spread, strict=False
@@ -160,7 +163,7 @@ def snapshot(
         if done.returncode != 0:
             prints[f"{name}/stderr"] = (done.stderr.strip().splitlines() or [""])[-1]
             continue
-        prints[f"{name}/outcome.json"] = json_fingerprint(run / "outcome.json")
+        prints[f"{name}/outcome.json"] = json_fingerprint(run / "outcome.json", repo)
         prints[f"{name}/episode.h5"] = h5_fingerprint(run / "episode.h5")
         print(name, json.loads((run / "outcome.json").read_text()).get("status"), flush=True)
     return prints
