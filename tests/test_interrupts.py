@@ -16,6 +16,8 @@ import pytest
 
 WALL_CLOCK = ("time_total",)
 """Datasets of ``grasps.h5`` that hold wall time (not compared)."""
+RESULT_WALL_CLOCK = ("t_scene_s", "t_preshape_s", "t_contact_s", "t_execute_s")
+"""Columns of ``results.csv`` that hold wall time (not compared)."""
 
 
 def _collect(out: Path, grasps: int, *extra: str) -> subprocess.Popen:
@@ -98,3 +100,53 @@ def test_collect_interrupted_at_ten_random_moments_equals_an_uninterrupted_run(t
     assert final.returncode == 0, stderr
     assert interrupts >= 5
     _assert_same_rows(reference, out)
+
+
+def _evaluate(out: Path) -> subprocess.Popen:
+    args = ["evaluate", "--out", str(out), "--object", "tuna_can", "--object", "mustard"]
+    args += ["--poses", "1", "--methods", "heuristic", "--workers", "1"]
+    return subprocess.Popen(
+        [sys.executable, "-m", "vtgrasp_cli", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def _results(out: Path) -> list[dict[str, str]]:
+    import csv
+
+    with (out / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for column in (*RESULT_WALL_CLOCK, "run"):
+            row.pop(column, None)
+    return rows
+
+
+@pytest.mark.slow
+def test_evaluate_interrupted_at_ten_random_moments_equals_an_uninterrupted_run(tmp_path):
+    reference = tmp_path / "reference"
+    done = _evaluate(reference)
+    _, stderr = done.communicate(timeout=900)
+    assert done.returncode == 0, stderr
+    out = tmp_path / "interrupted"
+    rng = np.random.default_rng(1)
+    interrupts = 0
+    while interrupts < 10:
+        run = _evaluate(out)
+        time.sleep(float(rng.uniform(4.0, 25.0)))
+        if run.poll() is not None:
+            break
+        os.kill(run.pid, signal.SIGINT)
+        _, stderr = run.communicate(timeout=300)
+        if run.returncode == 0:
+            break
+        assert run.returncode == 130, stderr
+        assert _last_line(stderr).startswith("interrupted by SIGINT")
+        interrupts += 1
+    final = _evaluate(out)
+    _, stderr = final.communicate(timeout=900)
+    assert final.returncode == 0, stderr
+    assert interrupts >= 5
+    assert _results(out) == _results(reference)
