@@ -83,6 +83,27 @@ def leave(interrupted: Interrupted, command: str | None) -> NoReturn:
     initialisation the interrupt cut short can exit 1 while it is finalised (open3d prints a
     leak report and exits 1: measured by interrupting ``import open3d``)."""
     print(interrupted.message(command), file=sys.stderr)
+    _release_pools(interrupted)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(interrupted.exit_code)
+
+
+def _release_pools(interrupted: BaseException) -> None:
+    """Let go of what the interrupted frames still hold, so that a process pool left open in a
+    suspended generator is stopped (its ``finally``), then run multiprocessing's finalisers:
+    the pool's semaphores are released, and the resource tracker (a process of its own) has
+    no leak to warn about on stderr."""
+    import gc
+
+    seen: set[int] = set()
+    current: BaseException | None = interrupted
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        current.__traceback__ = None
+        current = current.__cause__ or current.__context__
+    gc.collect()
+    if "multiprocessing" in sys.modules:
+        from multiprocessing import util
+
+        util._run_finalizers(0)  # what its atexit hook runs first (no joins of children)
