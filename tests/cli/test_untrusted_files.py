@@ -286,6 +286,18 @@ def scene_run_under_a_file(tmp: Path, monkeypatch):
     return argv, r"afile/run: Not a directory$"
 
 
+def scene_run_read_only(tmp: Path, monkeypatch):
+    """A folder the process may not write to (simulated: the tests may run as root)."""
+    import tempfile
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(Path(kwargs["dir"]) / ".x.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    argv = ["scene", "--object", "mustard", "--run", str(tmp / "run"), "--no-noise"]
+    return argv, r"run/(scene\.json|rgb\.png|depth\.png|[a-z_.]+): Permission denied$"
+
+
 # ----------------------------------------------------------------------------- physics
 
 
@@ -362,6 +374,7 @@ CASES = [
     compare_out_is_a_folder,
     collect_out_under_a_file,
     scene_run_under_a_file,
+    scene_run_read_only,
     collect_physics_unknown_object,
     execute_physics_unknown_object,
     scene_physics_unknown_object,
