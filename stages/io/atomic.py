@@ -21,6 +21,8 @@ def _process_umask() -> int:
 
 
 _UMASK = _process_umask()
+_PENDING: set[Path] = set()
+"""Temporaries of atomic writes under way (removed by :func:`remove_pending_temporaries`)."""
 
 
 @contextlib.contextmanager
@@ -34,12 +36,22 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         raise PermissionError(err.errno, err.strerror, str(path)) from None
     os.close(fd)
     tmp_path = Path(tmp)
+    _PENDING.add(tmp_path)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # as a plain open() would (mkstemp gives 0600)
     try:
         yield tmp_path
         os.replace(tmp_path, path)
     finally:
         tmp_path.unlink(missing_ok=True)
+        _PENDING.discard(tmp_path)
+
+
+def remove_pending_temporaries() -> None:
+    """Remove the temporaries of atomic writes under way (a process stopped without
+    unwinding: a pool worker's SIGTERM); their artifacts stay as they were."""
+    for tmp_path in list(_PENDING):
+        tmp_path.unlink(missing_ok=True)
+        _PENDING.discard(tmp_path)
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:

@@ -29,6 +29,8 @@ except ImportError:  # not POSIX: the pid decides alone
 log = logging.getLogger(__name__)
 
 LOCK_SUFFIX = ".lock"
+_HELD: set[ArtifactLock] = set()
+"""The locks this process holds (released by :func:`release_held_locks` on a hard stop)."""
 
 
 def lock_path(artifact: str | Path) -> Path:
@@ -134,6 +136,7 @@ class ArtifactLock:
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         os.fsync(fd)
         self._fd = fd
+        _HELD.add(self)
 
     def _in_use(self, holder: int | None) -> str:
         who = f"pid {holder}" if holder is not None else "another process"
@@ -143,6 +146,7 @@ class ArtifactLock:
         """Remove the lock file and unlock (no-op when not held)."""
         if self._fd is None:
             return
+        _HELD.discard(self)
         fd, self._fd = self._fd, None
         try:
             if self._same_file(fd):
@@ -160,6 +164,13 @@ class ArtifactLock:
         tb: TracebackType | None,
     ) -> None:
         self.release()
+
+
+def release_held_locks() -> None:
+    """Release every lock this process holds (a process stopped without unwinding: a pool
+    worker's SIGTERM)."""
+    for lock in list(_HELD):
+        lock.release()
 
 
 def _read_pid(fd: int) -> int | None:

@@ -40,6 +40,7 @@ def die_with_parent(parent: int) -> None:
     from stages.quiet import import_pybullet_quietly
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit_on_terminate)
 
     if sys.platform.startswith("linux"):
         try:
@@ -52,13 +53,32 @@ def die_with_parent(parent: int) -> None:
     import_pybullet_quietly()
 
 
+def _exit_on_terminate(signum: int, frame: Any) -> None:
+    """A pool worker's SIGTERM (:func:`stop_pool`): release its locks, remove the temporaries
+    of its atomic writes, and end at once. (Unwinding instead would hand the pool a result and
+    let it start the next task.)"""
+    from stages.io.atomic import remove_pending_temporaries
+    from stages.io.lock import release_held_locks
+
+    release_held_locks()
+    remove_pending_temporaries()
+    os._exit(128 + signum)
+
+
+WORKER_STOP_S = 5.0
+"""s a stopped worker is given to end (it ends at once; this only bounds a stuck one)."""
+
+
 def stop_pool(pool: Any) -> None:
-    """Stop a ``ProcessPoolExecutor`` now: cancel the tasks not started and end its workers
-    (their tasks' results would be discarded; ``shutdown(wait=True)`` would compute them)."""
+    """Stop a ``ProcessPoolExecutor`` now: end its workers (their tasks' results would be
+    discarded; ``shutdown(wait=True)`` would compute them), then shut the broken pool down,
+    which cancels the tasks not started."""
     processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's pool
-    pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
+    for process in processes:
+        process.join(WORKER_STOP_S)
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 class TaskRunner:
