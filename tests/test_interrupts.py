@@ -50,6 +50,18 @@ def _assert_same_rows(a: Path, b: Path) -> None:
         np.testing.assert_array_equal(rows_a[key], rows_b[key], err_msg=key)
 
 
+def _interrupt(run: subprocess.Popen) -> str:
+    """SIGINT to ``run`` until it ends (an extension module may swallow one that arrives while
+    it runs its own code, e.g. during an import); its stderr."""
+    for _ in range(5):
+        os.kill(run.pid, signal.SIGINT)
+        try:
+            return run.communicate(timeout=20)[1]
+        except subprocess.TimeoutExpired:
+            continue
+    return run.communicate(timeout=300)[1]
+
+
 def _last_line(stderr: str) -> str:
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
@@ -88,8 +100,7 @@ def test_collect_interrupted_at_ten_random_moments_equals_an_uninterrupted_run(t
         time.sleep(float(rng.uniform(4.0, 12.0)))  # after start-up: in set-up, trials, writes
         if run.poll() is not None:  # finished before the interrupt
             break
-        os.kill(run.pid, signal.SIGINT)
-        _, stderr = run.communicate(timeout=300)
+        stderr = _interrupt(run)
         if run.returncode == 0:  # the interrupt came as it finished
             break
         assert run.returncode == 130, stderr
@@ -138,8 +149,7 @@ def test_evaluate_interrupted_at_ten_random_moments_equals_an_uninterrupted_run(
         time.sleep(float(rng.uniform(4.0, 25.0)))
         if run.poll() is not None:
             break
-        os.kill(run.pid, signal.SIGINT)
-        _, stderr = run.communicate(timeout=300)
+        stderr = _interrupt(run)
         if run.returncode == 0:
             break
         assert run.returncode == 130, stderr

@@ -2,6 +2,6 @@
 
 import sys
 
-from vtgrasp_cli.app import main
+from vtgrasp_cli.entry import main
 
 sys.exit(main())

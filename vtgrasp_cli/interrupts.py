@@ -48,10 +48,9 @@ class Interrupted(BaseException):
 
 
 def _raise(signum: int, frame: FrameType | None) -> None:
-    # one interrupt is enough: a second one (a second Ctrl-C, a shell forwarding the signal)
-    # must not break the clean-up that the first one started
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, signal.SIG_IGN)
+    # every signal raises, not only the first: an extension module may swallow the exception
+    # raised while it runs its own code (seen while a command imports), and a second Ctrl-C
+    # must then still stop the command; :func:`leave` ignores them once it has begun
     raise Interrupted(signum)
 
 
@@ -82,6 +81,8 @@ def leave(interrupted: Interrupted, command: str | None) -> NoReturn:
     have closed every file and lock by the time this runs, and an extension module whose
     initialisation the interrupt cut short can exit 1 while it is finalised (open3d prints a
     leak report and exits 1: measured by interrupting ``import open3d``)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):  # the clean-up below is not interrupted
+        signal.signal(sig, signal.SIG_IGN)
     print(interrupted.message(command), file=sys.stderr)
     _release_pools(interrupted)
     sys.stdout.flush()
