@@ -592,8 +592,6 @@ def _write(config: PlanPreshapeConfig, inputs: _Inputs, record: dict, contact_us
 
 def run(config: PlanPreshapeConfig) -> dict:
     """Plan and write ``preshape.json`` into the run folder; returns its record."""
-    from stages.robot.kinematics import shared_robot_kinematics
-
     _validate(config)
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
@@ -602,6 +600,8 @@ def run(config: PlanPreshapeConfig) -> dict:
 
     # 1. draw from the prior (g for ours, g_pos for B3); optimise (ours)
     t1 = time.perf_counter()
+    from stages.robot.kinematics import shared_robot_kinematics  # torch's kinematics: timed
+
     kin = shared_robot_kinematics()
     ranked = _rank_preshapes(
         config, inputs.models, inputs.voxels, inputs.size, inputs.T_world_object, kin

@@ -128,6 +128,10 @@ def fake_stages(monkeypatch):
             outcome = {
                 "status": "lifted" if win else "dropped",
                 "success": win,
+                "reason": None,
+                "controller": config.controller,
+                "seed": config.seed,
+                "config": {"episode": {"controller": config.controller}},
                 "fingertips_in_contact": {
                     "tactile": 4 if win else 2,
                     "true": 3,
@@ -314,7 +318,14 @@ def test_regrasp_rows_are_the_last_attempts_and_resume_an_interrupted_regrasp(
     def attempt(config):  # rejected first, lifted on the second replanned attempt
         attempts.append(config.run.name)
         status = "lifted" if config.run.name == "regrasp-2" else "rejected"
-        outcome = {"status": status, "success": status == "lifted", "hc_probability": 0.3}
+        outcome = {
+            "status": status,
+            "success": status == "lifted",
+            "hc_probability": 0.3,
+            "controller": config.controller,
+            "seed": config.seed,
+            "config": {},
+        }
         write_json_file(config.run / "outcome.json", execute.OUTCOME_SCHEMA, outcome)
         return outcome
 

@@ -6,7 +6,6 @@ import time
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from stages.collect import CollectConfig
 from vtgrasp_cli.options import default
@@ -101,6 +100,8 @@ def collect_command(
 
 def _collect_with_progress(config: CollectConfig) -> Path:
     """Collect under a progress bar (grasps, rate of this run, success ratio)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     from stages import collect
 
     start = time.perf_counter()

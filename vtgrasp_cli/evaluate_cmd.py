@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from stages.evaluate import EvaluateConfig
 from vtgrasp_cli.options import default, parse_methods
@@ -200,6 +199,8 @@ def evaluate_command(
 
 def _run_with_progress(config: EvaluateConfig):
     """Run the evaluation under a progress bar (episodes done, executed, successes)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     from stages import evaluate
 
     columns = (

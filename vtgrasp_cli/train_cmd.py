@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from stages import train_autoencoder, train_classifiers
 from stages.train_autoencoder import TrainAutoencoderConfig
@@ -19,6 +19,9 @@ from vtgrasp_cli.stage_config import (
     config_option,
     from_option,
 )
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 TRAIN_AUTOENCODER = StageOptions(
     stage="train-autoencoder",
@@ -54,6 +57,8 @@ training settings, not the data: ``--from`` a checkpoint's manifest needs ``--da
 
 def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progress, Callable]:
     """A rich bar over epochs that shows the latest values of ``keys`` from each epoch's row."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     columns = (
         TextColumn(f"[bold]{title}"),
         BarColumn(),

@@ -7,7 +7,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from stages import train_sdf
 from stages.train_sdf import EvalSDFConfig, TrainSDFConfig
@@ -149,6 +148,14 @@ def train_sdf_command(
 
 def _train_with_progress(config: TrainSDFConfig) -> Path:
     """Train under a progress bar (epoch, loss, validation near-surface MAE and sign)."""
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     columns = (
         TextColumn("[bold]train-sdf"),
         BarColumn(),

@@ -78,6 +78,9 @@ def _time_optimal_line(
     Returns ``(duration s, trajectory)`` with ``trajectory(t) -> (4,)`` (toppra's), or
     ``(0.0, None)`` when the finger does not move.
     """
+    from stages.quiet import defer_pyplot
+
+    defer_pyplot()  # toppra imports pyplot for its plots: not loaded unless something draws
     import toppra
     import toppra.algorithm
     import toppra.constraint

@@ -13,7 +13,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 
 from stages.errors import PerceptionFailure
 from stages.perception.cloud import check_points
@@ -102,6 +101,8 @@ def fit_table_plane(
     Returns:
         ``(plane, inliers)``: (4,) plane with unit normal up, and (K,) int64 inlier indices.
     """
+    import open3d as o3d  # here, not at import: a stage that only reads configs skips it
+
     pts = check_points(points, "cloud for table fitting", min_points=3)
     remaining = np.arange(len(pts))
     o3d.utility.random.seed(config.seed)
@@ -128,6 +129,8 @@ def fit_table_plane(
 
 def cluster_points(points: np.ndarray, eps: float, min_points: int) -> np.ndarray:
     """DBSCAN labels (N,) int64 of a cloud (N, 3); -1 marks noise (open3d ``cluster_dbscan``)."""
+    import open3d as o3d
+
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=float)))
     return np.asarray(pcd.cluster_dbscan(eps=eps, min_points=min_points), dtype=np.int64)
 

@@ -20,12 +20,18 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pytorch_kinematics as pk
 import torch
 
 from stages.robot.kinematics import RobotKinematics, shared_robot_kinematics
+from stages.robot.pk_import import pytorch_kinematics
+
+if TYPE_CHECKING:
+    import pytorch_kinematics as pk
+else:  # without the package's MJCF, SDF and IK parts (and pyplot): stages.robot.pk_import
+    pk = pytorch_kinematics()
 
 POSITION_TOLERANCE = 1e-3  # m
 ROTATION_TOLERANCE = math.radians(1.0)  # rad
@@ -211,8 +217,11 @@ def pseudo_inverse_ik(
     wrapped by 2 pi towards the middle of their range, clamped to the limits and refined by
     ten clamped steps. Unlike the library, a converged start is dropped from the batch.
     """
-    from pytorch_kinematics.ik import _ik_step_kernel
     from pytorch_kinematics.transforms import rotation_conversions
+
+    from stages.robot.pk_import import submodule
+
+    _ik_step_kernel = submodule("ik")._ik_step_kernel  # pyplot, which ik imports, left lazy
 
     P, R = T_target.shape[0], starts.shape[0]
     dtype, device = starts.dtype, starts.device

@@ -11,9 +11,9 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pytorch_kinematics as pk
 import torch
 
 from stages.resources import data_path
@@ -28,6 +28,12 @@ from stages.robot.description import (
     SURFACE_LINKS,
 )
 from stages.robot.joints import N_FINGERS
+from stages.robot.pk_import import pytorch_kinematics
+
+if TYPE_CHECKING:
+    import pytorch_kinematics as pk
+else:  # without the package's MJCF, SDF and IK parts (and pyplot): stages.robot.pk_import
+    pk = pytorch_kinematics()
 
 JOINTS_PER_FINGER = 4
 

@@ -271,7 +271,9 @@ def scene_infinite_yaw(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 
 def scene_negative_seed(tmp: Path, monkeypatch) -> tuple[list[str], str]:
-    return _scene_argv(tmp / "run", "--seed", "-1"), "--seed must be 0 or more, got -1"
+    return _scene_argv(
+        tmp / "run", "--seed", "-1"
+    ), r"--seed must be an integer from 0 to 2\*\*63 - 1, got -1"
 
 
 def scene_run_is_a_file(tmp: Path, monkeypatch) -> tuple[list[str], str]:
