@@ -16,6 +16,7 @@ load; :meth:`World.spawn_object` gives an object its contact from ``config.objec
 
 from __future__ import annotations
 
+import abc
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -69,7 +70,7 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
     )
 
 
-class HandCommands:
+class HandCommands(abc.ABC):
     """The hand's command state shared by both engines' worlds: the position target (16,) rad,
     the feedforward torque (16,) N*m and full gain matrices (16, 16) of a joint-PD command, and
     the effort caps (16,) N*m in force (``hand_efforts`` must hold the configured caps); the
@@ -89,6 +90,7 @@ class HandCommands:
     _hand_damping: np.ndarray | None = None
     _joint_pd: bool = False
 
+    @abc.abstractmethod
     def _command(
         self,
         q_hand: ArrayLike | None,
@@ -101,7 +103,6 @@ class HandCommands:
         """The engine's command of the hand (``q_hand`` (16,) rad, None: none; ``efforts``
         (16,) N*m lower caps or None; a joint-PD ``torque`` (16,) N*m and ``gains`` or None) and
         the arm (``q_arm`` (7,) rad, ``arm_next`` (7,) rad or None)."""
-        raise NotImplementedError
 
     def command_positions(
         self,

@@ -1057,10 +1057,9 @@ def _snapshot(folder: Path) -> dict[str, tuple[int, str]]:
     }
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_bad_input_is_one_line_exit_2_and_changes_nothing(
-    case, tmp_path, monkeypatch, capsys, caplog
-):
+def assert_refused(case, tmp_path, monkeypatch, capsys, caplog) -> None:
+    """Run ``case``'s command line: exit code 2, one ``error:`` line matching its pattern, no
+    traceback, no warning, and no file in ``tmp_path`` changed or added."""
     argv, pattern = case(tmp_path, monkeypatch)
     before = _snapshot(tmp_path)
     capsys.readouterr()
@@ -1075,6 +1074,13 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(
     # a warning would be a second line in a real terminal (the CLI logs WARNING and up)
     assert [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING] == []
     assert _snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_bad_input_is_one_line_exit_2_and_changes_nothing(
+    case, tmp_path, monkeypatch, capsys, caplog
+):
+    assert_refused(case, tmp_path, monkeypatch, capsys, caplog)
 
 
 @pytest.mark.parametrize("case", USAGE_CASES)

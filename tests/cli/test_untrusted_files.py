@@ -14,7 +14,6 @@ traceback and no changed or partial file.
 from __future__ import annotations
 
 import json
-import logging
 import re
 from pathlib import Path
 
@@ -22,12 +21,7 @@ import pytest
 
 from stages.errors import InputError
 from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, SCENE_SCHEMA, write_json_file
-from tests.cli.test_bad_input import (
-    _forbid,
-    _perceived_run,
-    _planned_run,
-    _snapshot,
-)
+from tests.cli.test_bad_input import _forbid, _perceived_run, _planned_run, assert_refused
 from tests.objects.test_geometry_checks import CASES as GEOMETRY_CASES
 from vtgrasp_cli.app import main
 
@@ -389,19 +383,7 @@ def test_untrusted_input_is_one_line_exit_2_and_changes_nothing(
     case, tmp_path, monkeypatch, capsys, caplog
 ):
     monkeypatch.chdir(tmp_path)
-    argv, pattern = case(tmp_path, monkeypatch)
-    before = _snapshot(tmp_path)
-    capsys.readouterr()
-    with caplog.at_level(logging.WARNING):
-        code = main(argv)
-    out, err = capsys.readouterr()
-    lines = err.splitlines()
-    assert code == 2, err
-    assert len(lines) == 1 and lines[0].startswith("error: "), err
-    assert "Traceback" not in out + err
-    assert re.search(pattern, lines[0]), lines[0]
-    assert [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING] == []
-    assert _snapshot(tmp_path) == before
+    assert_refused(case, tmp_path, monkeypatch, capsys, caplog)
 
 
 def test_the_table_holds_every_case():
