@@ -103,9 +103,9 @@ def field_default(cls: type, path: str) -> Any:
             value = f.default_factory()
         else:
             break
-        if not rest:
-            return value
-        return field_default(type(value), rest)
+        for name in rest.split(".") if rest else ():  # the nested default as configured here
+            value = getattr(value, name)  # (an evaluate's execute template gates at 0, say)
+        return value
     raise KeyError(f"{cls.__name__} has no default for {path!r}")
 
 

@@ -207,3 +207,12 @@ def test_an_unknown_key_in_a_nested_table_names_its_table(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert "episode: squeeze: unknown key(s) 'deep' for SqueezeConfig" in err
+
+
+def test_a_nested_default_is_the_templates_not_its_class():
+    """evaluate's execute template gates at h_c 0 (the paper's experiments record h_c): the
+    option's default reads the template's value, not ExecuteConfig's own 0.5."""
+    from stages.evaluate import EvaluateConfig
+
+    value = field_default(EvaluateConfig, "execute.episode.hc_threshold")
+    assert value == EvaluateConfig(out=Path("x")).execute.episode.hc_threshold == 0.0
