@@ -213,15 +213,14 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
 def checkpoint_hashes(models: Path) -> dict[str, str]:
     """sha256 of every checkpoint of the models folder (the files' own bytes: a checkpoint
     replaced in the same folder changes the plans)."""
-    import hashlib
-
+    from stages.io.manifest import sha256_file
     from stages.models.bundle import AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE
 
     hashes = {}
     for name in (AUTOENCODER_FILE, CLASSIFIERS_FILE, POINTSDF_FILE):
         path = Path(models) / name
         if path.is_file():
-            hashes[name] = hashlib.sha256(path.read_bytes()).hexdigest()
+            hashes[name] = sha256_file(path)
     return hashes
 
 

@@ -22,7 +22,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from stages.control.squeeze import SqueezeConfig
+from stages.control.squeeze import (
+    PositionSqueeze,
+    SqueezeConfig,
+    joint_increment_target,
+    normal_push_target,
+)
 from stages.errors import InputError
 
 SENSING_SEED = 0
@@ -189,14 +194,14 @@ class _TorqueDriver:
         return self.recorded
 
 
-def _position(target_name: str) -> Callable[[SqueezeStart], SqueezeDriver]:
-    def take_over(start: SqueezeStart) -> SqueezeDriver:
-        from stages.control import squeeze
+def _position(
+    target: Callable[[np.ndarray, SqueezeConfig], np.ndarray],
+) -> Callable[[SqueezeStart], SqueezeDriver]:
+    """The take-over of a position squeeze towards ``target(q_command, config)``."""
 
-        target = getattr(squeeze, target_name)
+    def take_over(start: SqueezeStart) -> SqueezeDriver:
         q_command = np.asarray(start.q_command, float).copy()
-        return _PositionDriver(squeeze.PositionSqueeze(q_command, target, start.rate_hz,
-                                                       start.config))  # fmt: skip
+        return _PositionDriver(PositionSqueeze(q_command, target, start.rate_hz, start.config))
 
     return take_over
 
@@ -303,10 +308,10 @@ def _sensed(start: SqueezeStart) -> SqueezeDriver:
 
 SQUEEZES: dict[str, SqueezeSpec] = {
     "normal": SqueezeSpec(
-        _position("normal_push_target"), False, False, False, "tips 2 cm along their pad normals"
+        _position(normal_push_target), False, False, False, "tips 2 cm along their pad normals"
     ),
     "joints": SqueezeSpec(
-        _position("joint_increment_target"), False, False, False, "the paper's +0.7/+0.5 rad"
+        _position(joint_increment_target), False, False, False, "the paper's +0.7/+0.5 rad"
     ),
     "force": SqueezeSpec(_force, False, False, False, "a flexor push regulated by touch"),
     "centroid": SqueezeSpec(
