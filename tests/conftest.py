@@ -16,6 +16,52 @@ SHARED_YCB = REPO.parent / "shared" / "ycb"
 torch.set_num_threads(1)  # as the CLI: small problems on 2 cores only lose to thread contention
 
 
+def _pose(xyz) -> list[list[float]]:
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T.tolist()
+
+
+def valid_scene_record(
+    name: str = "spam",
+    xyz=(0.62, 0.0, 0.1),
+    size=(0.08, 0.06, 0.19),
+    truth: bool = False,
+) -> dict:
+    """A complete ``scene.json`` record that its reader accepts (:mod:`stages.io.records`), of
+    ycb-like object ``name`` perceived (and, with ``truth``, lying) at ``xyz`` m upright, with
+    round numbers for the camera: for run folders whose scene is never rendered."""
+    record = {
+        "object": {"set": "ycb-like", "name": name, "yaw_deg": 0.0},
+        "seed": 0,
+        "camera": {
+            "width": 640,
+            "height": 576,
+            "fx": 417.0,
+            "fy": 452.0,
+            "cx": 319.5,
+            "cy": 287.5,
+            "T_world_camera": _pose((1.4, 0.0, 0.9)),
+        },
+        "perception": {
+            "T_world_object": _pose(xyz),
+            "size": list(size),
+            "voxel_size": 0.0075,
+            "table_plane": [0.0, 0.0, 1.0, 0.0],
+        },
+    }
+    if truth:
+        record["truth"] = {"T_world_object": _pose(xyz), "extents": list(size), "mass": 0.6}
+    return record
+
+
+def mid_hand_joints() -> list[float]:
+    """(16,) rad, the middle of every hand joint's range: the joints of a valid plan."""
+    from stages.robot.description import hand_joint_limits
+
+    return hand_joint_limits().mean(axis=1).tolist()
+
+
 @pytest.fixture(autouse=True)
 def _seed_everything():
     random.seed(0)

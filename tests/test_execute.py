@@ -19,6 +19,7 @@ from stages.io.run_files import (
     write_json_file,
 )
 from stages.robot.joints import HAND_OPEN
+from tests.conftest import valid_scene_record
 
 OFFSET = (0.0, 0.01, 0.0)  # the object 1 cm from where the plan expects it
 
@@ -35,26 +36,7 @@ def _gate(monkeypatch, probability: float) -> None:
 
 
 IDENTITY = np.eye(4).tolist()
-MINIMAL_SCENE = {
-    "object": {"set": "ycb-like", "name": "spam", "yaw_deg": 0.0},
-    "seed": 0,
-    "camera": {
-        "width": 64,
-        "height": 48,
-        "fx": 50.0,
-        "fy": 50.0,
-        "cx": 32.0,
-        "cy": 24.0,
-        "T_world_camera": IDENTITY,
-    },
-    "perception": {
-        "T_world_object": IDENTITY,
-        "size": [0.1, 0.06, 0.08],
-        "voxel_size": 0.005,
-        "table_plane": [0.0, 0.0, 1.0, 0.0],
-    },
-}
-"""The least ``scene.json`` its reader accepts (:mod:`stages.io.records`)."""
+MINIMAL_SCENE = valid_scene_record("spam")
 
 
 def _minimal_run(tmp_path, preshape_status="ok", contact_status="converged"):

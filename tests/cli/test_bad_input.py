@@ -16,7 +16,7 @@ import pytest
 
 from stages.io.manifest import write_manifest
 from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, SCENE_SCHEMA, write_json_file
-from tests.conftest import write_synthetic_grasps
+from tests.conftest import mid_hand_joints, valid_scene_record, write_synthetic_grasps
 from tests.io.test_checkpoint_verify import write_tiny_pointsdf, zero_middle
 from vtgrasp_cli.app import main
 
@@ -29,49 +29,16 @@ def _pose(xyz=(0.62, 0.0, 0.1)) -> list[list[float]]:
     return T.tolist()
 
 
-def _scene_record(name: str, truth: bool = True) -> dict:
-    """A complete, valid ``scene.json`` record of object ``name`` (what ``vtgrasp scene``
-    writes, with round numbers)."""
-    record = {
-        "object": {"set": "ycb-like", "name": name, "yaw_deg": 0.0},
-        "seed": 0,
-        "camera": {
-            "width": 640,
-            "height": 576,
-            "fx": 417.0,
-            "fy": 452.0,
-            "cx": 319.5,
-            "cy": 287.5,
-            "T_world_camera": _pose((1.4, 0.0, 0.9)),
-        },
-        "perception": {
-            "T_world_object": _pose(),
-            "size": [0.08, 0.06, 0.19],
-            "voxel_size": 0.0075,
-            "table_plane": [0.0, 0.0, 1.0, 0.0],
-        },
-    }
-    if truth:
-        record["truth"] = {"T_world_object": _pose(), "extents": [0.08, 0.06, 0.19], "mass": 0.6}
-    return record
-
-
 def _scene(run: Path, name: str, truth: bool = True) -> None:
     run.mkdir(parents=True, exist_ok=True)
-    write_json_file(run / "scene.json", SCENE_SCHEMA, _scene_record(name, truth))
-
-
-def _mid_hand() -> list[float]:
-    from stages.robot.description import hand_joint_limits
-
-    return hand_joint_limits().mean(axis=1).tolist()
+    write_json_file(run / "scene.json", SCENE_SCHEMA, valid_scene_record(name, truth=truth))
 
 
 def _preshape(run: Path, tag: int = 0) -> None:
     record = {
         "status": "ok",
         "method": "ours",
-        "q_hand": _mid_hand(),
+        "q_hand": mid_hand_joints(),
         "q_arm": [0.0] * 7,
         "arm_path": [[0.0] * 7],
         "T_world_palm": _pose((0.5, 0.0, 0.2)),
@@ -84,8 +51,8 @@ def _contact(run: Path) -> None:
     record = {
         "status": "converged",
         "sdf": "true-mesh",
-        "q_preshape": _mid_hand(),
-        "q_target": _mid_hand(),
+        "q_preshape": mid_hand_joints(),
+        "q_target": mid_hand_joints(),
         "contact_points": [[0.6, 0.0, 0.1]] * 4,
     }
     path = write_json_file(run / "contact.json", CONTACT_SCHEMA, record)

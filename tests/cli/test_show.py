@@ -15,13 +15,12 @@ from stages.execute import OUTCOME_SCHEMA
 from stages.io.atomic import write_bytes
 from stages.io.episode import EpisodeLog, write_episode
 from stages.io.run_files import CONTACT_SCHEMA, PRESHAPE_SCHEMA, read_cloud, write_json_file
-from stages.robot.description import hand_joint_limits
+from tests.conftest import mid_hand_joints
 from vtgrasp_cli import app as app_module
 from vtgrasp_cli.show_cmd import show_command
 
 MIN_WIDTH_PX = 1400
-MID_HAND = hand_joint_limits().mean(axis=1).tolist()
-"""(16,) rad, the middle of every hand joint's range (a valid plan's joints)."""
+MID_HAND = mid_hand_joints()
 
 
 @pytest.fixture(scope="module")

@@ -20,32 +20,11 @@ from stages.io.run_files import (
     SCENE_SCHEMA,
     write_json_file,
 )
+from tests.conftest import valid_scene_record
 
 
 def _scene(run: Path, name: str) -> None:
-    """The least ``scene.json`` its reader accepts (:mod:`stages.io.records`), of object
-    ``name``."""
-    identity = np.eye(4).tolist()
-    record = {
-        "object": {"set": "ycb-like", "name": name, "yaw_deg": 0.0},
-        "seed": 0,
-        "camera": {
-            "width": 64,
-            "height": 48,
-            "fx": 50.0,
-            "fy": 50.0,
-            "cx": 32.0,
-            "cy": 24.0,
-            "T_world_camera": identity,
-        },
-        "perception": {
-            "T_world_object": identity,
-            "size": [0.1, 0.06, 0.08],
-            "voxel_size": 0.005,
-            "table_plane": [0.0, 0.0, 1.0, 0.0],
-        },
-    }
-    write_json_file(run / "scene.json", SCENE_SCHEMA, record)
+    write_json_file(run / "scene.json", SCENE_SCHEMA, valid_scene_record(name))
 
 
 def _preshape(run: Path, tag: int = 0) -> None:
