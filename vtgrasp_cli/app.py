@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     if args and "--help" not in args:  # a command will run (help imports nothing heavy)
         import_pybullet_quietly()
     interrupts.install()
-    command = next((a for a in args if not a.startswith("-")), None)
+    command = interrupts.command_of(args)
     try:
         returned = app(args=argv, standalone_mode=False)
     except interrupts.Interrupted as err:

@@ -13,7 +13,7 @@ def main(argv: list[str] | None = None) -> int:
 
     interrupts.install()
     args = sys.argv[1:] if argv is None else list(argv)
-    command = next((a for a in args if not a.startswith("-")), None)
+    command = interrupts.command_of(args)
     try:
         from vtgrasp_cli.app import main as run
     except interrupts.Interrupted as err:

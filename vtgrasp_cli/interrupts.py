@@ -28,6 +28,12 @@ KEPT = {
 NOTHING_HALF_WRITTEN = "no artifact is half-written; rerun the same command"
 
 
+def command_of(args: list[str]) -> str | None:
+    """The command a command line runs (its first word that is not an option), for the
+    interrupt's line."""
+    return next((a for a in args if not a.startswith("-")), None)
+
+
 class Interrupted(BaseException):
     """Raised in the main thread by SIGINT or SIGTERM."""
 
