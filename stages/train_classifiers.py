@@ -8,7 +8,8 @@ computed once), four models are trained together, epoch by epoch, in one resumab
 - ``h_c`` in-contact classifier: the same with all 16 hand joints measured after the squeeze
   (``q_final``), the configuration the lift gate sees (paper §IV-C);
 - ``g`` MDN prior over the 14-number preshape (palm pose + 8 joints), 2 components, on all
-  grasps;
+  grasps, its palm orientation modelled as ``g_orientation`` says (von Mises roll and yaw by
+  default: :mod:`stages.models.palm_orientation`);
 - ``g_pos`` the same MDN on successful grasps only, the preshape sampler of baseline B3.
 
 Rows whose lift was out of the arm's reach (``status`` ``lift_unreachable``) are left out of the
@@ -19,7 +20,9 @@ dropped x0.1 at 1/3 and 2/3 of the epochs.
 
 Output: ``classifiers.pt`` (kind ``classifiers``; ``models`` h_p, h_c, g, g_pos; the
 autoencoder's sha256 under ``inputs``; ``model_config["bounds"]``: the box of the training
-preshapes, used as the L-BFGS-B bounds by ``plan-preshape``), with ``classifiers.metrics.json``
+preshapes, used as the L-BFGS-B bounds by ``plan-preshape``; ``model_config["mdn"]``: the
+keyword arguments g and g_pos are built with, their orientation model among them), with
+``classifiers.metrics.json``
 (accuracy at 0.5, ROC-AUC, average precision, precision and recall for h_p and h_c; validation
 NLL of the MDNs) and ``classifiers.curves.png``.
 """
@@ -64,16 +67,25 @@ class TrainClassifiersConfig:
     out: Path
     """Checkpoint to write (``classifiers.pt``)."""
     epochs: int = 90
+    """Epochs in total (Lu: 90); the learning rate drops x0.1 at 1/3 and 2/3."""
     classifier_batch: int = 128
+    """Grasps per step of h_p and h_c (Lu: 128)."""
     mdn_batch: int = 64
+    """Grasps per step of the MDN priors g and g_pos (Lu: 64)."""
     lr: float = 1e-3
+    """Adam learning rate of the first third of the epochs (x0.1 at 1/3 and again at 2/3)."""
     weight_decay: float = 0.0
     """Adam's L2 weight decay on the classifiers (not the MDNs)."""
     pose_encoding: str = "rpy"
     """Palm orientation as the classifiers read it: ``rotation`` (matrix) or ``rpy`` (Lu's);
     see :mod:`stages.models.grasp_classifier`."""
+    g_orientation: str = "von_mises"
+    """Palm orientation of the MDNs g and g_pos: ``von_mises`` or ``euler`` (Lu's, the older
+    checkpoints'); see :mod:`stages.models.palm_orientation`."""
     val_fraction: float = 0.1
+    """Share of the objects held out for validation."""
     seed: int = 0
+    """Seeds the initial weights and the shuffling (and the split, without ``split_seed``)."""
     split_seed: int | None = None
     """Seed of the split by object; None: ``seed`` (the autoencoder's split for the same seed)."""
     train_grasps: int | None = None
@@ -81,6 +93,7 @@ class TrainClassifiersConfig:
     of the training objects only; the validation objects stay those of the whole file, so runs
     at several sizes form a learning curve on the same unseen objects. None: all."""
     restart: bool = False
+    """Train from scratch even if ``out`` holds a resumable or finished run."""
 
     def resolved(self) -> dict:
         record = self._resolved()
@@ -96,6 +109,7 @@ class TrainClassifiersConfig:
             "lr": self.lr,
             "weight_decay": self.weight_decay,
             "pose_encoding": self.pose_encoding,
+            "g_orientation": self.g_orientation,
             "val_fraction": self.val_fraction,
             "split_seed": self.split_seed,
         }
@@ -234,16 +248,34 @@ def _nll(model: MixtureDensityNetwork, data: _Inputs) -> float:
         return float(model.nll_loss(data.latent, data.size, data.preshape)) if len(data) else np.nan
 
 
-def build_models(latent_dim: int, pose_encoding: str = "rpy") -> dict[str, torch.nn.Module]:
-    """h_p, h_c, g and g_pos, untrained (the bundle loader rebuilds them the same way)."""
+def mdn_config(g_orientation: str = "von_mises") -> dict:
+    """The keyword arguments of g and g_pos (``model_config["mdn"]``; the bundle loader builds
+    them from it, and build the Euler MDN when a checkpoint has none)."""
+    from stages.models import palm_orientation
+
+    if g_orientation not in palm_orientation.ORIENTATIONS:
+        raise InputError(
+            f"g_orientation must be one of {palm_orientation.ORIENTATIONS}, got {g_orientation!r}"
+        )
+    if g_orientation == "euler":
+        return {"orientation": "euler"}
+    return {"orientation": g_orientation, "angle_floor": palm_orientation.ANGLE_FLOOR}
+
+
+def build_models(
+    latent_dim: int, pose_encoding: str = "rpy", mdn: dict | None = None
+) -> dict[str, torch.nn.Module]:
+    """h_p, h_c, g and g_pos, untrained (the bundle loader rebuilds them the same way);
+    ``mdn``: g's and g_pos' keyword arguments (:func:`mdn_config`; None: the default)."""
     from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
     from stages.models.mdn import MixtureDensityNetwork
 
+    mdn = mdn_config() if mdn is None else mdn
     return {
         "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, pose_encoding),
         "h_c": GraspClassifier(ALL_JOINTS, latent_dim, pose_encoding),
-        "g": MixtureDensityNetwork(latent_dim),
-        "g_pos": MixtureDensityNetwork(latent_dim),
+        "g": MixtureDensityNetwork(latent_dim, **mdn),
+        "g_pos": MixtureDensityNetwork(latent_dim, **mdn),
     }
 
 
@@ -367,6 +399,7 @@ def run(
 
     from stages.models.training import TrainingRun
 
+    mdn = mdn_config(config.g_orientation)  # a bad name is refused before the data is read
     table = load_table(Path(config.data))
     encoder, ae_record = load_encoder(Path(config.autoencoder))
     latent_dim = encoder.latent_dim
@@ -384,12 +417,13 @@ def run(
     data = {
         k: (_Inputs(table, latents, a), _Inputs(table, latents, b)) for k, (a, b) in subsets.items()
     }
-    models = build_models(latent_dim, config.pose_encoding)
+    models = build_models(latent_dim, config.pose_encoding, mdn)
     _fit_normalisers(models, data)
     preshape = data["g"][0].preshape.numpy()
     model_config = {
         "latent_dim": latent_dim,
         "pose_encoding": config.pose_encoding,
+        "mdn": mdn,
         "bounds": {"lower": preshape.min(axis=0).tolist(), "upper": preshape.max(axis=0).tolist()},
         "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],
     }

@@ -21,6 +21,7 @@ from stages.io.checkpoint import load_checkpoint, require_complete, require_inpu
 from stages.io.manifest import sha256_file
 from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
 from stages.models.mdn import MixtureDensityNetwork
+from stages.models.palm_orientation import ORIENTATIONS
 from stages.models.voxel_autoencoder import VoxelAutoencoder
 
 AUTOENCODER_FILE = "autoencoder.pt"
@@ -50,7 +51,8 @@ class PlanningModels:
         folder: where they were loaded from.
         encoder: voxel autoencoder (its ``encode`` maps (B, 1, 32, 32, 32) -> (B, 100)).
         h_p, h_c: grasp classifiers over 8 / 16 joints.
-        g, g_pos: MDNs over the 14-number preshape (all grasps / successful grasps).
+        g, g_pos: MDNs over the 14-number preshape (all grasps / successful grasps), with the
+            orientation model their checkpoint records (``euler`` when it records none).
         lower, upper: (14,) box of the training preshapes (m, rad): the optimiser's bounds.
         pointsdf: the PointSDF network, or None when not loaded.
         checksums: file name -> sha256 of every loaded checkpoint (for manifests).
@@ -98,6 +100,18 @@ class PlanningModels:
         return PointSDFField(self.pointsdf, cloud_world, seed=seed)
 
 
+def mdn_kwargs(model_config: dict) -> dict:
+    """g's and g_pos' keyword arguments from a classifiers checkpoint's ``model_config``: its
+    ``mdn`` record (orientation model and angle floor, :mod:`stages.models.palm_orientation`),
+    or ``euler`` for a checkpoint written before the record existed."""
+    mdn = dict(model_config.get("mdn", {"orientation": "euler"}))
+    if mdn.get("orientation") not in ORIENTATIONS:
+        raise InputError(
+            f"classifiers checkpoint: unknown MDN orientation {mdn.get('orientation')!r}"
+        )
+    return mdn
+
+
 def load_planning_models(folder: str | Path, pointsdf: bool = False) -> PlanningModels:
     """Load ``autoencoder.pt`` + ``classifiers.pt`` (+ ``pointsdf.pt``) from ``folder``.
 
@@ -120,11 +134,12 @@ def load_planning_models(folder: str | Path, pointsdf: bool = False) -> Planning
     encoder.load_state_dict(ae["models"]["autoencoder"])
     latent_dim = int(clf["model_config"]["latent_dim"])
     encoding = clf["model_config"].get("pose_encoding", "rpy")
+    mdn = mdn_kwargs(clf["model_config"])
     nets = {
         "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, encoding),
         "h_c": GraspClassifier(ALL_JOINTS, latent_dim, encoding),
-        "g": MixtureDensityNetwork(latent_dim),
-        "g_pos": MixtureDensityNetwork(latent_dim),
+        "g": MixtureDensityNetwork(latent_dim, **mdn),
+        "g_pos": MixtureDensityNetwork(latent_dim, **mdn),
     }
     for name, net in nets.items():
         net.load_state_dict(clf["models"][name])

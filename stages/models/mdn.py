@@ -12,6 +12,14 @@ training set, saved in the state dict) and reports the mixture in metres and rad
 density in the preshape's own units. Log-stds are floored smoothly in standardised units
 (``log_sigma_std = floor + softplus(raw - floor)``) so the likelihood cannot collapse on a point.
 
+The palm orientation is modelled one of two ways (:mod:`stages.models.palm_orientation`):
+``euler`` (Lu's: roll, pitch and yaw Gaussian like the rest, floored at ``min_std`` of the data's
+std) or ``von_mises`` (roll and yaw von Mises on the circle, pitch Gaussian, the three floored at
+the fixed angle ``angle_floor``). Under ``von_mises`` the normaliser's roll and yaw entries are
+the circular mean and 1 (the network's roll and yaw outputs are radians about that direction),
+and a circular component's log-std is ``log(kappa ** -0.5)``. Either way a preshape in or out is
+the 14 numbers above in metres and radians.
+
 :meth:`MixtureDensityNetwork.sample` honours box bounds by rejection: a draw outside
 ``[lower, upper]`` is redrawn (component and Gaussian both) for up to ``max_rounds`` rounds, and
 whatever is still outside after that is clamped to the box. Draws therefore follow the mixture
@@ -27,6 +35,7 @@ import torch.nn.functional as F
 from torch import distributions as D
 from torch import nn
 
+from stages.models import palm_orientation as po
 from stages.models.grasp_classifier import (
     PALM_POSE_DIM,
     PRESHAPE_JOINTS,
@@ -52,6 +61,9 @@ class MixtureDensityNetwork(nn.Module):
         n_components: mixture components K (2).
         hidden: widths of the hidden layers.
         min_std: floor on the component std in standardised units (std of the training data).
+        orientation: ``euler`` or ``von_mises`` (module docstring); ``von_mises`` needs the
+            14-number preshape.
+        angle_floor: rad, floor on the orientation components' std under ``von_mises``.
     """
 
     def __init__(
@@ -61,10 +73,18 @@ class MixtureDensityNetwork(nn.Module):
         n_components: int = N_COMPONENTS,
         hidden: tuple[int, ...] = (128, 64),
         min_std: float = 1e-3,
+        orientation: str = "euler",
+        angle_floor: float = po.ANGLE_FLOOR,
     ):
         super().__init__()
-        if min_std <= 0:
-            raise ValueError("min_std must be positive")
+        if min_std <= 0 or angle_floor <= 0:
+            raise ValueError("min_std and angle_floor must be positive")
+        if orientation not in po.ORIENTATIONS:
+            raise ValueError(f"orientation must be one of {po.ORIENTATIONS}, got {orientation!r}")
+        if orientation != "euler" and preshape_dim != PRESHAPE_DIM:
+            raise ValueError(f"orientation {orientation!r} needs preshape_dim {PRESHAPE_DIM}")
+        self.orientation = orientation
+        self.angle_floor = angle_floor
         self.latent_dim = latent_dim
         self.preshape_dim = preshape_dim
         self.n_components = n_components
@@ -90,6 +110,12 @@ class MixtureDensityNetwork(nn.Module):
             size_batch: optional (N, 3) object sizes (m); identity when omitted.
         """
         self.preshape_normaliser.fit(preshape_batch)
+        if self.orientation == "von_mises":
+            circular = list(po.CIRCULAR)
+            with torch.no_grad():
+                mean = po.circular_mean(preshape_batch[:, circular].to(torch.float64))
+                self.preshape_normaliser.mean[circular] = mean.to(self.preshape_normaliser.mean)
+                self.preshape_normaliser.std[circular] = 1.0
         if size_batch is not None:
             self.size_normaliser.fit(size_batch)
 
@@ -105,7 +131,9 @@ class MixtureDensityNetwork(nn.Module):
         Returns:
             logits: (B, K) unnormalised log mixture weights.
             means: (B, K, 14) component means (m, rad).
-            log_stds: (B, K, 14) component log-stds (log m, log rad), floored.
+            log_stds: (B, K, 14) component log-stds (log m, log rad), floored; for the
+                circular angles of ``von_mises``, ``log(kappa ** -0.5)``, and their means in
+                ``[-pi, pi)``.
         """
         b = latent.shape[0]
         if latent.shape != (b, self.latent_dim) or size.shape != (b, SIZE_DIM):
@@ -118,12 +146,38 @@ class MixtureDensityNetwork(nn.Module):
         logits = self.logits_head(h)
         means_std = self.mean_head(h).view(b, k, d)
         raw = self.log_std_head(h).view(b, k, d)
-        log_stds_std = self.log_std_floor + F.softplus(raw - self.log_std_floor)
         norm = self.preshape_normaliser
-        return logits, norm.inverse(means_std), log_stds_std + norm.std.log()
+        if self.orientation == "euler":
+            log_stds_std = self.log_std_floor + F.softplus(raw - self.log_std_floor)
+            return logits, norm.inverse(means_std), log_stds_std + norm.std.log()
+        floor = self.log_std_floors()
+        log_stds = floor + F.softplus(raw + norm.std.log() - floor)
+        means = norm.inverse(means_std)
+        return logits, torch.where(self._circular_mask(), po.wrap(means), means), log_stds
+
+    def _circular_mask(self) -> torch.Tensor:
+        """(14,) bool: the coordinates on the circle (roll and yaw under ``von_mises``)."""
+        mask = torch.zeros(self.preshape_dim, dtype=torch.bool)
+        if self.orientation == "von_mises":
+            mask[list(po.CIRCULAR)] = True
+        return mask
+
+    def log_std_floors(self) -> torch.Tensor:
+        """(14,) floor of each coordinate's log-std in preshape units (log m, log rad):
+        ``min_std`` times the data's std, or under ``von_mises`` at least ``angle_floor`` on
+        roll, pitch and yaw."""
+        floor = self.log_std_floor + self.preshape_normaliser.std.log()
+        if self.orientation == "euler":
+            return floor
+        angles = [po.ROLL, po.PITCH, po.YAW]
+        floor = floor.clone()
+        floor[angles] = floor[angles].clamp(min=math.log(self.angle_floor))
+        return floor
 
     def mixture(self, latent: torch.Tensor, size: torch.Tensor) -> D.MixtureSameFamily:
-        """The mixture as a ``torch.distributions`` object with batch shape (B,), event (14,)."""
+        """The ``euler`` mixture as a ``torch.distributions`` object, batch (B,), event (14,)."""
+        if self.orientation != "euler":
+            raise ValueError("only the euler mixture is a torch.distributions Normal mixture")
         logits, means, log_stds = self.forward(latent, size)
         components = D.Independent(D.Normal(means, log_stds.exp()), 1)
         return D.MixtureSameFamily(D.Categorical(logits=logits), components)
@@ -138,14 +192,29 @@ class MixtureDensityNetwork(nn.Module):
             preshape: (B, 14) preshapes (m, rad).
 
         Returns:
-            (B,) log-density in the preshape's units (per m^3 rad^11).
+            (B,) log-density in the preshape's units (per m^3 rad^11), either orientation.
         """
         if preshape.shape != (latent.shape[0], self.preshape_dim):
             raise ValueError(
                 f"preshape must be ({latent.shape[0]}, {self.preshape_dim}), "
                 f"got {tuple(preshape.shape)}"
             )
-        return self.mixture(latent, size).log_prob(preshape)
+        if self.orientation == "euler":
+            return self.mixture(latent, size).log_prob(preshape)
+        logits, means, log_stds = self.forward(latent, size)
+        per_dim = self._log_prob_per_dim(means, log_stds, preshape.unsqueeze(1))
+        return torch.logsumexp(torch.log_softmax(logits, dim=1) + per_dim.sum(dim=-1), dim=1)
+
+    def _log_prob_per_dim(
+        self, means: torch.Tensor, log_stds: torch.Tensor, x: torch.Tensor
+    ) -> torch.Tensor:
+        """(B, K, 14) per-coordinate log-densities of ``x`` (B, 1, 14) under ``von_mises``
+        components (B, K, 14): Gaussian, von Mises on the circular angles."""
+        z = (x - means) * torch.exp(-log_stds)
+        gaussian = -0.5 * z**2 - log_stds - 0.5 * po.LOG_2PI
+        circular = self._circular_mask()
+        safe = torch.where(circular, log_stds, torch.zeros_like(log_stds))  # kappa 1 off-circle
+        return torch.where(circular, po.von_mises_log_prob(x, means, safe), gaussian)
 
     def nll_loss(
         self, latent: torch.Tensor, size: torch.Tensor, preshape: torch.Tensor
@@ -154,6 +223,8 @@ class MixtureDensityNetwork(nn.Module):
 
         It is reported in standardised units (the preshape units' log-Jacobian added back), so
         its value does not depend on the scale of the data; the gradients are those of the NLL.
+        Under ``von_mises`` the roll and yaw entries of that Jacobian are 0 (radians as they
+        are).
         """
         nll = -self.log_prob(latent, size, preshape)
         return nll.mean() - self.preshape_normaliser.log_scale()
@@ -172,8 +243,9 @@ class MixtureDensityNetwork(nn.Module):
         """Draw preshapes from the mixture, inside optional box bounds.
 
         Out-of-bounds draws are redrawn up to ``max_rounds`` times, then clamped (module
-        docstring). All randomness comes from ``generator``, so a seeded generator gives the
-        same draws every time.
+        docstring). Under ``von_mises`` roll and yaw are von Mises draws in ``[-pi, pi)``. All
+        randomness comes from ``generator``, so a seeded generator gives the same draws every
+        time.
 
         Args:
             latent: (B, 100) latent; size: (B, 3) object size (m).
@@ -193,6 +265,7 @@ class MixtureDensityNetwork(nn.Module):
             raise ValueError("lower bound above upper bound")
         probs = torch.softmax(logits, dim=1)
         stds = log_stds.exp()
+        circular = list(po.CIRCULAR)
 
         def draw(count_per_row: int) -> torch.Tensor:
             comp = torch.multinomial(probs, count_per_row, replacement=True, generator=generator)
@@ -201,7 +274,11 @@ class MixtureDensityNetwork(nn.Module):
             eps = torch.randn(
                 (b, count_per_row, d), generator=generator, dtype=means.dtype, device=means.device
             )
-            return mu + sd * eps
+            out = mu + sd * eps
+            if self.orientation == "von_mises":
+                log_sd = log_stds.gather(1, idx)[..., circular]
+                out[..., circular] = po.sample_von_mises(mu[..., circular], log_sd, generator)
+            return out
 
         out = draw(n)
         lo_b, hi_b = lo.unsqueeze(1), hi.unsqueeze(1)
