@@ -68,6 +68,10 @@ lint: $(STAMP) ## ruff check + format check + mypy (strict on stages/sim, stages
 urdf: $(STAMP) ## regenerate data/robots/*.urdf from stages/robot/description.py
 	$(PY) -m stages.robot.urdf_writer data/robots
 
+.PHONY: docs
+docs: $(STAMP) ## regenerate docs/config-reference.md from the config dataclasses
+	$(PY) -m vtgrasp_cli.config_reference docs/config-reference.md
+
 .PHONY: demo
 demo: $(STAMP) ## the whole pipeline on one object with the shipped checkpoints -> $(OUT)/demo
 	$(VTG) demo --object mustard --yaw 30 --out $(OUT)/demo
@@ -79,8 +83,8 @@ DATA    ?= $(OUT)/dataset/grasps.h5
 BACK_OFFS ?= 0,0.015,0.03,0.045
 CKPT    ?= data/checkpoints
 WORKERS ?= 2
-# epochs for the paper-scale DATA on one CPU core each (a budget, README "Training at paper
-# scale"): 8 autoencoder epochs see 9x the grids the 12 epochs on 1,005 rows saw, 30 PointSDF
+# epochs for the paper-scale DATA on one CPU core each (a budget,
+# docs/experiments/2026-12-24-dataset-and-checkpoints.md): 8 autoencoder epochs see 9x the grids the 12 epochs on 1,005 rows saw, 30 PointSDF
 # epochs 7x the views of 60; Lu et al. trained 90 epochs on a GPU
 AE_EPOCHS  ?= 8
 CLF_EPOCHS ?= 90
@@ -132,7 +136,8 @@ smoke: $(STAMP) ## tiny end-to-end run: collect 12 -> train 1 epoch -> plan -> e
 	$(VTG) train-sdf --data $(SMOKE)/grasps.h5 --out $(SMOKE)/models/pointsdf.pt --epochs 1 \
 	  --val-fraction 0.3
 	$(VTG) evaluate --experiment grasping --object mustard --poses 1 --methods ours,b1,b4 \
-	  --models $(SMOKE)/models --workers 1 --no-pictures --out $(SMOKE)/eval
+	  --models $(SMOKE)/models --workers 1 --config data/configs/evaluate/no-pictures.toml \
+	  --out $(SMOKE)/eval
 	$(PY) -m stages.evaluation.smoke_check $(SMOKE)/eval ours b1 b4
 
 .PHONY: reproduce

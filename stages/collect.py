@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from stages.errors import InputError, VtgraspError
+from stages.runtime.parallel import EXECUTORS
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +38,7 @@ class CollectConfig:
     out: Path
     """The ``grasps.h5`` to write."""
     seed: int = 0
+    """Seeds the trials: the order of the objects, and each trial's yaw and own seed."""
     workers: int = 2
     """Worker processes (1 = run in this process)."""
     executor: str = "local"
@@ -44,6 +46,8 @@ class CollectConfig:
     ray_address: str | None = None
     """Ray cluster to join (``None``: start a local one)."""
     resume: bool = False
+    """Continue the file ``out`` after its last written chunk (its recorded settings must
+    match); False: ``out`` must not hold trials yet."""
     chunk: int = 8
     """Trials per written chunk."""
     physics: Path | None = None
@@ -148,7 +152,6 @@ def _execution_record(config: CollectConfig) -> dict:
 
 def _validate(config: CollectConfig) -> tuple[float, ...]:
     """InputError (one line) for a bad count, back-off or executor; the back-offs."""
-    from stages.runtime.parallel import EXECUTORS
 
     if config.grasps < 1:
         raise InputError(f"--grasps must be at least 1, got {config.grasps}")
@@ -228,10 +231,10 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         config.resume,
         execution=execution,
     )
-    try:  # workers = 1 runs the trials in this process (no pool to start)
+    try:  # workers = 0 runs the trials in this process (no pool to start)
         executor = TaskRunner(
             run_spec,
-            config.workers if config.workers > 1 else 0,
+            config.workers,
             config.executor,
             config.ray_address,
         )

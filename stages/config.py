@@ -115,10 +115,13 @@ def config_from_record(
     """The dataclass ``cls`` with ``record``'s keys (field names; nested dataclasses as tables)
     over ``base`` (an instance of ``cls``; None: the class defaults). InputError (one line,
     naming ``where`` and the key) for an unknown key, a value of the wrong type or a required
-    field without a value."""
+    field without a value. A key of a removed field (``cls.RETIRED_FIELDS``: name -> the one
+    value it can still be read with, its old default) is dropped when it holds that value, so
+    records written before the removal still load; with any other value it is an InputError."""
     if not isinstance(record, Mapping):
         raise InputError(f"{where}: expected a table, got {type(record).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
+    record = _without_retired(cls, record, where)
     unknown = [k for k in record if k not in fields]
     if unknown:
         raise InputError(
@@ -145,6 +148,22 @@ def config_from_record(
         elif f.init:
             raise InputError(f"{where}: {name} is required ({cls.__name__})")
     return cls(**{k: v for k, v in values.items() if fields[k].init})
+
+
+def _without_retired(cls: type, record: Mapping[str, Any], where: str) -> Mapping[str, Any]:
+    """``record`` without the keys of ``cls``'s removed fields that hold their old default;
+    InputError for one that holds another value (that behaviour is gone)."""
+    retired: Mapping[str, Any] = getattr(cls, "RETIRED_FIELDS", {})
+    kept = {}
+    for key, value in record.items():
+        if key not in retired:
+            kept[key] = value
+        elif value != retired[key]:
+            raise InputError(
+                f"{where}: {key} = {value!r} was removed from vtgrasp (a record can hold only "
+                f"its old default, {retired[key]!r}; see CHANGELOG.md)"
+            )
+    return kept
 
 
 def _base_value(f: dataclasses.Field, base: Any) -> Any:
@@ -288,3 +307,11 @@ def check_seeds(config: Any, names: Mapping[str, str] | None = None) -> None:
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= SEED_MAX:
             name = (names or {}).get(path, path)
             raise InputError(f"{name} must be an integer from 0 to 2**63 - 1, got {value}")
+
+
+def physics_config_class() -> type:
+    """The schema of a ``--physics`` file (:class:`stages.sim.config.SimConfig`), for tools
+    that document every config key (imported when asked: the config layer stays light)."""
+    from stages.sim.config import SimConfig
+
+    return SimConfig

@@ -24,9 +24,13 @@ class DemoConfig:
     out: Path = Path("runs/demo")
     """Folder to write into (the run folder is ``out/<object>``)."""
     object: str = "mustard"
+    """Object name within the set."""
     objects: str = "ycb-like"
+    """Object set (``ycb-like``, ``train``) or a folder of meshes."""
     yaw_deg: float = 30.0
+    """Object yaw about world z, degrees."""
     seed: int = 0
+    """Seed of every stage of the run (scene noise, planners, BioTac noise)."""
     models: Path | None = None
     """Checkpoints folder; None: the shipped ``data/checkpoints``."""
     physics: Path | None = None
@@ -85,6 +89,8 @@ def run(config: DemoConfig, progress: Callable[[str, dict], None] | None = None)
     )
     times["scene"] = time.perf_counter() - t
     report("scene", {"points": made.scene["perception"]["n_object_points"]})
+    if made.provenance is not None:
+        report("object", {"": made.provenance})
 
     t = time.perf_counter()
     pre = plan_preshape.run(

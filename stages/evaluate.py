@@ -128,11 +128,14 @@ class EvaluateConfig:
     models: Path | None = None
     """Models folder of every stage; None: the shipped checkpoints."""
     seed: int = 0
+    """Seeds every scene: a scene's own seed (scene noise, planners, BioTac noise) is drawn
+    from it, the object's name and the yaw (:func:`stages.evaluation.experiments.scene_seed`)."""
     workers: int = 1
     """Scenes at once, each in a fresh process; 0 = one after the other in this process."""
     executor: str = "local"
     """``local`` (process pool) or ``ray``."""
     ray_address: str | None = None
+    """Ray cluster to join with ``executor = "ray"`` (None: start a local one)."""
     paper_faithful: bool = False
     """The paper's planners: plan-preshape's objective (``preshape.paper_faithful``) and Eq. 5
     on SDF^ alone (:meth:`stages.plan_contact.PlanContactConfig.paper_faithful`)."""
@@ -185,7 +188,11 @@ def _models_dir(config: EvaluateConfig, methods: tuple[str, ...]) -> Path:
         needed.append(POINTSDF_FILE)
     missing = [name for name in needed if not (folder / name).is_file()]
     if missing:
-        hint = " (or --contact-sdf true-mesh / visible-mesh)" if POINTSDF_FILE in missing else ""
+        hint = (
+            ' (or contact_sdf = "true-mesh" / "visible-mesh" in a --config file)'
+            if POINTSDF_FILE in missing
+            else ""
+        )
         raise InputError(f"models folder {folder} lacks {', '.join(missing)}{hint}")
     return folder.resolve()
 
@@ -204,7 +211,6 @@ def _settings(config: EvaluateConfig, models: Path) -> dict[str, Any]:
         "physics": _physics_record(config.physics),
         "prefer_opposed": preshape.prefer_opposed,
         **({"approach_sdf": True} if preshape.approach_sdf else {}),
-        **({"pool_score": preshape.pool_score} if preshape.pool_score != "opposition" else {}),
         **({"regrasp": config.execute.regrasp} if config.execute.regrasp else {}),
         "checkpoints": checkpoint_hashes(models),
     }
@@ -250,30 +256,31 @@ def _check_methods(config: EvaluateConfig) -> tuple[str, ...]:
 
 
 def _check_stage_options(config: EvaluateConfig) -> None:
-    """InputError (one line) for a bad count, executor, pool score, SDF^ source, squeeze, h_c
+    """InputError (one line) for a bad count, executor, SDF^ source, squeeze, h_c
     threshold or regrasp count."""
     from stages.control.squeezes import SQUEEZE_MODES
-    from stages.plan_preshape import POOL_SCORES
     from stages.planning.sdf_sources import SDF_SOURCES
 
     if config.workers < 0:
         raise InputError(f"--workers must be 0 or more, got {config.workers}")
-    _one_of(config.executor, EXECUTORS, "--executor")
+    _one_of(config.executor, EXECUTORS, "executor")
     if config.preshape.prefer_opposed < 1:
         raise InputError(
-            f"--prefer-opposed must be at least 1, got {config.preshape.prefer_opposed}"
+            f"preshape.prefer_opposed must be at least 1, got {config.preshape.prefer_opposed}"
         )
-    _one_of(config.preshape.pool_score, POOL_SCORES, "--pool-score")
-    _one_of(config.contact_sdf, SDF_SOURCES, "--contact-sdf")
+    _one_of(config.contact_sdf, SDF_SOURCES, "contact_sdf")
     episode, regrasp = config.execute.episode, config.execute.regrasp
-    _one_of(episode.squeeze.mode, SQUEEZE_MODES, "--squeeze")
+    _one_of(episode.squeeze.mode, SQUEEZE_MODES, "execute.episode.squeeze.mode")
     threshold = episode.hc_threshold
     if not (isinstance(threshold, int | float) and 0.0 <= threshold <= 1.0):
-        raise InputError(f"--hc-threshold must be in [0, 1], got {threshold}")
+        raise InputError(f"execute.episode.hc_threshold must be in [0, 1], got {threshold}")
     if not (isinstance(regrasp, int) and regrasp >= 0):
-        raise InputError(f"--regrasp must be 0 or more, got {regrasp}")
+        raise InputError(f"execute.regrasp must be 0 or more, got {regrasp}")
     if regrasp and threshold == 0.0:
-        raise InputError("--regrasp needs the h_c gate: give --hc-threshold above 0")
+        raise InputError(
+            "execute.regrasp needs the h_c gate: set execute.episode.hc_threshold above 0 "
+            "(e.g. --config data/configs/evaluate/hc-gate.toml)"
+        )
 
 
 def _object_names(config: EvaluateConfig) -> list[str]:
@@ -305,6 +312,20 @@ def _stage_templates(config: EvaluateConfig, models_dir: Path, physics: str | No
         ),
     )
     return preshape, contact, execute
+
+
+def object_provenance(config: EvaluateConfig, tasks: list[SceneTask]) -> list[str]:
+    """One line per mesh-folder object of ``tasks`` saying where its mass and category came
+    from (:func:`stages.objects.mesh_folder.provenance`); none for the built-in sets."""
+    from stages.objects.mesh_folder import provenance
+    from stages.objects.registry import get_object
+
+    lines = []
+    for name in dict.fromkeys(task.object_name for task in tasks):
+        line = provenance(get_object(config.objects, name))
+        if line is not None:
+            lines.append(line)
+    return lines
 
 
 def resolve(config: EvaluateConfig) -> tuple[list[SceneTask], dict[str, Any]]:

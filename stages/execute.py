@@ -51,15 +51,18 @@ from typing import Any
 
 import numpy as np
 
+from stages.control.registry import CONTROLLERS
 from stages.control.squeeze import SqueezeConfig
-from stages.control.squeezes import SQUEEZE_MODES
+from stages.control.squeezes import SQUEEZE_MODES, SQUEEZES
 from stages.episode.config import EpisodeConfig
 from stages.errors import InputError
 
 __all__ = [
+    "CONTROLLERS",
     "OUTCOME_FILE",
     "OUTCOME_SCHEMA",
     "SDF_CHOICES",
+    "SQUEEZES",
     "SQUEEZE_MODES",
     "EpisodeConfig",
     "ExecuteConfig",
@@ -116,10 +119,10 @@ class ExecuteConfig:
     def validate(self) -> ExecuteConfig:
         self.episode.validate()
         if self.sdf not in SDF_CHOICES:
-            raise InputError(f"--sdf must be one of {', '.join(SDF_CHOICES)}, got {self.sdf!r}")
+            raise InputError(f"sdf must be one of {', '.join(SDF_CHOICES)}, got {self.sdf!r}")
         offset = np.asarray(self.object_offset, float)
         if offset.shape != (3,) or not np.isfinite(offset).all():
-            raise InputError(f"--object-offset must be 3 finite numbers, got {self.object_offset}")
+            raise InputError(f"object_offset must be 3 finite numbers, got {self.object_offset}")
         if self.regrasp < 0:
             raise InputError(f"--regrasp must be 0 or more, got {self.regrasp}")
         if self.models is not None and not Path(self.models).is_dir():

@@ -54,7 +54,10 @@ class PlanContactConfig:
     """One contact plan."""
 
     run: Path
+    """Run folder with ``scene.json`` and ``preshape.json``; ``contact.json`` is written here."""
     sdf: str = "pointsdf"
+    """SDF^ the contacts are planned on (:data:`~stages.planning.sdf_sources.SDF_SOURCES`):
+    ``pointsdf``, ``visible-mesh`` (a mesh of the visible cloud) or ``true-mesh``."""
     models: Path | None = None
     """Folder with ``pointsdf.pt``; None: the shipped checkpoints."""
     alpha: str = "inverse_square"
@@ -63,7 +66,7 @@ class PlanContactConfig:
     """When the solve does not converge, solve with alpha = 0 from its result and from the
     preshape and keep whichever of the three ends with the smallest worst fingertip |SDF^|
     (beyond the paper: the 1/j² schedule alone puts all four tips within 5 mm far less often
-    than alpha = 0, measured: README, "Planning (issue 6 survey)"; this keeps the paper's
+    than alpha = 0, measured: docs/experiments/2026-12-14-planning-survey.md; this keeps the paper's
     alignment where it converges and the contacts where it does not)."""
     seed: int = 0
     """Seeds PointSDF's resampling of the cloud to 1000 points."""
@@ -76,8 +79,8 @@ class PlanContactConfig:
     and the skin off SDF^ except at the pad
     (:attr:`stages.planning.contact.ContactOptions.link_clearance`). It keeps the links off
     the object and more skins on it after closing, but fewer plans end with every tip within
-    5 mm of SDF^ and solves are slower (measured: README, "The pipeline, stage by stage",
-    ``plan-contact --link-clearance``)."""
+    5 mm of SDF^ and solves are slower (measured:
+    docs/experiments/2026-12-16-grasp-losses.md, ``plan-contact --link-clearance``)."""
 
     def contact_options(self, alpha: str | None = None):
         """The :class:`~stages.planning.contact.ContactOptions` of this plan's solves (alpha

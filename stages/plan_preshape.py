@@ -33,8 +33,11 @@ import functools
 import logging
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
+from typing import ClassVar
 
 import numpy as np
 
@@ -68,12 +71,22 @@ preshapes the training labels come from."""
 class PlanPreshapeConfig:
     """One preshape plan."""
 
+    RETIRED_FIELDS: ClassVar[Mapping[str, object]] = MappingProxyType(
+        {"opposition": False, "pool_score": "opposition"}
+    )
+    """Removed options (measured no better; docs/experiments/README.md) that records written
+    before the removal still hold, with the value a record may keep
+    (:func:`stages.config.config_from_record`)."""
+
     run: Path
     """Run folder with ``scene.json`` and ``voxels.npy``."""
     models: Path | None = None
     """Folder with ``autoencoder.pt`` and ``classifiers.pt``; None: the shipped checkpoints."""
     method: str = "ours"
+    """A name of :data:`METHODS`: ``ours`` (MDN draws optimised with L-BFGS-B), ``b3``
+    (draws of g_pos, not optimised) or ``heuristic`` (Lu's bounding-box preshapes)."""
     seed: int = 0
+    """Seeds the MDN draws, the IK restarts and the arm path planner."""
     samples: int = 32
     """Preshapes drawn from the MDN (starts of the optimiser for ``ours``; ``heuristic`` draws
     :data:`HEURISTIC_DRAWS`, as collection does). Tall objects' best-scored preshapes are
@@ -82,6 +95,7 @@ class PlanPreshapeConfig:
     max_iterations: int = 60
     """L-BFGS-B iterations (all starts together)."""
     prior_weight: float = 0.5
+    """Weight of log g (the MDN prior) against log h_p in the preshape objective."""
     paper_faithful: bool = False
     """Drop the table-aware term and check (the paper's objective)."""
     candidates: int = 32
@@ -103,17 +117,6 @@ class PlanPreshapeConfig:
     check off."""
     contact_tolerance: float = 0.005
     """m; the worst fingertip |SDF^| the check accepts (issue 6's 5 mm)."""
-    opposition: bool = False
-    """Beyond the paper, opt-in (``--opposition``, with the contact check): a candidate whose
-    hand at the preshape comes closer to SDF^ than ``clearance`` (``preshape_touches``: its
-    approach would touch the object) or whose checked contacts do not oppose (the thumb
-    against the fingers' virtual finger, outside the friction cone of the planning friction
-    0.8, :mod:`stages.planning.opposition`; ``not_opposed``) is passed over as well, using up
-    the same budget. The learned preshapes seldom give opposed contacts (most scenes spend the
-    budget), and the lower-ranked candidates it then takes touch the object on the approach
-    more often, so it lifts no more (measured: docs/design-measurements.md,
-    "PlanPreshapeConfig.opposition"). Off until the preshape optimiser itself aims for
-    opposition."""
     prefer_opposed: int = 4
     """Beyond the paper (``--prefer-opposed N``; off with ``paper_faithful`` or without the
     contact check, which measures the opposition: ``ours`` only): draw up to N
@@ -133,14 +136,7 @@ class PlanPreshapeConfig:
     (:mod:`stages.planning.arm_path`; the 3 cm trigger and the clearance were set before any
     run). It gives fewer approaches that touch the object, but other preshapes, whose Eq. 5
     plans end within 5 mm less often, and plan-preshape takes longer, so it is not the default
-    (measured: README, "Approach checked against SDF^")."""
-    pool_score: str = "opposition"
-    """How ``prefer_opposed``'s pool is ranked (``--pool-score``): ``opposition``, the smallest
-    opposition angle of the checked contacts; or ``weight`` (beyond the paper, opt-in), the
-    largest weight they hold against gravity at SDF^'s centroid per unit normal force
-    (:mod:`stages.geometry.gravity_hold`: friction 0.8 and the skin's torsion, so contacts
-    whose pinch passes beside the centroid, about which the weight turns the object, score
-    low)."""
+    (measured: docs/experiments/2026-12-24-approach-sdf.md)."""
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
@@ -290,15 +286,10 @@ def _contact_budget(config: PlanPreshapeConfig, models_dir: Path) -> int:
     return budget
 
 
-POOL_SCORES = ("opposition", "weight")
-
-
-def _pool_score(name: str):
-    """The pool's ranking score of a candidate (lower is better) for ``pool_score`` ``name``;
-    an unchecked candidate scores worst."""
-    if name == "weight":
-        return lambda c: -float(c.entry.get("contact_check_liftable_weight", 0.0))
-    return lambda c: float(c.entry.get("contact_check_opposition_deg", 180.0))
+def _opposition_score(candidate) -> float:
+    """The pool's ranking score of a candidate (lower is better): the opposition angle (deg) of
+    its checked contacts; an unchecked candidate scores worst (180)."""
+    return float(candidate.entry.get("contact_check_opposition_deg", 180.0))
 
 
 def _approach_sdf(config: PlanPreshapeConfig, models_dir: Path) -> bool:
@@ -366,10 +357,8 @@ def replan_config(
         seed=seed,
         paper_faithful=bool(record.get("paper_faithful", False)),
         contact_checks=int(record.get("contact_checks", PlanPreshapeConfig.contact_checks)),
-        opposition=bool(record.get("opposition_check", False)),
         prefer_opposed=int(record.get("prefer_opposed", PlanPreshapeConfig.prefer_opposed)),
         approach_sdf=bool(record.get("approach_sdf", False)),
-        pool_score=record.get("pool_score", "opposition"),
     )
 
 
@@ -386,7 +375,7 @@ def recorded_config(run_dir: Path) -> dict | None:
 
 
 def _validate(config: PlanPreshapeConfig) -> None:
-    """InputError (one line) for an unknown method or pool score, or a bad count."""
+    """InputError (one line) for an unknown method or a bad count."""
     if config.method not in METHODS:
         raise InputError(f"--method must be one of {', '.join(METHODS)}, got {config.method!r}")
     if config.samples < 1 or config.candidates < 1:
@@ -395,10 +384,6 @@ def _validate(config: PlanPreshapeConfig) -> None:
         raise InputError("--contact-checks must be 0 or more")
     if config.prefer_opposed < 1:
         raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
-    if config.pool_score not in POOL_SCORES:
-        raise InputError(
-            f"--pool-score must be one of {', '.join(POOL_SCORES)}, got {config.pool_score!r}"
-        )
 
 
 @dataclass
@@ -475,10 +460,7 @@ def _start_record(config: PlanPreshapeConfig, models_dir: Path) -> dict:
     }
     record["contact_checks"] = budget = _contact_budget(config, models_dir)
     record["approach_sdf"] = _approach_sdf(config, models_dir)
-    if config.pool_score != "opposition":
-        record["pool_score"] = config.pool_score
     record["prefer_opposed"] = config.prefer_opposed if budget else 1
-    record["opposition_check"] = bool(budget and config.opposition)
     return record
 
 
@@ -487,7 +469,6 @@ def _select(config: PlanPreshapeConfig, inputs: _Inputs, ranked: _Ranked, poses:
     (:mod:`stages.planning.preshape_candidates`); ``(selection, contact filter)``."""
     from stages.planning import preshape_candidates as pc
     from stages.planning.arm_path import ArmPathOptions, ArmPathPlanner
-    from stages.planning.opposition import friction_cone_deg
     from stages.robot.joints import ARM_HOME
     from stages.robot.self_collision import HandSelfCollision
     from stages.sim.world import World
@@ -504,7 +485,6 @@ def _select(config: PlanPreshapeConfig, inputs: _Inputs, ranked: _Ranked, poses:
                 inputs.models_dir,
                 config.seed,
                 self_collision,
-                weigh=config.pool_score == "weight",
             )
 
         def make_planner(rank: int) -> ArmPathPlanner:
@@ -530,13 +510,7 @@ def _select(config: PlanPreshapeConfig, inputs: _Inputs, ranked: _Ranked, poses:
                     make_planner=functools.partial(make_planner, rank),
                 )
 
-        contact_filter = pc.ContactReachFilter(
-            reach_check,
-            budget,
-            config.contact_tolerance,
-            friction_cone_deg() if config.opposition else None,
-            config.clearance if config.opposition else None,
-        )
+        contact_filter = pc.ContactReachFilter(reach_check, budget, config.contact_tolerance)
         filters = [
             pc.SelfCollisionFilter(self_collision),
             pc.ArmReachFilter(poses.ik.reachable),
@@ -551,7 +525,7 @@ def _select(config: PlanPreshapeConfig, inputs: _Inputs, ranked: _Ranked, poses:
             candidates(),
             filters,
             pool=config.prefer_opposed if budget else 1,  # scores come from the check
-            score=_pool_score(config.pool_score),
+            score=_opposition_score,
             after_ranking=1,  # the arm path: planned for the pool's best first, not for all
         )
     return selection, contact_filter

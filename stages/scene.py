@@ -69,6 +69,9 @@ class SceneConfig:
 class SceneResult:
     run: Path
     scene: dict
+    provenance: str | None = None
+    """Where a mesh-folder object's mass and category came from
+    (:func:`stages.objects.mesh_folder.provenance`; None for a built-in set's object)."""
 
 
 def _png_bytes(array: np.ndarray) -> bytes:
@@ -150,8 +153,10 @@ def run(config: SceneConfig) -> SceneResult:
         raise InputError(f"--run {config.run} is a file, not a folder")
     model = get_object(config.objects, config.object)  # unknown: one line, nothing written
     check_physics(load_sim_config(config.physics), config.objects, config.physics, model)
+    from stages.objects.mesh_folder import provenance
+
     with ArtifactLock(Path(config.run) / SCENE_FILE, what=f"run folder {config.run}"):
-        return _run(config)
+        return replace(_run(config), provenance=provenance(model))
 
 
 def _render(config: SceneConfig, model, sim_config):

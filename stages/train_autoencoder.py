@@ -48,16 +48,19 @@ class TrainAutoencoderConfig:
     out: Path
     """Checkpoint to write (``autoencoder.pt``)."""
     epochs: int = 30
-    """Lu trained 90 epochs on 13.8k grids; 30 fit a CPU budget (README)."""
+    """Lu trained 90 epochs on 13.8k grids; 30 fit a CPU budget
+    (docs/experiments/2026-12-24-dataset-and-checkpoints.md)."""
     batch_size: int = 16
     """Small batches: with ~2k grids, 64 gave too few optimiser steps per CPU-minute (the
     reconstruction stayed a mean blob, IoU 0.21, after 11 epochs; 16 reached 0.35 in 2)."""
     lr: float = 1e-3
+    """Adam learning rate of the first third of the epochs (x0.1 at 1/3 and again at 2/3)."""
     pos_weight: float = 10.0
     """Weight of occupied voxels in the BCE."""
     val_fraction: float = 0.1
     """Share of objects held out for validation."""
     seed: int = 0
+    """Seeds the split by object, the initial weights and the shuffling."""
     restart: bool = False
     """Train from scratch even if ``out`` holds a resumable or finished run."""
 

@@ -20,7 +20,7 @@ def _arrays(path):
 def straight(tmp_path_factory):
     """Three grasps in one go, written one trial per chunk."""
     out = tmp_path_factory.mktemp("straight") / "grasps.h5"
-    run(CollectConfig(objects="ycb-like", grasps=3, out=out, seed=5, workers=1, chunk=1))
+    run(CollectConfig(objects="ycb-like", grasps=3, out=out, seed=5, workers=0, chunk=1))
     return out
 
 
@@ -45,10 +45,10 @@ def test_file_has_the_documented_schema(straight):
 
 def test_interrupted_then_resumed_equals_straight(straight, tmp_path):
     out = tmp_path / "grasps.h5"
-    run(CollectConfig(objects="ycb-like", grasps=2, out=out, seed=5, workers=1, chunk=1))
+    run(CollectConfig(objects="ycb-like", grasps=2, out=out, seed=5, workers=0, chunk=1))
     run(
         CollectConfig(
-            objects="ycb-like", grasps=3, out=out, seed=5, workers=1, chunk=1, resume=True
+            objects="ycb-like", grasps=3, out=out, seed=5, workers=0, chunk=1, resume=True
         )
     )
     a, attrs_a = _arrays(straight)

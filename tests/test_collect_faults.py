@@ -22,7 +22,7 @@ ARGS = ["collect", "--objects", "ycb-like", "--grasps", "3", "--seed", "5", "--c
 def _collect(out, *extra: str) -> subprocess.Popen:
     code = "import sys; from vtgrasp_cli.app import main; sys.exit(main(sys.argv[1:]))"
     return subprocess.Popen(
-        [sys.executable, "-c", code, *ARGS, "--workers", "1", "--out", str(out), *extra],
+        [sys.executable, "-c", code, *ARGS, "--workers", "0", "--out", str(out), *extra],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

@@ -34,6 +34,8 @@ from stages.robot.joints import HAND_OPEN
 # ------------------------------------------------------------------------------------ fakes
 
 EXECUTE_RUN = execute.run
+TRUE_MESH = Path(__file__).parents[1] / "data" / "configs" / "evaluate" / "true-mesh.toml"
+"""The shipped preset that plans every method's contacts on the true mesh."""
 """The real ``execute.run`` (validate, one attempt, regrasps), before a fake replaces it."""
 
 
@@ -173,13 +175,12 @@ def _config(out, models, **kw):
 STAGE_OPTIONS = {
     "prefer_opposed": "preshape.prefer_opposed",
     "approach_sdf": "preshape.approach_sdf",
-    "pool_score": "preshape.pool_score",
     "hc_threshold": "execute.episode.hc_threshold",
     "regrasp": "execute.regrasp",
     "squeeze": "execute.episode.squeeze.mode",
     "pictures": "execute.pictures",
 }
-"""The evaluate options that set a field of a stage's config, as the command line maps them."""
+"""Short names of the stage config fields the tests set (their TOML keys on the right)."""
 
 
 def _evaluate_config(**kw):
@@ -363,8 +364,8 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
     evaluate.run(_config(opted, dummy_models, approach_sdf=True))
     with pytest.raises(InputError, match="approach_sdf True -> None"):
         evaluate.run(_config(opted, dummy_models))
-    with pytest.raises(InputError, match="pool_score None -> 'weight'"):
-        evaluate.run(_config(out, dummy_models, pool_score="weight"))
+    with pytest.raises(InputError, match="regrasp None -> 1"):
+        evaluate.run(_config(out, dummy_models, regrasp=1, hc_threshold=0.5))
 
 
 @pytest.mark.parametrize(
@@ -375,11 +376,11 @@ def test_other_settings_in_the_same_folder_are_refused(tmp_path, dummy_models, f
         ({"object_names": ("teapot",)}, "unknown object"),
         ({"objects": "no-such-set"}, "object set"),
         ({"poses": 0}, "--poses"),
-        ({"contact_sdf": "magic"}, "--contact-sdf"),
-        ({"hc_threshold": 1.5}, "--hc-threshold"),
-        ({"squeeze": "hard"}, "--squeeze must be one of"),
-        ({"executor": "slurm"}, "--executor"),
-        ({"pool_score": "luck"}, "--pool-score must be one of"),
+        ({"contact_sdf": "magic"}, "contact_sdf must be one of"),
+        ({"hc_threshold": 1.5}, "hc_threshold must be in"),
+        ({"squeeze": "hard"}, "squeeze.mode must be one of"),
+        ({"executor": "slurm"}, "executor must be one of"),
+        ({"regrasp": 1}, "regrasp needs the h_c gate"),
         ({"contact_sdf": "pointsdf"}, "pointsdf.pt"),
     ],
 )
@@ -512,8 +513,8 @@ def test_cli_command_runs_and_refuses_bad_input(tmp_path, dummy_models, fake_sta
         str(dummy_models),
         "--workers",
         "0",
-        "--contact-sdf",
-        "true-mesh",
+        "--config",
+        str(TRUE_MESH),
     ]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
@@ -522,9 +523,9 @@ def test_cli_command_runs_and_refuses_bad_input(tmp_path, dummy_models, fake_sta
     report = (out / "report.md").read_text()
     # the options given, in the command's order (the config's own options, no hand-built line)
     assert f"`vtgrasp evaluate --out {out} --methods ours,b2 --object spam --poses 1" in report
-    assert "--workers 0 --contact-sdf true-mesh`" in report
-    result = CliRunner().invoke(app, args[:-2] + ["--contact-sdf", "true-mesh", "--methods", "x"])
-    assert isinstance(result.exception, InputError)
+    assert f"--workers 0 --config {TRUE_MESH}`" in report
+    result = CliRunner().invoke(app, [*args, "--methods", "x"])
+    assert result.exit_code == 2 and "'x': not one of ours" in result.output
 
 
 def test_vtgrasp_evaluate_exits_2_on_bad_input(tmp_path):
@@ -670,8 +671,12 @@ def test_a_rerun_from_the_results_manifest_repeats_the_evaluation(
 
     first, second = tmp_path / "first", tmp_path / "second"
     args = ["--object", "spam", "--poses", "1", "--methods", "ours,b1", "--workers", "0"]
-    args += ["--models", str(dummy_models), "--contact-sdf", "true-mesh", "--squeeze", "joints"]
-    args += ["--prefer-opposed", "2", "--pool-score", "weight", "--hc-threshold", "0.4"]
+    toml = tmp_path / "variant.toml"
+    toml.write_text(
+        'contact_sdf = "true-mesh"\n[preshape]\nprefer_opposed = 2\n'
+        '[execute.episode]\nhc_threshold = 0.4\n[execute.episode.squeeze]\nmode = "joints"\n'
+    )
+    args += ["--models", str(dummy_models), "--config", str(toml)]
     assert main(["evaluate", "--out", str(first), *args]) == 0
     manifest = first / "results.csv.manifest.json"
     assert main(["evaluate", "--from", str(manifest), "--out", str(second)]) == 0
@@ -686,4 +691,4 @@ def test_a_rerun_from_the_results_manifest_repeats_the_evaluation(
     ]
     for config in configs:
         config.pop("out"), config.pop("command")
-    assert configs[0] == configs[1] and configs[0]["preshape"]["pool_score"] == "weight"
+    assert configs[0] == configs[1] and configs[0]["preshape"]["prefer_opposed"] == 2

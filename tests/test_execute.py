@@ -243,8 +243,10 @@ def test_a_rerun_from_the_manifest_keeps_every_option(planned_run, tmp_path):
     first = _copy(planned_run, tmp_path, "first")  # a plan not executed: the config, quickly
     preshape = json.loads((first / "preshape.json").read_text())
     (first / "preshape.json").write_text(json.dumps({**preshape, "status": "no_path"}))
+    toml = tmp_path / "variant.toml"
+    toml.write_text("object_offset = [0.0, 0.01, 0.0]\n[episode]\nhc_threshold = 0.7\n")
     args = ["--controller", "b1", "--seed", "3", "--squeeze", "joints", "--no-pictures"]
-    args += ["--hc-threshold", "0.7", "--object-offset", "0,0.01,0", "--no-hc"]
+    args += ["--config", str(toml), "--no-hc"]
     assert main(["execute", "--run", str(first), *args]) == 0
     copy = _rerun_from_manifest(first, tmp_path)
     assert _without_timing(copy / "outcome.json") == _without_timing(first / "outcome.json")

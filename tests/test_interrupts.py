@@ -22,7 +22,7 @@ RESULT_WALL_CLOCK = ("t_scene_s", "t_preshape_s", "t_contact_s", "t_execute_s")
 
 def _collect(out: Path, grasps: int, *extra: str) -> subprocess.Popen:
     args = ["collect", "--objects", "train", "--grasps", str(grasps), "--seed", "3"]
-    args += ["--workers", "1", "--chunk", "2", "--out", str(out), *extra]
+    args += ["--workers", "0", "--chunk", "2", "--out", str(out), *extra]
     return subprocess.Popen(
         [sys.executable, "-m", "vtgrasp_cli", *args],
         stdout=subprocess.DEVNULL,

@@ -161,14 +161,24 @@ def test_replanning_repeats_the_records_method_and_settings(tmp_path):
         "contact_checks": 0,
         "prefer_opposed": 1,
         "approach_sdf": True,
-        "pool_score": "weight",
     }
     config = plan_preshape.replan_config(record, tmp_path, None, 7)
     assert (config.method, config.seed, config.paper_faithful) == ("b3", 7, True)
     assert (config.contact_checks, config.prefer_opposed) == (0, 1)
-    assert config.approach_sdf and config.pool_score == "weight"
+    assert config.approach_sdf
     older = plan_preshape.replan_config({"method": "ours"}, tmp_path, None, 1)
     assert older.prefer_opposed == plan_preshape.PlanPreshapeConfig.prefer_opposed
+
+
+def test_a_record_of_a_removed_option_loads_only_with_its_old_default(tmp_path):
+    """Manifests written before ``--opposition`` and ``--pool-score`` were removed hold them:
+    at their old defaults (the behaviour kept) they load; any other value is refused."""
+    recorded = {"run": str(tmp_path), "opposition": False, "pool_score": "opposition"}
+    config = plan_preshape.replan_config({}, tmp_path, None, 3, recorded)
+    assert config == plan_preshape.PlanPreshapeConfig(run=tmp_path, seed=3)
+    for key, value in (("pool_score", "weight"), ("opposition", True)):
+        with pytest.raises(InputError, match=f"{key} = .* was removed"):
+            plan_preshape.replan_config({}, tmp_path, None, 3, {**recorded, key: value})
 
 
 def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):
@@ -202,18 +212,15 @@ class _FakeCheck:
     def hand_clearance(self, q_hand, T_world_palm, fingers=None):
         return 1.0  # the approach is clear of SDF^
 
-    weights: dict[int, float] = {}
+    def __init__(self, *args, **kwargs):
+        pass
 
-    def __init__(self, *args, weigh=False, **kwargs):
-        self.weigh = weigh
-
-    def check(self, q_hand, T_world_palm, clearance=False):
+    def check(self, q_hand, T_world_palm):
         rank = len(_FakeCheck.calls)
         _FakeCheck.calls.append(rank)
         return preshape_candidates.ContactCheckResult(
             0.05 if rank in _FakeCheck.bad else 0.001,
             80.0 if rank in _FakeCheck.crossed else 10.0,
-            liftable_weight=_FakeCheck.weights.get(rank, 0.5) if self.weigh else None,
         )
 
 
@@ -238,26 +245,6 @@ def test_contact_check_skips_candidates_whose_tips_cannot_reach(scene_run, tmp_p
     chosen = checked[1]
     assert "rejected" not in chosen and chosen["path_status"] == "ok"
     assert record["q_hand"] is not None and record["contact_checks"] == 4
-
-
-def test_opposition_check_is_opt_in(scene_run, tmp_path, monkeypatch):
-    models = _shipped_models_with_fake_check(monkeypatch, bad=set())
-    _FakeCheck.crossed = {0}
-    try:
-        for opposition, first in ((False, None), (True, "not_opposed")):
-            _FakeCheck.calls = []
-            run = tmp_path / f"opposition_{opposition}"
-            shutil.copytree(scene_run, run)
-            config = plan_preshape.PlanPreshapeConfig(
-                run=run, models=models, opposition=opposition, prefer_opposed=1
-            )
-            record = plan_preshape.run(config)
-            checked = [c for c in record["candidates"] if "contact_check_worst_sdf_m" in c]
-            assert record["status"] == "ok" and record["opposition_check"] == opposition
-            assert checked[0].get("rejected") == first
-            assert checked[0]["contact_check_opposition_deg"] == 80.0
-    finally:
-        _FakeCheck.crossed = set()
 
 
 def test_contact_check_budget_then_fallback(scene_run, tmp_path, monkeypatch):
@@ -303,9 +290,7 @@ def test_cli_defaults_are_the_configs():
     params = inspect.signature(plan_preshape_command).parameters
     for name in (
         "contact_checks",
-        "opposition",
         "prefer_opposed",
-        "pool_score",
         "samples",
         "seed",
         "method",
@@ -330,34 +315,6 @@ def test_prefer_opposed_takes_the_best_of_the_feasible_pool(scene_run, tmp_path,
         assert record["objective"]["total"] == pytest.approx(feasible[2]["total"])
     finally:
         _FakeCheck.crossed = set()
-
-
-def test_the_weight_score_takes_the_pool_member_that_holds_the_most(
-    scene_run, tmp_path, monkeypatch
-):
-    """``--pool-score weight``: of the first 4 feasible candidates, the one whose checked
-    contacts hold the most weight (the fake: 1.4 for the second, 0.5 for the others), whatever
-    their opposition (all 10 deg here); bad scores are refused."""
-    models = _shipped_models_with_fake_check(monkeypatch, bad=set())
-    _FakeCheck.weights = {1: 1.4}
-    try:
-        run = tmp_path / "weighed"
-        shutil.copytree(scene_run, run)
-        config = plan_preshape.PlanPreshapeConfig(run=run, models=models, pool_score="weight")
-        record = plan_preshape.run(config)
-        feasible = [c for c in record["candidates"] if "score" in c]
-        assert len(feasible) == 4 and record["pool_score"] == "weight"
-        assert [c["contact_check_liftable_weight"] for c in feasible] == [0.5, 1.4, 0.5, 0.5]
-        assert [c.get("rejected") for c in feasible] == [
-            "outscored",
-            None,
-            "outscored",
-            "outscored",
-        ]
-        with pytest.raises(InputError, match="--pool-score"):
-            plan_preshape.run(dataclasses.replace(config, pool_score="luck"))
-    finally:
-        _FakeCheck.weights = {}
 
 
 def test_the_approach_check_needs_pointsdf_and_is_off_when_paper_faithful(tmp_path):
@@ -418,7 +375,7 @@ def test_a_regrasp_keeps_every_plan_preshape_option(tiny_models, scene_run, tmp_
     shutil.copytree(scene_run, run)
     _cli(
         "plan-preshape", "--run", run, "--models", tiny_models, "--samples", 7,
-        "--contact-checks", 2, "--no-opposition",
+        "--contact-checks", 2, "--no-approach-sdf",
     )  # fmt: skip
     from stages.io.run_files import write_json_file
 

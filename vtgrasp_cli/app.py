@@ -32,30 +32,38 @@ from vtgrasp_cli import (
 
 app = typer.Typer(
     name="vtgrasp",
-    help="Visual-tactile precision grasps (Matak & Hermans, RA-L 2022) in PyBullet.",
+    help="Visual-tactile precision grasps (Matak & Hermans, RA-L 2022), simulated in PyBullet "
+    "or MuJoCo.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
-app.add_typer(robot_cmd.app, name="robot")
-app.command("scene")(scene_cmd.scene_command)
-app.command("collect")(collect_cmd.collect_command)
-app.command("train-autoencoder")(train_cmd.train_autoencoder_command)
-app.command("train-classifiers")(train_cmd.train_classifiers_command)
-app.command("train-sdf")(train_sdf_cmd.train_sdf_command)
-app.command("eval-sdf")(train_sdf_cmd.eval_sdf_command)
-app.command("plan-preshape")(plan_cmd.plan_preshape_command)
-app.command("plan-contact")(plan_cmd.plan_contact_command)
-app.command("execute")(execute_cmd.execute_command)
-app.command("evaluate")(evaluate_cmd.evaluate_command)
-app.command("demo")(demo_cmd.demo_command)
-app.command("show")(show_cmd.show_command)
-app.command("compare")(compare_cmd.compare_command)
+app.add_typer(robot_cmd.app, name="robot", short_help="Inspect the robot model.")
+COMMANDS = (
+    ("scene", scene_cmd.scene_command, "Place an object and perceive it once."),
+    ("collect", collect_cmd.collect_command, "Collect labelled grasps for training."),
+    ("train-autoencoder", train_cmd.train_autoencoder_command, "Pretrain the voxel autoencoder."),
+    ("train-classifiers", train_cmd.train_classifiers_command, "Train h_p, h_c, g and g_pos."),
+    ("train-sdf", train_sdf_cmd.train_sdf_command, "Train PointSDF on partial views."),
+    ("eval-sdf", train_sdf_cmd.eval_sdf_command, "Measure a PointSDF against true meshes."),
+    ("plan-preshape", plan_cmd.plan_preshape_command, "Plan a preshape and an arm path."),
+    ("plan-contact", plan_cmd.plan_contact_command, "Plan fingertip contacts on SDF^."),
+    ("execute", execute_cmd.execute_command, "Close, squeeze and lift in simulation."),
+    ("evaluate", evaluate_cmd.evaluate_command, "Run an experiment of the paper."),
+    ("demo", demo_cmd.demo_command, "Run the whole pipeline on one object."),
+    ("show", show_cmd.show_command, "Draw what a run folder holds."),
+    ("compare", compare_cmd.compare_command, "Compare two evaluations scene by scene."),
+)
+"""Every command: its name, function and one-sentence summary (``vtgrasp --help``)."""
+for _name, _function, _summary in COMMANDS:
+    app.command(_name, short_help=_summary)(_function)
 
 
 @app.callback()
-def _main(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log at INFO level.")):
+def _main(
+    verbose: bool = typer.Option(False, "--verbose/--no-verbose", "-v", help="Log at INFO level."),
+):
     # one thread for torch and for the BLAS under numpy and scipy, whatever the environment
     # says: the small batched problems here are 10-100x slower with competing threads (see
     # stages.threads), and results must not depend on a thread count
@@ -101,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
             interrupts.leave(interrupted, command)
         # usage errors of typer's bundled click: their message on one line, their exit code (2)
         if hasattr(err, "format_message") and isinstance(getattr(err, "exit_code", None), int):
-            typer.echo(f"error: {' '.join(err.format_message().split())}", err=True)
+            message = " ".join(err.format_message().split()).replace("Value error, ", "")
+            typer.echo(f"error: {message}", err=True)
             return err.exit_code
         raise
     # click returns the exit code of what it handled itself (130 for a KeyboardInterrupt)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import typer
 
-from stages.collect import CollectConfig
-from vtgrasp_cli.options import default
+from stages.collect import EXECUTORS, CollectConfig
+from vtgrasp_cli.options import choices, default
 from vtgrasp_cli.stage_config import (
     StageOptions,
     artifact_out,
@@ -27,6 +27,8 @@ def _back_offs(text: str) -> tuple[float, ...]:
     except ValueError:
         raise InputError(f"--back-offs must be a comma list of metres, got {text!r}") from None
 
+
+Executor = choices("Executor", EXECUTORS)
 
 COLLECT = StageOptions(
     stage="collect",
@@ -64,16 +66,20 @@ def collect_command(
     workers: int = typer.Option(
         default(CollectConfig, "workers"),
         "--workers",
-        min=1,
-        help="Trials at once (1: in this process; trials need no fresh process, unlike "
-        "evaluate's scenes).",
+        min=0,
+        help="Worker processes (trials need no fresh process, unlike evaluate's scenes); 0: in "
+        "this process.",
     ),
-    executor: str = typer.Option(
-        default(CollectConfig, "executor"), "--executor", help="local (process pool) or ray."
+    executor: Executor = typer.Option(
+        default(CollectConfig, "executor"),
+        "--executor",
+        help="local: a process pool on this machine; ray: Ray tasks.",
     ),
     address: str = typer.Option(None, "--address", help="Ray cluster address (with ray)."),
     resume: bool = typer.Option(
-        default(CollectConfig, "resume"), "--resume", help="Continue an interrupted file."
+        default(CollectConfig, "resume"),
+        "--resume/--no-resume",
+        help="Continue an interrupted file (its recorded settings must match).",
     ),
     chunk: int = typer.Option(
         default(CollectConfig, "chunk"), "--chunk", min=1, help="Trials per written chunk."
@@ -87,11 +93,14 @@ def collect_command(
         help="m, comma list: each heuristic preshape is also tried this much further back "
         "along its approach, in order (e.g. 0,0.015,0.03,0.045; default 0: Lu's standoffs).",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
-    """Collect grasps with heuristic preshapes and Eq. 5 on the true mesh (paper §V-A), each
-    executed by the episode engine as `vtgrasp execute --controller b5` would."""
+    """Collect executed grasps of heuristic preshapes with true-mesh contacts, into OUT.
+
+    Each preshape is Lu's bounding-box heuristic, its contacts Eq. 5 on the true mesh (paper
+    §V-A), and each grasp is executed by the episode engine as `vtgrasp execute --controller
+    b5` would."""
 
     config = build_config(ctx, COLLECT)
     path = _collect_with_progress(config)

@@ -6,14 +6,19 @@ from pathlib import Path
 
 import typer
 
-from vtgrasp_cli.options import parse_methods
+from stages.evaluate import METHODS
+from vtgrasp_cli.options import comma_choices, comma_metavar
 
 
 def compare_command(
     a: Path = typer.Argument(..., help="Evaluation folder or its results.csv (side a)."),
     b: Path = typer.Argument(..., help="Evaluation folder or its results.csv (side b)."),
     methods: str = typer.Option(
-        None, "--methods", help="Comma list of methods to compare (default: all in both)."
+        None,
+        "--methods",
+        parser=comma_choices(METHODS),
+        metavar=comma_metavar(METHODS),
+        help="Methods to compare, a comma list (default: all in both).",
     ),
     out: Path = typer.Option(None, "--out", help="Also write the comparison as JSON here."),
 ) -> None:
@@ -21,7 +26,7 @@ def compare_command(
     Clopper-Pearson interval, the scenes only one side lifted, and the exact McNemar p on them."""
     from stages import compare
 
-    compared = compare.run(compare.CompareConfig(a=a, b=b, methods=parse_methods(methods)))
+    compared = compare.run(compare.CompareConfig(a=a, b=b, methods=methods))
     typer.echo(f"a: {a}\nb: {b}\n")
     typer.echo(compare.render(compared))
     if out is not None:

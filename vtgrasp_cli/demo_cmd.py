@@ -40,13 +40,14 @@ def demo_command(
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
 ) -> None:
-    """Scene -> plan-preshape -> plan-contact (PointSDF) -> execute, on shipped checkpoints."""
+    """Run scene, plan-preshape, plan-contact (PointSDF) and execute on one object."""
     from stages import demo
 
     def report(stage: str, summary: dict) -> None:
-        typer.echo(f"  {stage:<14} " + "  ".join(f"{k} {v}" for k, v in summary.items()))
+        words = (f"{k} {v}" if k else str(v) for k, v in summary.items())
+        typer.echo(f"  {stage:<14} " + "  ".join(words))
 
     config = build_config(ctx, DEMO)
     typer.echo(f"vtgrasp demo: {config.object} at {config.yaw_deg:g} deg")

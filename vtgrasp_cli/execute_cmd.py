@@ -7,9 +7,12 @@ from typing import Annotated
 
 import typer
 
-from stages.execute import SDF_CHOICES, SQUEEZE_MODES, ExecuteConfig
-from vtgrasp_cli.options import default, parse_numbers
+from stages.execute import CONTROLLERS, SQUEEZE_MODES, SQUEEZES, ExecuteConfig
+from vtgrasp_cli.options import choices, default
 from vtgrasp_cli.stage_config import StageOptions, build_config, config_option, from_option
+
+Controller = choices("Controller", CONTROLLERS)
+Squeeze = choices("Squeeze", SQUEEZE_MODES)
 
 EXECUTE = StageOptions(
     stage="execute",
@@ -17,74 +20,49 @@ EXECUTE = StageOptions(
     fields={
         "run": "run",
         "controller": "episode.controller",
+        "squeeze": "episode.squeeze.mode",
         "seed": "seed",
-        "sdf": "sdf",
-        "hc": "hc",
-        "hc_threshold": "episode.hc_threshold",
         "models": "models",
-        "lift_height": "episode.lift_height",
-        "object_offset": "object_offset",
+        "hc": "hc",
+        "regrasp": "regrasp",
         "physics": "physics",
         "pictures": "pictures",
         "force": "force",
-        "squeeze": "episode.squeeze.mode",
-        "regrasp": "regrasp",
     },
-    convert={"object_offset": lambda text: parse_numbers(text, "--object-offset", 3)},
 )
-"""Which option sets which field of :class:`ExecuteConfig` (and its :class:`EpisodeConfig`)."""
+"""Which option sets which field of :class:`ExecuteConfig` (and its :class:`EpisodeConfig`).
+The others (the controller's SDF^ ``sdf``, ``episode.hc_threshold``, ``episode.lift_height``,
+``object_offset``, the squeeze's parameters) are config keys (``--config FILE``;
+docs/config-reference.md)."""
+
+
+def _controllers_help() -> str:
+    """``--controller``'s help: every registered controller with its summary."""
+    listed = "; ".join(f"{name}: {spec.summary}" for name, spec in CONTROLLERS.items())
+    return f"Closing controller. {listed}."
+
+
+def _squeezes_help() -> str:
+    """``--squeeze``'s help: every registered squeeze with its summary."""
+    listed = "; ".join(f"{name}: {spec.summary}" for name, spec in SQUEEZES.items())
+    return f"How the grip is tightened after closing. {listed}."
 
 
 RunOption = Annotated[
     Path, typer.Option("--run", help="Run folder with scene, preshape and contact.")
 ]
-ControllerOption = Annotated[
-    str,
-    typer.Option(
-        "--controller",
-        help="Closing controller: ours (pi, Eq. 6), b1 (stall stop), b2 (tactile stop) or b5 "
-        "(the plan open loop).",
-    ),
-]
+ControllerOption = Annotated[Controller, typer.Option("--controller", help=_controllers_help())]
+SqueezeOption = Annotated[Squeeze, typer.Option("--squeeze", help=_squeezes_help())]
 SeedOption = Annotated[int, typer.Option("--seed", help="Random seed (BioTac noise, lift IK).")]
-SdfOption = Annotated[
-    str,
-    typer.Option(
-        "--sdf",
-        help=f"SDF^ of ours' gradient step: {', '.join(SDF_CHOICES)} "
-        "(plan: the one contact.json was planned on).",
-    ),
-]
-HcOption = Annotated[
-    bool,
-    typer.Option("--hc/--no-hc", help="Gate the lift with h_c (default: on for ours, off for b*)."),
-]
-HcThresholdOption = Annotated[
-    float, typer.Option("--hc-threshold", min=0.0, max=1.0, help="Lift if h_c >= this.")
-]
 ModelsOption = Annotated[
     Path, typer.Option("--models", help="Learned models folder (pointsdf, h_c).")
 ]
-LiftHeightOption = Annotated[float, typer.Option("--lift-height", help="m, straight up.")]
-ObjectOffsetOption = Annotated[
-    str, typer.Option("--object-offset", help="x,y,z m: move the object before executing.")
-]
-PhysicsOption = Annotated[
-    Path,
-    typer.Option("--physics", help="Physics config (TOML or YAML; default: the built-in values)."),
-]
-PicturesOption = Annotated[
-    bool, typer.Option("--pictures/--no-pictures", help="--no-pictures: skip grasp/tactile.png.")
-]
-ForceOption = Annotated[bool, typer.Option("--force", help="Run even if outcome.json matches.")]
-SqueezeOption = Annotated[
-    str,
+HcOption = Annotated[
+    bool,
     typer.Option(
-        "--squeeze",
-        help=f"{' or '.join(SQUEEZE_MODES)}: tips 2 cm along their pad normals, the paper's "
-        "+0.7/+0.5 rad, a flexor push regulated by touch, tip forces towards the tips' "
-        "centroid on the Allegro's joint PD, or balanced forces inside the contacts' friction "
-        "cones on it.",
+        "--hc/--no-hc",
+        help="Gate the lift with h_c at episode.hc_threshold (default: on for ours, off for "
+        "the baselines).",
     ),
 ]
 RegraspOption = Annotated[
@@ -93,28 +71,37 @@ RegraspOption = Annotated[
         "--regrasp", min=0, help="After an h_c rejection, replan and retry up to N times."
     ),
 ]
+PhysicsOption = Annotated[
+    Path,
+    typer.Option("--physics", help="Physics config (TOML or YAML; default: the built-in values)."),
+]
+PicturesOption = Annotated[
+    bool, typer.Option("--pictures/--no-pictures", help="Draw grasp.png and tactile.png.")
+]
+ForceOption = Annotated[
+    bool,
+    typer.Option(
+        "--force/--no-force", help="Run again even if outcome.json holds this config's result."
+    ),
+]
 
 
 def execute_command(
     ctx: typer.Context,
     run: RunOption = None,
     controller: ControllerOption = default(ExecuteConfig, "episode.controller"),
+    squeeze: SqueezeOption = default(ExecuteConfig, "episode.squeeze.mode"),
     seed: SeedOption = default(ExecuteConfig, "seed"),
-    sdf: SdfOption = default(ExecuteConfig, "sdf"),
-    hc: HcOption = default(ExecuteConfig, "hc"),
-    hc_threshold: HcThresholdOption = default(ExecuteConfig, "episode.hc_threshold"),
     models: ModelsOption = None,
-    lift_height: LiftHeightOption = default(ExecuteConfig, "episode.lift_height"),
-    object_offset: ObjectOffsetOption = None,
+    hc: HcOption = default(ExecuteConfig, "hc"),
+    regrasp: RegraspOption = default(ExecuteConfig, "regrasp"),
     physics: PhysicsOption = None,
     pictures: PicturesOption = default(ExecuteConfig, "pictures"),
     force: ForceOption = default(ExecuteConfig, "force"),
-    squeeze: SqueezeOption = default(ExecuteConfig, "episode.squeeze.mode"),
-    regrasp: RegraspOption = default(ExecuteConfig, "regrasp"),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
-    """Execute the plan: DIR/episode.h5, outcome.json, grasp.png, tactile.png."""
+    """Execute the run's plan, into RUN/episode.h5, outcome.json, grasp.png and tactile.png."""
     from stages import execute
 
     config = build_config(ctx, EXECUTE)

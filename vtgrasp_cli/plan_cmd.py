@@ -11,10 +11,14 @@ from pathlib import Path
 
 import typer
 
-from stages.plan_contact import PlanContactConfig
-from stages.plan_preshape import PlanPreshapeConfig
-from vtgrasp_cli.options import default
+from stages.plan_contact import ALPHAS, SDF_SOURCES, PlanContactConfig
+from stages.plan_preshape import METHODS, PlanPreshapeConfig
+from vtgrasp_cli.options import choices, default
 from vtgrasp_cli.stage_config import StageOptions, build_config, config_option, from_option
+
+Method = choices("Method", METHODS)
+SdfSource = choices("SdfSource", SDF_SOURCES)
+Alpha = choices("Alpha", ALPHAS)
 
 PLAN_PRESHAPE = StageOptions(
     stage="plan-preshape",
@@ -29,10 +33,8 @@ PLAN_PRESHAPE = StageOptions(
             "samples",
             "paper_faithful",
             "contact_checks",
-            "opposition",
             "prefer_opposed",
             "approach_sdf",
-            "pool_score",
         )
     },
 )
@@ -60,10 +62,11 @@ def plan_preshape_command(
     ctx: typer.Context,
     run: Path = typer.Option(None, "--run", help="Run folder written by vtgrasp scene."),
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
-    method: str = typer.Option(
+    method: Method = typer.Option(
         default(PlanPreshapeConfig, "method"),
         "--method",
-        help="ours (MDN + L-BFGS-B), b3 (g_pos draws) or heuristic (Lu's bounding-box preshapes).",
+        help="ours: MDN draws optimised with L-BFGS-B; b3: g_pos draws; heuristic: Lu's "
+        "bounding-box preshapes.",
     ),
     seed: int = typer.Option(
         default(PlanPreshapeConfig, "seed"),
@@ -78,7 +81,7 @@ def plan_preshape_command(
     ),
     paper_faithful: bool = typer.Option(
         default(PlanPreshapeConfig, "paper_faithful"),
-        "--paper-faithful",
+        "--paper-faithful/--no-paper-faithful",
         help="The paper's planner: no table-aware term or check, no contact check.",
     ),
     contact_checks: int = typer.Option(
@@ -87,12 +90,6 @@ def plan_preshape_command(
         min=0,
         help="Failed checks allowed of candidates (Eq. 5, alpha 0, on PointSDF) before the "
         "arm path; 0: off.",
-    ),
-    opposition: bool = typer.Option(
-        default(PlanPreshapeConfig, "opposition"),
-        "--opposition/--no-opposition",
-        help="Beyond the paper (opt-in): the check also passes over preshapes that touch SDF^ "
-        "and contacts whose thumb does not oppose the fingers (within atan 0.8).",
     ),
     prefer_opposed: int = typer.Option(
         default(PlanPreshapeConfig, "prefer_opposed"),
@@ -107,17 +104,10 @@ def plan_preshape_command(
         help="Beyond the paper (opt-in): pass over preshapes whose hand is within the "
         "clearance of SDF^, and keep it off SDF^ on the arm path's final approach.",
     ),
-    pool_score: str = typer.Option(
-        default(PlanPreshapeConfig, "pool_score"),
-        "--pool-score",
-        help="How --prefer-opposed's pool is ranked: opposition (the checked contacts' "
-        "opposition angle) or weight (beyond the paper: the weight they hold at SDF^'s "
-        "centroid).",
-    ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
-    """Plan a grasp preshape and a collision-free arm path to it -> DIR/preshape.json."""
+    """Plan a grasp preshape and a collision-free arm path to it, into RUN/preshape.json."""
     from stages import plan_preshape as stage
 
     config = build_config(ctx, PLAN_PRESHAPE)
@@ -132,12 +122,18 @@ def plan_preshape_command(
 def plan_contact_command(
     ctx: typer.Context,
     run: Path = typer.Option(None, "--run", help="Run folder with preshape.json."),
-    sdf: str = typer.Option(
-        default(PlanContactConfig, "sdf"), "--sdf", help="pointsdf, visible-mesh or true-mesh."
+    sdf: SdfSource = typer.Option(
+        default(PlanContactConfig, "sdf"),
+        "--sdf",
+        help="SDF^ the contacts are planned on: PointSDF, a mesh of the visible cloud, or the "
+        "true mesh (an oracle).",
     ),
     models: Path = typer.Option(None, "--models", help="Checkpoints folder (default: shipped)."),
-    alpha: str = typer.Option(
-        default(PlanContactConfig, "alpha"), "--alpha", help="inverse_square (1/j²) or zero."
+    alpha: Alpha = typer.Option(
+        default(PlanContactConfig, "alpha"),
+        "--alpha",
+        help="Weight of the joint-motion term at iteration j: inverse_square (1/j², the paper) "
+        "or zero.",
     ),
     seed: int = typer.Option(
         default(PlanContactConfig, "seed"), "--seed", help="Random seed (cloud resampling)."
@@ -145,7 +141,7 @@ def plan_contact_command(
     polish: bool = typer.Option(
         default(PlanContactConfig, "polish"),
         "--polish/--no-polish",
-        help="--no-polish: keep an unconverged solve (no alpha = 0 re-solve from it).",
+        help="Re-solve an unconverged solve with alpha = 0 from where it stopped.",
     ),
     table_clearance: float = typer.Option(
         default(PlanContactConfig, "table_clearance"),
@@ -154,18 +150,20 @@ def plan_contact_command(
         help="m above the table below which SDF^ is cut (no fingertips on the table).",
     ),
     paper_faithful: bool = typer.Option(
-        False, "--paper-faithful", help="The paper's Eq. 5 on SDF^ alone (no table cut)."
+        False,
+        "--paper-faithful/--no-paper-faithful",
+        help="The paper's Eq. 5 on SDF^ alone (no table cut).",
     ),
     link_clearance: bool = typer.Option(
         default(PlanContactConfig, "link_clearance"),
-        "--link-clearance",
+        "--link-clearance/--no-link-clearance",
         help="Beyond the paper: keep the distal links, BioTac base and skin (but the pad) off "
         "SDF^ (more skins on the object, fewer tips reaching it; slower).",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
-    """Plan fingertip contacts with Eq. 5 on SDF^ -> DIR/contact.json."""
+    """Plan fingertip contacts on SDF^ (the paper's equation 5), into RUN/contact.json."""
     from stages import plan_contact as stage
 
     config = build_config(ctx, PLAN_CONTACT)

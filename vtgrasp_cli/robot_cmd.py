@@ -68,7 +68,7 @@ def show(
         max=4096,
         help="Height (pixels).",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
     """Render the robot (whole arm + hand close-up) to a PNG."""

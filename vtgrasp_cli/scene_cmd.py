@@ -47,10 +47,10 @@ def scene_command(
     physics: Path = typer.Option(
         None, "--physics", help="Physics config (TOML or YAML; default: the built-in values)."
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
-    """Write DIR/scene.json, rgb.png, depth.png, cloud.ply, voxels.npy."""
+    """Place an object, let it settle and perceive it, into RUN/scene.json and its images."""
     from stages import scene
 
     config = build_config(ctx, SCENE)
@@ -61,3 +61,5 @@ def scene_command(
         f"{result.scene['object']['name']}: {perceived['n_object_points']} object points, "
         f"size ({size}) cm -> {result.run}"
     )
+    if result.provenance is not None:
+        typer.echo(result.provenance)

@@ -30,8 +30,12 @@ from stages.config import (
     read_toml_config,
 )
 from stages.errors import InputError
+from vtgrasp_cli.options import plain
 
-CONFIG_HELP = "TOML file of config fields (keys: the config's field names; options given win)."
+CONFIG_HELP = (
+    "TOML file of config fields (keys: docs/config-reference.md); repeatable, later files win; "
+    "options given win over all."
+)
 FROM_HELP = (
     "Rerun from an artifact's manifest (RUN/<artifact>.manifest.json): its recorded config, "
     "writing next to it; options given win."
@@ -41,8 +45,8 @@ FILE_OPTIONS = ("config_file", "from_manifest")
 
 
 def config_option() -> Any:
-    """The ``--config FILE`` option."""
-    return typer.Option(None, "--config", help=CONFIG_HELP, dir_okay=False)
+    """The ``--config FILE`` option (repeatable: the files are layered in order)."""
+    return typer.Option(None, "--config", help=CONFIG_HELP, dir_okay=False, metavar="FILE")
 
 
 def from_option() -> Any:
@@ -94,7 +98,7 @@ def command_line_fields(ctx: typer.Context, spec: StageOptions) -> dict[str, Any
     for param, path in spec.fields.items():
         if not given(ctx, param):
             continue
-        value = ctx.params[param]
+        value = plain(ctx.params[param])
         convert = spec.convert.get(param)
         flat[path] = convert(value) if convert is not None and value is not None else value
     return flat
@@ -113,8 +117,7 @@ def build_config(ctx: typer.Context, spec: StageOptions) -> Any:
             read_manifest_config(manifest, spec.stage), nest(spec.location(manifest))
         )
         source = f"--from {manifest}"
-    config_file = ctx.params.get("config_file")
-    if config_file is not None:
+    for config_file in ctx.params.get("config_file") or ():
         record = deep_merge(record, read_toml_config(config_file))
         source = f"--config {config_file}"
     record = deep_merge(record, nest(command_line_fields(ctx, spec)))
@@ -150,6 +153,11 @@ def command_line(ctx: typer.Context, words: tuple[str, ...]) -> str:
             flags = param.opts if value else getattr(param, "secondary_opts", [])
             out += flags[:1]
             continue
-        for item in value if isinstance(value, list | tuple) else [value]:
-            out += [param.opts[0], str(item)]
+        if getattr(param, "multiple", False):  # repeated: --object a --object b
+            for item in value:
+                out += [param.opts[0], str(plain(item))]
+        elif isinstance(value, list | tuple):  # a comma list: --methods ours,b1
+            out += [param.opts[0], ",".join(str(plain(item)) for item in value)]
+        else:
+            out += [param.opts[0], str(plain(value))]
     return shlex.join(out)

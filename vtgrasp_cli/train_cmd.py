@@ -99,10 +99,10 @@ def train_autoencoder_command(
     ),
     restart: bool = typer.Option(
         default(TrainAutoencoderConfig, "restart"),
-        "--restart",
+        "--restart/--no-restart",
         help="Ignore an existing checkpoint.",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
     """Pretrain the voxel autoencoder on 3D reconstruction (Lu et al.); resumes by default."""
@@ -145,10 +145,10 @@ def train_classifiers_command(
     ),
     restart: bool = typer.Option(
         default(TrainClassifiersConfig, "restart"),
-        "--restart",
+        "--restart/--no-restart",
         help="Ignore an existing checkpoint.",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
     """Train h_p, h_c and the MDN priors g, g_pos on the frozen encoder; resumes by default."""

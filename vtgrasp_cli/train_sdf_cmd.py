@@ -9,8 +9,8 @@ from pathlib import Path
 import typer
 
 from stages import train_sdf
-from stages.train_sdf import EvalSDFConfig, TrainSDFConfig
-from vtgrasp_cli.options import default, parse_numbers
+from stages.train_sdf import LOSSES, EvalSDFConfig, TrainSDFConfig
+from vtgrasp_cli.options import choices, default, parse_numbers
 from vtgrasp_cli.stage_config import (
     StageOptions,
     artifact_out,
@@ -18,6 +18,8 @@ from vtgrasp_cli.stage_config import (
     config_option,
     from_option,
 )
+
+Loss = choices("Loss", LOSSES)
 
 
 def _degrees(values: Sequence[float]) -> str:
@@ -92,7 +94,7 @@ def train_sdf_command(
     ),
     restart: bool = typer.Option(
         default(TrainSDFConfig, "restart"),
-        "--restart",
+        "--restart/--no-restart",
         help="Ignore an existing checkpoint.",
     ),
     eval_objects: str = typer.Option(
@@ -119,8 +121,8 @@ def train_sdf_command(
     val_fraction: float = typer.Option(
         default(TrainSDFConfig, "val_fraction"), "--val-fraction", help="Objects held out."
     ),
-    loss: str = typer.Option(
-        default(TrainSDFConfig, "loss"), "--loss", help="l1 or mse, on the tanh outputs."
+    loss: Loss = typer.Option(
+        default(TrainSDFConfig, "loss"), "--loss", help="The loss on the tanh outputs."
     ),
     decoder_width: int | None = typer.Option(
         None,
@@ -137,7 +139,7 @@ def train_sdf_command(
         "--query-embed",
         help="Width of the query embedding (default: PointSDFConfig's).",
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
     from_manifest: Path = from_option(),
 ) -> None:
     """Train PointSDF on the dataset's partial views, labelled from the true meshes (§IV-D)."""
@@ -202,7 +204,7 @@ def eval_sdf_command(
     seed: int = typer.Option(
         default(EvalSDFConfig, "seed"), "--seed", help="Camera noise and label sampling seed."
     ),
-    config_file: Path = config_option(),
+    config_file: list[Path] = config_option(),
 ) -> None:
     """Measure a trained PointSDF on rendered partial views of real meshes (no training)."""
     config = build_config(ctx, EVAL_SDF)

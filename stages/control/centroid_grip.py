@@ -1,5 +1,6 @@
-"""The centroid grip (beyond the paper, ``--squeeze centroid``): fingertip forces towards the
-centroid of the contacts, as torques on the Allegro's joint PD.
+"""The centroid grip (beyond the paper; the base of the ``balanced`` and ``sensed`` grips and their
+fallback): fingertip forces towards the centroid of the contacts, as torques on the Allegro's
+joint PD.
 
 After closing, the hand is driven as the real Allegro is, by its joint PD
 (:meth:`stages.sim.world.World.use_hand_joint_pd`, motor inertia modelled), holding the joints
@@ -26,8 +27,8 @@ ramp in (smoothstep, ``duration`` s) from those the position servos applied at t
 the fingers do not let go when the drive changes, and stay on through the lift and the hold.
 The episode grips with all four digits, touching or not, as BHand's four-finger grasp: a
 finger that closing left short of the object is pulled towards the others until it touches
-(gripping with the touching tips only lifted fewer grasps; measured: README, "Torque grips on
-the joint PD, a gravity score and an oracle"). With fewer than two gripping digits there is
+(gripping with the touching tips only lifted fewer grasps; measured:
+docs/experiments/2026-12-24-torque-grips.md). With fewer than two gripping digits there is
 nothing to squeeze between: the torques ramp to zero and the PD holds the joints.
 """
 

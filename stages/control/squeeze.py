@@ -7,53 +7,43 @@ slams the fingers). Joint order: index 0-3, middle 4-7, ring 8-11, thumb 12-15.
 ``normal`` (beyond the paper, the default): each fingertip is commanded ``depth`` further along
 its own outward pad normal, i.e. into the object it touches, by least squares through its
 finger's Jacobian. In PyBullet's stiff position drive the paper's increments curl the fingers
-and squirt objects out of the hand (the squeezes are compared in the README's results).
+and squirt objects out of the hand (the squeezes are compared in
+docs/experiments/2026-12-14-squeeze.md).
 
-``force`` (beyond the paper): a grip regulated by touch. Every finger whose tactile classifier
-fired pushes with one joint only, its *flexor* (the joint whose motion drives the pad most
-directly along its outward normal), the other joints holding the angles measured at contact
-(``shared/reference/grasp_physics_anchors.md``: a pinch squeezed by the proximal flexor alone,
-the other joints held, held 0.6 kg in PyBullet; every joint pushed at its cap squirted it
-out). The flexor's motor is commanded ``push`` rad past contact with its torque capped at
-``F * lever``, so the pad presses with about F newtons; F follows a target through an integral
-law on the normal force the finger's own BioTac reports (tared P_DC / gain, the tactile model's
-inverse). The target is ramped in from the force each skin feels when the squeeze takes over
-(ramping from zero released the fingers that closing had left pressing), and the integral
-stands still while a skin feels nothing (it cannot regulate a force that is not there).
-Targets are balanced: the thumb is given the normal force that cancels the fingers' along its
-own normal, and the fingers' target is lowered until the thumb's fits its torque cap.
-The grip is kept, and regulated, through the lift and the hold.
-
-``centroid``, ``balanced`` and ``sensed`` (beyond the paper) are not position squeezes: the hand
-is switched to torques on its joint PD (:mod:`stages.control.centroid_grip`,
-:mod:`stages.control.balanced_grip`, :mod:`stages.control.sensed_grip`). Every squeeze is
-named in :data:`stages.control.squeezes.SQUEEZES`, the one table the episode reads.
+``balanced`` and ``sensed`` (beyond the paper) are not position squeezes: the hand is switched
+to torques on its joint PD (:mod:`stages.control.balanced_grip`,
+:mod:`stages.control.sensed_grip`, both built on :mod:`stages.control.centroid_grip`). Every
+squeeze is named in :data:`stages.control.squeezes.SQUEEZES`, the one table the episode reads.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import ClassVar
 
 import numpy as np
 
-from stages.geometry.interpolation import ramp, smoothstep
+from stages.geometry.interpolation import ramp
 from stages.robot.description import hand_joint_limits
 
 FINGER_SQUEEZE_JOINTS = (1, 2, 3, 5, 6, 7, 9, 10, 11)
 THUMB_SQUEEZE_JOINTS = (14, 15)
 FORCE_FELT = 0.1
-"""N; below this a BioTac's force estimate is taken as no contact (``force``: the integral
-stops, it cannot regulate a force the skin does not feel). ESTIMATE, set before any run: under
-the tactile classifier's threshold (10 counts x 36.5 Pa / 2600 Pa/N = 0.14 N), so every touch
-the classifier counts is regulated."""
-FLEXOR_CANDIDATES = ((1, 2, 3), (5, 6, 7), (9, 10, 11), (13, 14, 15))
-"""Per finger, the joints that may push the pad (abduction of the fingers, joint 0, and the
-thumb's rotation, joint 12, move it sideways)."""
+"""N; below this a BioTac's force estimate is taken as no contact (``sensed``: the integral of
+its force regulation stops, it cannot regulate a force the skin does not feel). ESTIMATE, set
+before any run: under the tactile classifier's threshold (10 counts x 36.5 Pa / 2600 Pa/N =
+0.14 N), so every touch the classifier counts is regulated."""
 
 
 @dataclass(frozen=True)
 class SqueezeConfig:
     """The heuristic's increments (rad) and ramp."""
+
+    RETIRED_FIELDS: ClassVar[Mapping[str, object]] = MappingProxyType({"push": 0.3})
+    """Removed fields (the ``force`` squeeze's) that records written before the removal still
+    hold, with the value a record may keep (:func:`stages.config.config_from_record`)."""
 
     finger: float = 0.7
     """rad on joints 1-3 of index, middle and ring."""
@@ -65,26 +55,22 @@ class SqueezeConfig:
     """s held before the lift."""
     mode: str = "normal"
     """``joints``: the paper's fixed increments; ``normal`` (beyond the paper): every fingertip
-    is commanded ``depth`` further along its outward pad normal, into the object; ``force``: the
-    flexor push regulated by touch; ``centroid`` / ``balanced``:
-    :mod:`stages.control.centroid_grip` / :mod:`stages.control.balanced_grip` (which use
-    ``force``, ``duration``, ``hold`` and ``cap_margin``); ``sensed``:
+    is commanded ``depth`` further along its outward pad normal, into the object; ``balanced``:
+    :mod:`stages.control.balanced_grip` (which uses ``force``, ``duration``, ``hold`` and
+    ``cap_margin``); ``sensed``:
     :mod:`stages.control.sensed_grip`, the forces that hold the object's bounded weight on the
     contacts the skins sense (``safety_factor``, ``density``, ``payload``, and ``force_gain``
     for its regulation)."""
     depth: float = 0.02
     """m; the ``normal`` mode's push."""
     force: float = 5.0
-    """N per finger, the ``force`` mode's target normal force (ESTIMATE: about 70 % of what the
+    """N per finger, the torque grips' mean normal force (ESTIMATE: about 70 % of what the
     0.7 N*m joint cap gives at a 0.1 m lever; mu 0.8 x 4 x 5 N holds 1.6 kg, above every
     object of the sets)."""
     force_gain: float = 4.0
     """1/s, the integral gain on the force error (N of command per N*s of error). ESTIMATE,
     set before any run: a time constant of 0.25 s, slower than the sensor's 50 ms lag and the
     0.5 s ramp's rise; not tuned on an evaluation."""
-    push: float = 0.3
-    """rad past the contact angle of the flexor's position target (the torque cap, not this
-    angle, sets the force: the anchors' 0.3 rad)."""
     cap_margin: float = 0.8
     """Share of a joint's torque cap a target may use (ESTIMATE, set before any run: 20 % of
     the cap left for the integral correction; not tuned on an evaluation)."""
@@ -106,8 +92,8 @@ class SqueezeConfig:
 
     @property
     def torque_grip(self) -> bool:
-        """Whether the squeeze drives the hand by torques on its joint PD (``centroid``,
-        ``balanced``, ``sensed``) rather than by position targets."""
+        """Whether the squeeze drives the hand by torques on its joint PD (``balanced``,
+        ``sensed``) rather than by position targets."""
         from stages.control.squeezes import squeeze_spec
 
         return squeeze_spec(self.mode).torque_drive
@@ -185,118 +171,3 @@ class PositionSqueeze:
     def command(self, k: int) -> np.ndarray:
         """(16,) rad, the target of step ``k`` >= 1."""
         return self.rows[min(k, self.ramp_steps) - 1]
-
-
-class ForceSqueeze:
-    """The ``force`` squeeze: each touching finger's flexor pushes with a torque cap that an
-    integral law on its BioTac's force estimate regulates (the module's docstring).
-
-    Args:
-        q_command: (16,) rad, the closing controller's last command.
-        q_measured: (16,) rad, the joints measured at the end of closing.
-        in_contact: (4,) bool, the tactile classifier's flags at the end of closing.
-        rate_hz: control rate.
-        config: the squeeze.
-        kinematics: a :class:`stages.robot.kinematics.HandKinematics` (built when None).
-        effort_cap: N*m, the hand motors' torque cap (the physics config's).
-
-    :meth:`command` gives, for control step k = 1, 2, ... (the squeeze's ``steps`` first, then
-    the lift and the hold), the (16,) rad targets and the (16,) N*m effort caps from the
-    (4,) N force the BioTacs report at that step.
-    """
-
-    def __init__(
-        self,
-        q_command,
-        q_measured,
-        in_contact,
-        rate_hz: float,
-        config: SqueezeConfig,
-        kinematics=None,
-        effort_cap: float = 0.7,
-    ):
-        self.config = config
-        self.effort_cap = effort_cap
-        self.dt = 1.0 / rate_hz
-        self.ramp_steps, self.steps = squeeze_steps(rate_hz, config)
-        self._choose_flexors(
-            np.asarray(q_command, dtype=float),
-            np.asarray(q_measured, float),
-            np.asarray(in_contact, bool),
-            kinematics,
-        )
-
-    def _choose_flexors(self, q_command, q_measured, in_contact, kinematics) -> None:
-        """Per touching finger, the flexor that pushes and its lever (m/rad); the other joints
-        hold their contact angles."""
-        import torch
-
-        from stages.robot.kinematics import shared_hand_kinematics
-
-        cfg = self.config
-        kin = kinematics or shared_hand_kinematics()
-        q_t = torch.as_tensor(q_measured, dtype=kin.dtype)
-        normals = kin.fingertips(q_t).normals[0].numpy()  # (4, 3) palm, outward
-        J = kin.fingertip_jacobians(q_t)[0][0].numpy()  # (4, 3, 16) palm
-        lower, upper = hand_joint_limits().T
-        self.target_q = q_command.copy()
-        self.flexor = np.full(4, -1)
-        self.lever = np.zeros(4)
-        for f in range(4):
-            if not in_contact[f]:
-                continue
-            reach = np.array([normals[f] @ J[f, :, j] for j in FLEXOR_CANDIDATES[f]])  # m/rad
-            best = int(np.argmax(np.abs(reach)))
-            if abs(reach[best]) < 1e-3:  # no joint moves this pad into the object
-                continue
-            j = FLEXOR_CANDIDATES[f][best]
-            cols = slice(4 * f, 4 * f + 4)
-            self.target_q[cols] = q_measured[cols]  # hold the contact angles ...
-            direction = np.sign(reach[best])
-            self.target_q[j] = np.clip(q_measured[j] + direction * cfg.push, lower[j], upper[j])
-            self.flexor[f], self.lever[f] = j, abs(reach[best])  # ... and push with the flexor
-        self.target_force = self._balanced_targets(normals)
-        self.force_command = np.zeros(4)
-        self.integral = np.zeros(4)
-        self.start_force = None
-        self._q_from = q_command
-
-    def _balanced_targets(self, normals: np.ndarray) -> np.ndarray:
-        """(4,) N: the fingers' target, and the thumb's that cancels their normal forces along
-        its normal; both lowered so that the thumb's fits ``cap_margin`` of its cap."""
-        cfg = self.config
-        cap = cfg.cap_margin * self.effort_cap
-        active = self.flexor >= 0
-        target = np.where(active, cfg.force, 0.0)
-        target = np.minimum(target, np.where(active, cap / np.maximum(self.lever, 1e-9), 0.0))
-        if active[3] and active[:3].any():
-            opposing = -normals[:3][active[:3]] @ normals[3]  # (n,) cosines against the thumb
-            share = float(np.clip(opposing, 0.0, None).sum())
-            thumb_max = cap / self.lever[3]
-            if share > 0:
-                fingers = min(cfg.force, thumb_max / share)
-                target[:3] = np.where(active[:3], np.minimum(target[:3], fingers), 0.0)
-                target[3] = min(thumb_max, max(cfg.force, fingers * share))
-        return target
-
-    def command(self, k: int, force_estimate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(q (16,) rad, efforts (16,) N*m)`` for step ``k`` >= 1 from the BioTacs' force
-        estimates ``force_estimate`` (4,) N."""
-        cfg = self.config
-        s = smoothstep(min(k, self.ramp_steps) / self.ramp_steps)
-        active = self.flexor >= 0
-        estimate = np.asarray(force_estimate, float)
-        if self.start_force is None:  # take over from the force the skins feel at the switch
-            self.start_force = np.where(active, estimate, 0.0)
-        wanted = self.start_force + s * (self.target_force - self.start_force)
-        error = np.where(active, wanted - estimate, 0.0)
-        feels = estimate > FORCE_FELT  # no wind-up while a skin feels nothing
-        self.integral = self.integral + np.where(feels, cfg.force_gain * error * self.dt, 0.0)
-        self.force_command = np.clip(wanted + self.integral, 0.0, None)
-        efforts = np.full(16, np.inf)
-        for f in np.flatnonzero(active):
-            efforts[self.flexor[f]] = self.force_command[f] * self.lever[f]
-        rows = self._q_from + s * (self.target_q - self._q_from)
-        for f in np.flatnonzero(active):  # the flexor goes to its push target at once; its cap
-            rows[self.flexor[f]] = self.target_q[self.flexor[f]]  # ramps the force in
-        return rows, efforts

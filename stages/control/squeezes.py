@@ -8,9 +8,8 @@ and what it needs; adding one means writing its module and one line here (or one
 scipy): the command line reads the names from here.
 
 A driver's :meth:`SqueezeDriver.command` gives, for control step k = 1, 2, ..., a
-:class:`HandCommand` in one of the hand's three drives: position targets
-(:class:`PositionCommand`), position targets under per-joint effort caps
-(:class:`CappedCommand`) or torques on the Allegro's joint PD (:class:`TorqueCommand`).
+:class:`HandCommand` in one of the hand's two drives: position targets
+(:class:`PositionCommand`) or torques on the Allegro's joint PD (:class:`TorqueCommand`).
 Units: rad, N*m, N, s; frames: palm unless named.
 """
 
@@ -50,18 +49,6 @@ class PositionCommand:
 
 
 @dataclass(frozen=True)
-class CappedCommand:
-    """Hand position targets ``q`` (16,) rad under per-joint effort caps ``efforts`` (16,)
-    N*m (inf: the configured cap)."""
-
-    q: np.ndarray
-    efforts: np.ndarray
-
-    def send(self, world, q_arm=None, arm_next=None) -> None:
-        world.command_capped(self.q, self.efforts, q_arm, arm_next=arm_next)
-
-
-@dataclass(frozen=True)
 class TorqueCommand:
     """The joint PD's targets ``q`` (16,) rad, a feedforward ``torque`` (16,) N*m and its
     gains ``(stiffness, damping)``, each (16, 16) N*m/rad and N*m*s/rad."""
@@ -74,7 +61,7 @@ class TorqueCommand:
         world.command_torques(self.q, self.torque, self.gains, q_arm, arm_next=arm_next)
 
 
-HandCommand = PositionCommand | CappedCommand | TorqueCommand
+HandCommand = PositionCommand | TorqueCommand
 
 
 # ----------------------------------------------------------------------------- the switch
@@ -164,21 +151,6 @@ class _PositionDriver:
 
 
 @dataclass
-class _CappedDriver:
-    squeeze: Any  # a stages.control.squeeze.ForceSqueeze
-    steps: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.steps = self.squeeze.steps
-
-    def command(self, k: int, q_measured: np.ndarray, force: np.ndarray) -> HandCommand:
-        return CappedCommand(*self.squeeze.command(k, force))
-
-    def record(self) -> dict[str, Any]:
-        return {}
-
-
-@dataclass
 class _TorqueDriver:
     grip: Any  # a stages.control.centroid_grip.CentroidGrip or subclass
     recorded: dict[str, Any] = field(default_factory=dict)
@@ -204,23 +176,6 @@ def _position(
         return _PositionDriver(PositionSqueeze(q_command, target, start.rate_hz, start.config))
 
     return take_over
-
-
-def _force(start: SqueezeStart) -> SqueezeDriver:
-    from stages.control.squeeze import ForceSqueeze
-
-    world = start.world
-    return _CappedDriver(
-        ForceSqueeze(
-            np.asarray(start.q_command, float).copy(),
-            world.hand_joint_positions(),
-            start.in_contact,
-            start.rate_hz,
-            start.config,
-            start.kinematics,
-            start.effort_cap,
-        )
-    )
 
 
 def _grip_arguments(start: SqueezeStart) -> tuple:
@@ -250,16 +205,6 @@ def inward_normals(q_hand, T_world_palm, sdf, kinematics) -> np.ndarray:
     R, t = T_world_palm[:3, :3], T_world_palm[:3, 3]
     gradients = sdf.query(tips.points[0].numpy() @ R.T + t).gradients  # (4, 3) world
     return -(gradients @ R)
-
-
-def _centroid(start: SqueezeStart) -> SqueezeDriver:
-    from stages.control.centroid_grip import CentroidGrip
-
-    args = _grip_arguments(start)
-    q_switch = start.world.hand_joint_positions()
-    grip = CentroidGrip(q_switch, np.ones(4, bool), *args)
-    start.world.use_hand_joint_pd()
-    return _TorqueDriver(grip)
 
 
 def _balanced(start: SqueezeStart) -> SqueezeDriver:
@@ -312,10 +257,6 @@ SQUEEZES: dict[str, SqueezeSpec] = {
     ),
     "joints": SqueezeSpec(
         _position(joint_increment_target), False, False, False, "the paper's +0.7/+0.5 rad"
-    ),
-    "force": SqueezeSpec(_force, False, False, False, "a flexor push regulated by touch"),
-    "centroid": SqueezeSpec(
-        _centroid, True, False, False, "tip forces towards the tips' centroid on the joint PD"
     ),
     "balanced": SqueezeSpec(
         _balanced, True, True, False, "balanced forces inside the contacts' friction cones"

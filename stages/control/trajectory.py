@@ -38,7 +38,9 @@ class FingerLimits:
     """
 
     velocity: float = 0.6
+    """rad/s, the fastest a finger joint moves on a planned trajectory."""
     acceleration: float = 3.0
+    """rad/s^2, the largest joint acceleration on a planned trajectory."""
 
     def validate(self) -> FingerLimits:
         if not (self.velocity > 0 and self.acceleration > 0):

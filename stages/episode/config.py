@@ -67,7 +67,7 @@ class EpisodeConfig:
         spec.make_config(self.controller_options)
         squeeze_spec(self.squeeze.mode)
         if not 0.0 <= self.hc_threshold <= 1.0:
-            raise InputError(f"--hc-threshold must be in [0, 1], got {self.hc_threshold}")
+            raise InputError(f"hc_threshold must be in [0, 1], got {self.hc_threshold}")
         if self.approach_contact not in ("fail", "record"):
             raise InputError(
                 f"approach_contact must be 'fail' or 'record', got {self.approach_contact!r}"

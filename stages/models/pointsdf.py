@@ -23,8 +23,8 @@ single tanh unit.
 Sizes for a CPU: four decoder layers of 128 and a 64-wide query embedding (about 70k
 multiply-adds per query, once the cloud feature is folded in) where the first shipped network
 had 256 and 128 (about 280k): about 4x the points per second (gradients included, one thread;
-``make bench``) at the same accuracy on the real YCB scans (measured: README, "PointSDF sized
-for the CPU").
+``make bench``) at the same accuracy on the real YCB scans (measured:
+docs/experiments/2026-12-24-speed.md).
 
 :class:`PointSDFField` wraps a trained model and one observed cloud as a
 :class:`~stages.geometry.sdf.SignedDistance` in the world frame (metres), which is what the

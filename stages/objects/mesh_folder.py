@@ -224,6 +224,29 @@ class MeshFolderSet:
         )
 
 
+def provenance(model) -> str | None:
+    """One line saying where a mesh-folder object's mass and category came from, and how to
+    set them (None for an object of a built-in set, whose values are listed). ``model``: an
+    :class:`~stages.objects.model.ObjectModel`."""
+    source = getattr(model, "meta", {}).get("mass_source")
+    if source is None:
+        return None
+    mass = f"mass {model.mass:.3f} kg from {source}"
+    if source.startswith("default density"):
+        mass += " (set <mass> in the folder's model.urdf to give the true one)"
+    if model.category is not None:
+        category = f"category {model.category} from the YCB list"
+    else:
+        from stages.evaluation.experiments import LOW_PROFILE_HEIGHT
+
+        kind = "low_profile" if float(model.height) < LOW_PROFILE_HEIGHT else "tall"
+        category = (
+            f"category {kind} from its height {model.height * 100:.1f} cm (not a YCB object: "
+            f"under {LOW_PROFILE_HEIGHT * 100:g} cm is low profile)"
+        )
+    return f"{model.name}: {mass}; {category}"
+
+
 # ------------------------------------------------------------------------------ helpers
 
 

@@ -15,9 +15,7 @@ filter                            rejection reason (``preshape.json`` ``rejected
 :class:`ApproachClearanceFilter`  ``preshape_touches``: the hand at the preshape is within
                                   the clearance of SDF^ (``approach_sdf``; deferred)
 :class:`ContactReachFilter`       ``contact_out_of_reach``: Eq. 5 (alpha = 0) on PointSDF
-                                  leaves a fingertip off the surface (deferred, see below);
-                                  ``not_opposed``: its contacts do not oppose
-                                  (:mod:`stages.planning.opposition`; deferred)
+                                  leaves a fingertip off the surface (deferred, see below)
 :class:`ArmPathFilter`            the arm path status: ``no_path``, ``start_invalid``, ...
 ================================  =========================================================
 
@@ -50,10 +48,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 PATH_FAILURES = ("no_path", "goal_invalid", "start_invalid", "timeout")
-HOLDS_NO_WEIGHT = "holds_no_weight"
-"""The contact check's rejection of a candidate whose solved contacts hold no weight against
-gravity at SDF^'s centroid (:func:`stages.geometry.gravity_hold.liftable_weight` = 0): never
-taken, not even as the fallback; a plan left with none is ``no_holding_plan``."""
 """Rejection reasons that make a plan without a chosen candidate a ``no_path`` (not a
 ``no_preshape``)."""
 
@@ -247,32 +241,19 @@ class ContactCheckResult:
 
     worst_sdf: float
     opposition_deg: float | None = None
-    preshape_clearance: float | None = None
-    """m; the smallest SDF^ over the hand's distal link points and fingertip points at the
-    preshape itself (None: not measured)."""
-    liftable_weight: float | None = None
-    """The heaviest weight the solved contacts hold against gravity at SDF^'s centroid, per
-    unit normal force (:func:`stages.geometry.gravity_hold.liftable_weight`; None: not
-    measured)."""
 
 
 class ContactCheck(Protocol):
-    def check(
-        self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
-    ) -> ContactCheckResult: ...
+    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult: ...
 
 
 class ContactReachFilter:
-    """Rejects (deferred) a preshape whose contacts would not hold: Eq. 5 with alpha = 0 from
-    its hand joints, then ``preshape_touches`` when the hand at the preshape comes closer to
-    SDF^ than ``min_preshape_clearance`` m (None: not checked; the arm's approach would touch
-    the object), ``contact_out_of_reach`` when the worst fingertip |SDF^| (m, recorded) is
-    above ``tolerance`` m, or ``not_opposed`` when the solved contacts' opposition angle (deg,
-    recorded) is above ``max_opposition_deg`` (None: not checked). A candidate whose solved
-    contacts hold no weight (when the check weighs them) is rejected for good
-    (:data:`HOLDS_NO_WEIGHT`, not deferred). Only failed checks use up the ``budget``; once it
-    is spent, or with a budget of 0, every candidate passes unchecked. ``make_check`` builds
-    the check (PointSDF) on first use."""
+    """Rejects (deferred) a preshape whose contacts would not reach: Eq. 5 with alpha = 0 from
+    its hand joints, then ``contact_out_of_reach`` when the worst fingertip |SDF^| (m,
+    recorded) is above ``tolerance`` m; the solved contacts' opposition angle (deg) is
+    recorded for the pool's ranking. Only failed checks use up the ``budget``; once it is
+    spent, or with a budget of 0, every candidate passes unchecked. ``make_check`` builds the
+    check (PointSDF) on first use."""
 
     name = "contact_reach"
 
@@ -281,14 +262,10 @@ class ContactReachFilter:
         make_check: Callable[[], ContactCheck],
         budget: int,
         tolerance: float,
-        max_opposition_deg: float | None = None,
-        min_preshape_clearance: float | None = None,
     ):
         self.make_check = make_check
         self.budget = budget
         self.tolerance = tolerance
-        self.max_opposition_deg = max_opposition_deg
-        self.min_preshape_clearance = min_preshape_clearance
         self.check: ContactCheck | None = None
 
     @property
@@ -301,41 +278,14 @@ class ContactReachFilter:
             return None
         if self.check is None:
             self.check = self.make_check()
-        measured = self.check.check(
-            candidate.q_hand,
-            candidate.T_world_palm,
-            clearance=self.min_preshape_clearance is not None,
-        )
+        measured = self.check.check(candidate.q_hand, candidate.T_world_palm)
         candidate.entry["contact_check_worst_sdf_m"] = measured.worst_sdf
         if measured.opposition_deg is not None:
             candidate.entry["contact_check_opposition_deg"] = measured.opposition_deg
-        if measured.preshape_clearance is not None:
-            candidate.entry["contact_check_preshape_clearance_m"] = measured.preshape_clearance
-        if measured.liftable_weight is not None:
-            candidate.entry["contact_check_liftable_weight"] = measured.liftable_weight
-        reason = None
-        if (
-            self.min_preshape_clearance is not None
-            and measured.preshape_clearance is not None
-            and measured.preshape_clearance < self.min_preshape_clearance
-        ):
-            reason = "preshape_touches"
-        elif measured.worst_sdf > self.tolerance:
-            reason = "contact_out_of_reach"
-        elif (
-            self.max_opposition_deg is not None
-            and measured.opposition_deg is not None
-            and measured.opposition_deg > self.max_opposition_deg
-        ):
-            reason = "not_opposed"
-        elif measured.liftable_weight is not None and measured.liftable_weight <= 0.0:
-            # contacts that hold no weight are never a plan, not even the fallback
-            self.budget -= 1
-            return Rejection(HOLDS_NO_WEIGHT)
-        if reason is None:
+        if measured.worst_sdf <= self.tolerance:
             return None
         self.budget -= 1
-        return Rejection(reason, deferred=True)
+        return Rejection("contact_out_of_reach", deferred=True)
 
 
 class ArmPathFilter:
@@ -370,7 +320,6 @@ class ContactReachCheck:
         models_dir: folder with ``pointsdf.pt``.
         seed: seeds PointSDF's resampling of the cloud.
         self_collision: checker shared with the solves (not closed here).
-        weigh: also measure the solved contacts' liftable weight (:meth:`check`).
     """
 
     def __init__(
@@ -380,31 +329,21 @@ class ContactReachCheck:
         models_dir: Path,
         seed: int,
         self_collision,
-        weigh: bool = False,
     ):
         from stages.planning.sdf_sources import build_sdf
 
         self.sdf, _ = build_sdf("pointsdf", scene, run_dir, models_dir, seed)
         self.self_collision = self_collision
         self.run_dir = run_dir
-        self.weigh = weigh
-        self._centre_of_mass: np.ndarray | None = None
         self._hand_points = None
         self._palm_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
-    def check(
-        self, q_hand: np.ndarray, T_world_palm: np.ndarray, clearance: bool = False
-    ) -> ContactCheckResult:
+    def check(self, q_hand: np.ndarray, T_world_palm: np.ndarray) -> ContactCheckResult:
         """The largest |SDF^| (m) over the four fingertips after the solve from ``q_hand`` (16,)
-        rad with the palm at ``T_world_palm`` (4, 4) world, the opposition angle (deg) of the
-        solved fingertip points with SDF^'s gradients there as the outward normals, and, with
-        ``clearance``, the smallest SDF^ (m) over the distal link points (:func:`~stages.
-        planning.contact_objective.distal_link_points`) and fingertip points of the preshape
-        itself (about 2,900 PointSDF queries, so only when asked); with ``weigh``, the weight
-        the solved contacts hold at SDF^'s centroid (:meth:`centre_of_mass`)."""
-        from stages.geometry.gravity_hold import PLANNING_TORSION, liftable_weight
+        rad with the palm at ``T_world_palm`` (4, 4) world, and the opposition angle (deg) of
+        the solved fingertip points with SDF^'s gradients there as the outward normals."""
         from stages.planning.contact import ContactOptions, solve_contact
-        from stages.planning.opposition import PLANNING_FRICTION, opposition_angle
+        from stages.planning.opposition import opposition_angle
 
         result = solve_contact(
             q_hand,
@@ -415,34 +354,10 @@ class ContactReachCheck:
         )
         tips = np.asarray(result.fingertip_points, dtype=float)
         normals = self.sdf.query(tips).gradients
-        weight = None
-        if self.weigh:
-            weight = liftable_weight(
-                tips, -normals, self.centre_of_mass(), PLANNING_FRICTION, PLANNING_TORSION
-            )
         return ContactCheckResult(
             worst_sdf=float(np.abs(result.sdf_at_fingertips).max()),
             opposition_deg=opposition_angle(tips, normals),
-            preshape_clearance=self.hand_clearance(q_hand, T_world_palm) if clearance else None,
-            liftable_weight=weight,
         )
-
-    def centre_of_mass(self) -> np.ndarray:
-        """(3,) m world, the object's centre of mass as the robot estimates it: the centroid of
-        SDF^ (PointSDF, without the table cut) over the cloud's bounds widened by
-        :data:`~stages.geometry.gravity_hold.HIDDEN_MARGIN` sideways (the side the camera does
-        not see) and from the table top up (computed once)."""
-        if self._centre_of_mass is None:
-            from stages.geometry.gravity_hold import HIDDEN_MARGIN, solid_centroid
-            from stages.io.run_files import read_cloud
-            from stages.sim.world import World
-
-            cloud = read_cloud(self.run_dir)
-            lower, upper = cloud.min(axis=0) - HIDDEN_MARGIN, cloud.max(axis=0) + HIDDEN_MARGIN
-            lower[2] = World.default_table_top()
-            sdf = getattr(self.sdf, "sdf", self.sdf)  # the uncut SDF^ under the table cut
-            self._centre_of_mass = solid_centroid(sdf, lower, upper)
-        return self._centre_of_mass
 
     def hand_clearance(
         self, q_hand: np.ndarray, T_world_palm: np.ndarray, fingers: Iterable[int] | None = None

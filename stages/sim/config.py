@@ -139,7 +139,9 @@ class DriveConfig:
     hand_velocity_gain: float = _bounded(1.0, ge=0.0)
     """PyBullet ``velocityGain`` of the hand motors."""
     arm_position_gain: float = _bounded(0.3, ge=0.0)
+    """PyBullet ``positionGain`` of the arm motors."""
     arm_velocity_gain: float = _bounded(1.0, ge=0.0)
+    """PyBullet ``velocityGain`` of the arm motors."""
     hand_effort: float = _bounded(0.7, ge=0.0)
     """N*m, the motor cap of each of the 16 Allegro joints. The probe: a 0.6 kg object needs
     >= 0.7 N*m (half that lifted it seldom); S1's 15 N*m is not a motor spec."""
@@ -259,11 +261,17 @@ class ContactOverride:
     """
 
     lateral_friction: float | None = _bounded(None, ge=0.0)
+    """Replaces ``default.lateral_friction`` (same unit); None: the default's."""
     spinning_friction: float | None = _bounded(None, ge=0.0)
+    """Replaces ``default.spinning_friction`` (same unit); None: the default's."""
     rolling_friction: float | None = _bounded(None, ge=0.0)
+    """Replaces ``default.rolling_friction`` (same unit); None: the default's."""
     restitution: float | None = _bounded(None, ge=0.0, le=1.0)
+    """Replaces ``default.restitution`` (same unit); None: the default's."""
     linear_damping: float | None = _bounded(None, ge=0.0)
+    """Replaces ``default.linear_damping`` (same unit); None: the default's."""
     angular_damping: float | None = _bounded(None, ge=0.0)
+    """Replaces ``default.angular_damping`` (same unit); None: the default's."""
     contact_stiffness: float | None = _bounded(None, gt=0.0)
     """N/m."""
     contact_damping: float | None = _bounded(None, ge=0.0)

@@ -12,12 +12,10 @@ z = ``config.table.top_z``; quaternions (x, y, z, w). Joint vectors are in the o
 and :data:`stages.robot.description.ARM_JOINTS` (7). ``bodies`` are the engine's body ids of an
 object (:attr:`stages.objects.model.SpawnedObject.body_ids`).
 
-A hand command takes one of three drives (each holds until the next command; the arm's targets
-ride along on any of them):
+A hand command takes one of two drives (each holds until the next command; the arm's targets
+ride along on either):
 
 - :meth:`SimWorld.command_positions`: position targets under the configured effort caps;
-- :meth:`SimWorld.command_capped`: position targets under per-joint caps lowered for this
-  command;
 - :meth:`SimWorld.command_torques`: the Allegro joint PD (:meth:`SimWorld.use_hand_joint_pd`)
   towards position targets, plus a feedforward torque and optionally full gain matrices.
 """
@@ -152,19 +150,6 @@ class SimWorld(Protocol):
         rad; None: that group keeps its command. ``arm_next`` (7,) rad: the arm's command
         after this one when the arm follows a planned path (its setpoint is then a C1 curve
         through the commands, :class:`stages.sim.setpoint.JointSetpoint`)."""
-        ...
-
-    def command_capped(
-        self,
-        q_hand: ArrayLike,
-        efforts: ArrayLike,
-        q_arm: ArrayLike | None = None,
-        *,
-        arm_next: ArrayLike | None = None,
-    ) -> None:
-        """Position targets ``q_hand`` (16,) rad with the hand's effort caps lowered to
-        ``efforts`` (16,) N*m for this command (never above the configured caps); ``q_arm``,
-        ``arm_next`` as :meth:`command_positions`."""
         ...
 
     def command_torques(

@@ -115,18 +115,6 @@ class HandCommands(abc.ABC):
         the hand (16,) and/or the arm (7,) rad under the configured caps."""
         self._command(q_hand, q_arm, None, None, None, arm_next)
 
-    def command_capped(
-        self,
-        q_hand: ArrayLike,
-        efforts: ArrayLike,
-        q_arm: ArrayLike | None = None,
-        *,
-        arm_next: ArrayLike | None = None,
-    ) -> None:
-        """As :meth:`stages.sim.protocol.SimWorld.command_capped`: hand position targets (16,)
-        rad under caps ``efforts`` (16,) N*m (at most the configured ones)."""
-        self._command(q_hand, q_arm, efforts, None, None, arm_next)
-
     def command_torques(
         self,
         q_hand: ArrayLike,
@@ -560,7 +548,7 @@ class World(HandCommands):
         configured gains). ``arm_next`` (7,) rad: the arm command after this one, when the arm
         follows a planned path (its setpoint is then a C1 curve through the commands,
         :class:`stages.sim.setpoint.JointSetpoint`). The drives' public commands
-        (:meth:`command_positions`, :meth:`command_capped`, :meth:`command_torques`) call it."""
+        (:meth:`command_positions`, :meth:`command_torques`) call it."""
         d = self.config.drive
         if q_hand is not None:
             efforts = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)

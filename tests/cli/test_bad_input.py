@@ -61,7 +61,7 @@ def _contact(run: Path) -> None:
 
 
 def _collect(out: Path, resume: bool = True) -> list[str]:
-    argv = ["collect", "--objects", "ycb-like", "--grasps", "1", "--workers", "1"]
+    argv = ["collect", "--objects", "ycb-like", "--grasps", "1", "--workers", "0"]
     return [*argv, "--out", str(out), *(["--resume"] if resume else [])]
 
 
@@ -307,7 +307,7 @@ def collect_negative_workers(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 def collect_unknown_executor(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     argv = [*_collect(tmp / "g.h5", resume=False), "--executor", "slurm"]
-    return argv, "--executor must be one of local, ray, not 'slurm'"
+    return argv, "--executor.*'slurm' is not one of 'local', 'ray'"
 
 
 def collect_unknown_set(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -507,7 +507,7 @@ def preshape_voxels_damaged(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 def preshape_unknown_method(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = _perceived_run(tmp)
-    return ["plan-preshape", "--run", str(run), "--method", "b9"], "--method must be one of"
+    return ["plan-preshape", "--run", str(run), "--method", "b9"], "--method.*'b9' is not one of"
 
 
 def preshape_missing_models(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -541,7 +541,7 @@ def contact_unknown_sdf(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     run = tmp / "run"
     _scene(run, "tomato_can")
     _preshape(run)
-    return ["plan-contact", "--run", str(run), "--sdf", "oracle"], "--sdf must be one of"
+    return ["plan-contact", "--run", str(run), "--sdf", "oracle"], "--sdf.*'oracle' is not one of"
 
 
 def contact_unknown_alpha(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -549,7 +549,7 @@ def contact_unknown_alpha(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _scene(run, "tomato_can")
     _preshape(run)
     argv = ["plan-contact", "--run", str(run), "--sdf", "true-mesh", "--alpha", "linear"]
-    return argv, "--alpha must be one of inverse_square, zero, got 'linear'"
+    return argv, "--alpha.*'linear' is not one of 'inverse_square', 'zero'"
 
 
 def contact_preshape_missing(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -660,13 +660,14 @@ def execute_unknown_controller(tmp: Path, monkeypatch) -> tuple[list[str], str]:
         str(run),
         "--controller",
         "b7",
-    ], "unknown controller 'b7'; one of ours"
+    ], "--controller.*'b7' is not one of 'ours'"
 
 
 def execute_unknown_sdf(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _forbid(monkeypatch, "stages.execute", "_execute")
     run = _planned_run(tmp)
-    return ["execute", "--run", str(run), "--sdf", "oracle"], "--sdf must be one of"
+    path = _physics(tmp, 'sdf = "oracle"\n', "execute.toml")
+    return ["execute", "--run", str(run), "--config", str(path)], "sdf must be one of"
 
 
 def execute_unknown_squeeze(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -678,27 +679,30 @@ def execute_unknown_squeeze(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 def execute_hc_threshold_out_of_range(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _forbid(monkeypatch, "stages.execute", "_execute")
     run = _planned_run(tmp)
-    return ["execute", "--run", str(run), "--hc-threshold", "1.5"], "--hc-threshold"
+    path = _physics(tmp, "[episode]\nhc_threshold = 1.5\n", "execute.toml")
+    return ["execute", "--run", str(run), "--config", str(path)], "hc_threshold must be in"
 
 
 def execute_bad_object_offset(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _forbid(monkeypatch, "stages.execute", "_execute")
     run = _planned_run(tmp)
-    argv = ["execute", "--run", str(run), "--object-offset", "0.1,0.2"]
-    return argv, "--object-offset needs 3 numbers, got 2"
+    path = _physics(tmp, "object_offset = [0.1, 0.2]\n", "execute.toml")
+    return ["execute", "--run", str(run), "--config", str(path)], "object_offset"
 
 
 def execute_nan_object_offset(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _forbid(monkeypatch, "stages.execute", "_execute")
     run = _planned_run(tmp)
-    argv = ["execute", "--run", str(run), "--object-offset", "0,nan,0"]
-    return argv, "--object-offset must be 3 finite numbers"
+    path = _physics(tmp, "object_offset = [0.0, nan, 0.0]\n", "execute.toml")
+    argv = ["execute", "--run", str(run), "--config", str(path)]
+    return argv, "object_offset must be 3 finite numbers"
 
 
 def execute_negative_lift(tmp: Path, monkeypatch) -> tuple[list[str], str]:
     _forbid(monkeypatch, "stages.execute", "_execute")
     run = _planned_run(tmp)
-    argv = ["execute", "--run", str(run), "--lift-height", "-0.1"]
+    path = _physics(tmp, "[episode]\nlift_height = -0.1\n", "execute.toml")
+    argv = ["execute", "--run", str(run), "--config", str(path)]
     return argv, "lift height, lift and hold times must be non-negative"
 
 
@@ -751,15 +755,18 @@ def evaluate_negative_workers(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 
 def evaluate_hc_threshold_negative(tmp: Path, monkeypatch) -> tuple[list[str], str]:
-    return _evaluate(tmp, "--hc-threshold", "-0.5"), "--hc-threshold"
+    path = _physics(tmp, "[execute.episode]\nhc_threshold = -0.5\n", "evaluate.toml")
+    return _evaluate(tmp, "--config", str(path)), "hc_threshold must be in"
 
 
 def evaluate_unknown_contact_sdf(tmp: Path, monkeypatch) -> tuple[list[str], str]:
-    return _evaluate(tmp, "--contact-sdf", "oracle"), "--contact-sdf.*oracle"
+    path = _physics(tmp, 'contact_sdf = "oracle"\n', "evaluate.toml")
+    return _evaluate(tmp, "--config", str(path)), "contact_sdf must be one of.*oracle"
 
 
 def evaluate_unknown_squeeze(tmp: Path, monkeypatch) -> tuple[list[str], str]:
-    return _evaluate(tmp, "--squeeze", "hard"), "--squeeze.*hard"
+    path = _physics(tmp, '[execute.episode.squeeze]\nmode = "hard"\n', "evaluate.toml")
+    return _evaluate(tmp, "--config", str(path)), "squeeze.*must be one of.*hard"
 
 
 def evaluate_unknown_object(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -781,7 +788,8 @@ def evaluate_models_lacking(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 
 
 def evaluate_unknown_executor(tmp: Path, monkeypatch) -> tuple[list[str], str]:
-    return _evaluate(tmp, "--executor", "slurm"), "--executor.*slurm"
+    path = _physics(tmp, 'executor = "slurm"\n', "evaluate.toml")
+    return _evaluate(tmp, "--config", str(path)), "executor must be one of.*slurm"
 
 
 def evaluate_settings_not_json(tmp: Path, monkeypatch) -> tuple[list[str], str]:
@@ -886,9 +894,7 @@ def execute_negative_regrasp(tmp: Path, monkeypatch) -> tuple[list[str], str]:
 USAGE_CASES: list[Callable] = [
     collect_negative_workers,
     contact_negative_clearance,
-    execute_hc_threshold_out_of_range,
     evaluate_negative_workers,
-    evaluate_hc_threshold_negative,
     evaluate_poses_not_a_number,
     collect_zero_chunk,
     robot_show_tiny_width,
@@ -980,6 +986,7 @@ CASES: list[Callable] = [
     execute_unknown_controller,
     execute_unknown_sdf,
     execute_unknown_squeeze,
+    execute_hc_threshold_out_of_range,
     execute_bad_object_offset,
     execute_nan_object_offset,
     execute_negative_lift,
@@ -992,6 +999,7 @@ CASES: list[Callable] = [
     evaluate_zero_poses,
     evaluate_unknown_contact_sdf,
     evaluate_unknown_squeeze,
+    evaluate_hc_threshold_negative,
     evaluate_unknown_object,
     evaluate_out_is_a_file,
     evaluate_missing_models,

@@ -134,12 +134,12 @@ def test_nested_fields_from_a_file_and_options(tmp_path, monkeypatch):
         'seed = 3\nobject_offset = [0, 0.01, 0]\n[episode]\ncontroller = "b1"\n'
         'hold_time = 2\n[episode.squeeze]\nmode = "joints"\nfinger = 0.5\n'
     )
-    args = ["execute", "--run", str(tmp_path), "--config", str(toml), "--squeeze", "force"]
+    args = ["execute", "--run", str(tmp_path), "--config", str(toml), "--squeeze", "balanced"]
     assert main(args) == 0
     (config,) = seen
     assert config.seed == 3 and config.object_offset == (0.0, 0.01, 0.0)
     assert config.episode.controller == "b1" and config.episode.hold_time == 2.0
-    assert config.episode.squeeze.mode == "force" and config.episode.squeeze.finger == 0.5
+    assert config.episode.squeeze.mode == "balanced" and config.episode.squeeze.finger == 0.5
     assert config.episode.squeeze.thumb == 0.5  # the default kept
 
 
@@ -147,7 +147,7 @@ def test_from_a_manifest_reads_its_config_and_writes_next_to_it(tmp_path, captur
     from stages.io.manifest import jsonable
     from stages.plan_preshape import PlanPreshapeConfig
 
-    original = PlanPreshapeConfig(run=Path("/elsewhere/run"), samples=7, pool_score="weight")
+    original = PlanPreshapeConfig(run=Path("/elsewhere/run"), samples=7, approach_sdf=True)
     copy = tmp_path / "copy"
     copy.mkdir()
     manifest = {"stage": "plan-preshape", "config": jsonable(original)}
@@ -160,8 +160,8 @@ def test_from_a_manifest_reads_its_config_and_writes_next_to_it(tmp_path, captur
         == 0
     )
     first, second = captured
-    assert first == PlanPreshapeConfig(run=copy, samples=7, pool_score="weight")
-    assert second.samples == 3 and second.pool_score == "weight"
+    assert first == PlanPreshapeConfig(run=copy, samples=7, approach_sdf=True)
+    assert second.samples == 3 and second.approach_sdf
 
 
 def test_from_another_stages_manifest_is_refused(tmp_path, captured, capsys):
@@ -178,7 +178,7 @@ def test_records_round_trip_through_json():
 
     config = ExecuteConfig(
         run=Path("r"),
-        episode=EpisodeConfig(controller="b2", squeeze=SqueezeConfig(mode="force", depth=0.03)),
+        episode=EpisodeConfig(controller="b2", squeeze=SqueezeConfig(mode="joints", depth=0.03)),
         object_offset=(0.0, 0.01, 0.0),
         physics=Path("p.toml"),
         hc=True,

@@ -121,7 +121,7 @@ def _collect_file(tmp: Path, **settings) -> Path:
 
 
 def _resume(out: Path, *extra: str) -> list[str]:
-    argv = ["collect", "--objects", "train", "--grasps", "10", "--workers", "1"]
+    argv = ["collect", "--objects", "train", "--grasps", "10", "--workers", "0"]
     return [*argv, "--out", str(out), "--resume", *extra]
 
 
@@ -266,7 +266,7 @@ def compare_out_is_a_folder(tmp: Path, monkeypatch):
 
 def collect_out_under_a_file(tmp: Path, monkeypatch):
     (tmp / "afile").write_text("x")
-    argv = ["collect", "--objects", "train", "--grasps", "1", "--workers", "1"]
+    argv = ["collect", "--objects", "train", "--grasps", "1", "--workers", "0"]
     return [
         *argv,
         "--out",
@@ -302,7 +302,7 @@ def _override(tmp: Path) -> Path:
 
 
 def collect_physics_unknown_object(tmp: Path, monkeypatch):
-    argv = ["collect", "--objects", "train", "--grasps", "1", "--workers", "1"]
+    argv = ["collect", "--objects", "train", "--grasps", "1", "--workers", "0"]
     argv += ["--out", str(tmp / "g.h5"), "--physics", str(_override(tmp))]
     return argv, r"overrides names unknown object 'mustrad'"
 

@@ -26,7 +26,7 @@ def kinematics():
 
 
 def _grip(kinematics, q=HAND_OPEN, digits=(True, True, True, True), start=None, **cfg):
-    config = SqueezeConfig(mode="centroid", **cfg)
+    config = SqueezeConfig(mode="balanced", **cfg)
     start = np.zeros(16) if start is None else start
     return CentroidGrip(
         q, np.array(digits), start, RATE, config, kinematics, CAP, joint_gains=(KP, KD)

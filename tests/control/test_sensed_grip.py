@@ -76,7 +76,7 @@ def _run(kinematics, grip_on: bool, noise_seed: int = 0):
         )  # fmt: skip
         world.use_hand_joint_pd()
         gains = world.hand_pd_gains()
-        close_cfg = SqueezeConfig(mode="centroid", force=1.0)
+        close_cfg = SqueezeConfig(mode="balanced", force=1.0)
         q0 = world.hand_joint_positions()
         close = CentroidGrip(q0, GRIPPING, np.zeros(16), RATE, close_cfg, kinematics, CAP, gains)
         for k in range(1, 61):

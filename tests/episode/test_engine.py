@@ -139,7 +139,7 @@ def test_episodes_repeat_exactly(hold_registered):
     assert a.record["object_final_position"] == b.record["object_final_position"]
 
 
-@pytest.mark.parametrize("grip", ["centroid", "balanced"])
+@pytest.mark.parametrize("grip", ["balanced"])
 def test_the_torque_grips_run_on_the_joint_pd_and_repeat_exactly(hold_registered, grip):
     a = _episode("test-hold", {"steps": 25}, seed=2, squeeze=grip)
     b = _episode("test-hold", {"steps": 25}, seed=2, squeeze=grip)

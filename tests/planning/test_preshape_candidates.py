@@ -50,16 +50,14 @@ class FakeChecker:
 class FakeContact:
     """Worst fingertip |SDF^| (m) and opposition angle (deg) per rank."""
 
-    def __init__(self, worst: dict, opposition: dict | None = None, clear: dict | None = None):
-        self.worst, self.opposition, self.clear = worst, opposition or {}, clear or {}
+    def __init__(self, worst: dict, opposition: dict | None = None):
+        self.worst, self.opposition = worst, opposition or {}
         self.calls = []
 
-    def check(self, q_hand, T_world_palm, clearance=False):
+    def check(self, q_hand, T_world_palm):
         rank = int(q_hand[0])
         self.calls.append(rank)
-        return pc.ContactCheckResult(
-            self.worst.get(rank, 0.001), self.opposition.get(rank, 10.0), self.clear.get(rank, 0.01)
-        )
+        return pc.ContactCheckResult(self.worst.get(rank, 0.001), self.opposition.get(rank, 10.0))
 
 
 N = 10
@@ -74,9 +72,6 @@ def _scenario(
     goal=(),
     far=None,
     opposed_badly=None,
-    max_opposition=None,
-    touching=None,
-    min_clearance=None,
     path=None,
     budget=4,
     reject_table=True,
@@ -112,10 +107,8 @@ def _scenario(
     lift = SimpleNamespace(
         reachable=np.array([r not in no_lift for r in range(N)]), height=np.full(N, 0.07)
     )
-    contact = FakeContact(far or {}, opposed_badly, touching)
-    contact_filter = pc.ContactReachFilter(
-        lambda: contact, budget, 0.005, max_opposition, min_clearance
-    )
+    contact = FakeContact(far or {}, opposed_badly)
+    contact_filter = pc.ContactReachFilter(lambda: contact, budget, 0.005)
     filters = [
         pc.SelfCollisionFilter(FakeChecker(set(colliding))),
         pc.ArmReachFilter(reachable),
@@ -166,11 +159,7 @@ def test_every_tried_candidate_gets_exactly_one_reason_in_filter_order():
     assert entries[3]["lift_height_reached"] == pytest.approx(0.07)
     assert list(entries[5]) == ["rank", "sample", "rejected", "path_status"]
     assert entries[5]["path_status"] == "goal_invalid"
-    checked = [
-        "contact_check_worst_sdf_m",
-        "contact_check_opposition_deg",
-        "contact_check_preshape_clearance_m",
-    ]
+    checked = ["contact_check_worst_sdf_m", "contact_check_opposition_deg"]
     assert list(entries[6]) == ["rank", "sample", *checked, "rejected"]
     assert list(entries[7])[2:] == [*checked, "path_status", "rejected"]
     assert list(entries[8]) == ["rank", "sample", *checked, "path_status"]
@@ -222,29 +211,11 @@ def test_paper_faithful_table_is_noted_not_rejected():
     assert "rejected" not in selection.chosen.entry
 
 
-def test_contacts_that_do_not_oppose_are_passed_over_and_use_up_the_budget():
-    selection, _, contact, contact_filter = _scenario(
-        far={0: 0.05}, opposed_badly={1: 60.0, 2: 45.0}, max_opposition=38.7
-    )
-    reasons = [v.rejected for v in selection.verdicts]
-    assert reasons == ["contact_out_of_reach", "not_opposed", "not_opposed", None]
-    assert selection.chosen.rank == 3 and contact.calls == [0, 1, 2, 3]
-    assert selection.tried[1].entry["contact_check_opposition_deg"] == 60.0
-    assert contact_filter.budget == 1
-
-
-def test_opposition_is_not_checked_without_a_limit():
-    selection, _, _, _ = _scenario(opposed_badly={0: 90.0}, max_opposition=None)
-    assert selection.chosen.rank == 0
-
-
-def test_a_preshape_that_touches_the_estimate_is_passed_over_first():
-    selection, _, _, _ = _scenario(
-        far={0: 0.05}, touching={0: -0.002, 1: 0.001}, min_clearance=0.004
-    )
-    reasons = [v.rejected for v in selection.verdicts]
-    assert reasons == ["preshape_touches", "preshape_touches", None]
-    assert selection.tried[0].entry["contact_check_preshape_clearance_m"] == -0.002
+def test_the_opposition_angle_is_recorded_and_never_rejects():
+    selection, _, contact, contact_filter = _scenario(opposed_badly={0: 90.0})
+    assert selection.chosen.rank == 0 and contact.calls == [0]
+    assert selection.chosen.entry["contact_check_opposition_deg"] == 90.0
+    assert contact_filter.budget == 4
 
 
 def test_the_best_opposed_of_a_pool_of_feasible_candidates_is_chosen():
@@ -304,21 +275,6 @@ def test_when_no_pool_member_has_a_path_the_next_candidates_are_drawn():
     assert drawn == [0, 1, 2]
     assert selection.chosen.rank == 2
     assert [v.rejected for v in selection.verdicts] == ["no_path", "no_path", None]
-
-
-def test_preshape_clearance_is_measured_only_when_checked():
-    asked = []
-
-    class Recording(FakeContact):
-        def check(self, q_hand, T_world_palm, clearance=False):
-            asked.append(clearance)
-            return super().check(q_hand, T_world_palm)
-
-    for limit in (None, 0.004):
-        contact = Recording({})
-        candidate = pc.Candidate(0, 0, np.zeros(16), np.eye(4), np.zeros(7), {}, lambda: None)
-        pc.ContactReachFilter(lambda c=contact: c, 4, 0.005, None, limit)(candidate)
-    assert asked == [False, True]
 
 
 def test_hand_clearance_is_the_smallest_sdf_over_the_hand_points():

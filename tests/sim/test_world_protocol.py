@@ -24,7 +24,7 @@ from stages.sim.world import World
 
 
 class Forgetful(World):
-    command_capped = None  # type: ignore[assignment]
+    command_torques = None  # type: ignore[assignment]
 
 
 def _conforms(world: Forgetful) -> SimWorld:
@@ -93,9 +93,7 @@ def _protocol_members() -> list[str]:
 
 def test_the_protocol_lists_the_worlds_interface():
     members = _protocol_members()
-    assert {"command_positions", "command_capped", "command_torques", "contact_points"} <= set(
-        members
-    )
+    assert {"command_positions", "command_torques", "contact_points"} <= set(members)
     assert "command" not in members  # the overloaded call is not part of it
 
 

@@ -43,8 +43,6 @@ EXECUTIONS = (
     ("normal", [], None),
     ("normal-nohc", ["--no-hc"], None),
     ("joints", ["--squeeze", "joints", "--no-hc"], None),
-    ("force", ["--squeeze", "force", "--no-hc"], None),
-    ("centroid", ["--squeeze", "centroid", "--no-hc"], None),
     ("balanced", ["--squeeze", "balanced", "--no-hc"], None),
     ("sensed", ["--squeeze", "sensed", "--no-hc"], None),
     ("b1", ["--controller", "b1"], None),
