@@ -149,6 +149,27 @@ reproduce: $(STAMP) ## paper scale: collect 13,831 grasps, train, both experimen
 	$(VTG) evaluate --experiment contact --models $(OUT)/reproduce/models --workers $(WORKERS) \
 	  --out $(OUT)/reproduce/contact
 
+COMPARE ?= $(OUT)/model-comparisons
+PRESETS := data/configs/evaluate
+.PHONY: model-comparisons
+# what the learned models buy, on nine yaws per object (162 scenes per method): ours against
+# B3 and the heuristic preshape, ours without h_p's term, the h_c gate with regrasps against no
+# gate, and ours on the real YCB scans; each pair compared scene by scene (McNemar)
+model-comparisons: $(STAMP) ## ours vs B3 / heuristic / no h_p term / h_c gate, 162 scenes each -> $(COMPARE)
+	$(VTG) evaluate --experiment grasping --methods ours,b3,heuristic --poses 9 --models $(CKPT) \
+	  --workers $(WORKERS) --config $(PRESETS)/no-pictures.toml --out $(COMPARE)/grasping
+	$(VTG) evaluate --experiment grasping --methods ours --poses 9 --models $(CKPT) \
+	  --workers $(WORKERS) --config $(PRESETS)/no-pictures.toml --config $(PRESETS)/no-hp.toml \
+	  --out $(COMPARE)/no_hp
+	$(VTG) evaluate --experiment grasping --methods ours --poses 9 --models $(CKPT) \
+	  --workers $(WORKERS) --config $(PRESETS)/no-pictures.toml --config $(PRESETS)/hc-gate.toml \
+	  --out $(COMPARE)/hc_gate
+	$(if $(wildcard $(YCB)),$(VTG) evaluate --experiment grasping --objects $(YCB) --methods ours \
+	  --poses 9 --models $(CKPT) --workers $(WORKERS) --config $(PRESETS)/no-pictures.toml \
+	  --out $(COMPARE)/ycb)
+	$(VTG) compare $(COMPARE)/grasping $(COMPARE)/no_hp --methods ours --out $(COMPARE)/no_hp.json
+	$(VTG) compare $(COMPARE)/grasping $(COMPARE)/hc_gate --methods ours --out $(COMPARE)/hc_gate.json
+
 .PHONY: docs-pictures
 docs-pictures: $(STAMP) ## regenerate the pictures committed under docs/
 	$(VTG) robot show --out docs/robot.png && rm -f docs/robot.png.manifest.json

@@ -96,6 +96,9 @@ class PlanPreshapeConfig:
     """L-BFGS-B iterations (all starts together)."""
     prior_weight: float = 0.5
     """Weight of log g (the MDN prior) against log h_p in the preshape objective."""
+    classifier_weight: float = 1.0
+    """Weight of log h_p in the preshape objective (the paper's 1); 0 turns h_p's term off
+    (an ablation: the candidates are then ranked by the prior and the table terms alone)."""
     paper_faithful: bool = False
     """Drop the table-aware term and check (the paper's objective)."""
     candidates: int = 32
@@ -220,7 +223,7 @@ def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_ob
 
     latent = models.encode(voxels)
     size_t = torch.as_tensor(size, dtype=torch.float32)[None]
-    lower, upper = models.lower, models.upper
+    lower, upper = po.within_joint_limits(models.lower, models.upper)
     table_z = World.default_table_top()
     if config.method == "heuristic":
         x0 = heuristic_draws(
@@ -241,7 +244,11 @@ def _rank_preshapes(config: PlanPreshapeConfig, models, voxels, size, T_world_ob
             .double()
             .numpy()
         )
-    weights = po.ObjectiveWeights(prior=config.prior_weight, table_aware=not config.paper_faithful)
+    weights = po.ObjectiveWeights(
+        prior=config.prior_weight,
+        classifier=config.classifier_weight,
+        table_aware=not config.paper_faithful,
+    )
     objective = po.PreshapeObjective(
         models.h_p,
         models.g,
@@ -382,6 +389,10 @@ def _validate(config: PlanPreshapeConfig) -> None:
         raise InputError("--samples and --candidates must be at least 1")
     if config.contact_checks < 0:
         raise InputError("--contact-checks must be 0 or more")
+    for name in ("prior_weight", "classifier_weight"):
+        weight = getattr(config, name)
+        if not (math.isfinite(weight) and weight >= 0.0):
+            raise InputError(f"{name} must be a finite number >= 0, got {weight}")
     if config.prefer_opposed < 1:
         raise InputError(f"--prefer-opposed must be at least 1, got {config.prefer_opposed}")
 

@@ -138,15 +138,19 @@ def _results(out: Path) -> list[dict[str, str]]:
 @pytest.mark.slow
 def test_evaluate_interrupted_at_ten_random_moments_equals_an_uninterrupted_run(tmp_path):
     reference = tmp_path / "reference"
+    started = time.perf_counter()
     done = _evaluate(reference)
     _, stderr = done.communicate(timeout=900)
     assert done.returncode == 0, stderr
+    duration = time.perf_counter() - started  # its two scenes, start-up and writing included
     out = tmp_path / "interrupted"
     rng = np.random.default_rng(1)
     interrupts = 0
     while interrupts < 10:
         run = _evaluate(out)
-        time.sleep(float(rng.uniform(4.0, 25.0)))
+        # a moment in the first 30 % of an uninterrupted run (start-up, the first scene, a
+        # write), so that most interrupts come before the run ends, whatever the machine's speed
+        time.sleep(float(rng.uniform(0.05, 0.3)) * duration)
         if run.poll() is not None:
             break
         stderr = _interrupt(run)

@@ -28,7 +28,7 @@ def scene_run(tmp_path_factory):
     return run
 
 
-def _objective(models, scene_run, table_aware=True):
+def _objective(models, scene_run, table_aware=True, **weights):
     from stages.io.run_files import read_scene, read_voxels
     from stages.robot.kinematics import HandKinematics
 
@@ -36,7 +36,7 @@ def _objective(models, scene_run, table_aware=True):
     latent = models.encode(read_voxels(scene_run))
     size = torch.tensor([scene["perception"]["size"]], dtype=torch.float32)
     ctx = po.ObjectContext(latent, size, np.array(scene["perception"]["T_world_object"]), 0.0)
-    weights = po.ObjectiveWeights(table_aware=table_aware)
+    weights = po.ObjectiveWeights(table_aware=table_aware, **weights)
     return po.PreshapeObjective(models.h_p, models.g, HandKinematics(), ctx, weights)
 
 
@@ -49,6 +49,18 @@ def test_optimiser_improves_every_start_and_respects_bounds(tiny_models, scene_r
     assert result.total.sum() > result.total0.sum()
     assert (result.total >= result.total0 - 1e-6).all()
     assert (result.x >= models.lower - 1e-12).all() and (result.x <= models.upper + 1e-12).all()
+
+
+def test_the_classifier_weight_scales_h_ps_term_and_zero_drops_it(tiny_models, scene_run):
+    models = load_planning_models(tiny_models)
+    rng = np.random.default_rng(1)
+    x = torch.as_tensor(rng.uniform(models.lower, models.upper, (5, 14)))
+    paper = _objective(models, scene_run, table_aware=False).terms(x)
+    expected = paper["log_hp"] + 0.5 * paper["log_g"]  # the paper's log h_p + 0.5 log g
+    torch.testing.assert_close(paper["total"], expected, rtol=0, atol=0)
+    without = _objective(models, scene_run, table_aware=False, classifier=0.0).terms(x)
+    torch.testing.assert_close(without["total"], 0.5 * paper["log_g"], rtol=0, atol=0)
+    assert not torch.equal(without["total"], paper["total"])
 
 
 def test_table_term_penalises_a_hand_below_the_table(tiny_models, scene_run):
@@ -179,6 +191,21 @@ def test_a_record_of_a_removed_option_loads_only_with_its_old_default(tmp_path):
     for key, value in (("pool_score", "weight"), ("opposition", True)):
         with pytest.raises(InputError, match=f"{key} = .* was removed"):
             plan_preshape.replan_config({}, tmp_path, None, 3, {**recorded, key: value})
+
+
+def test_the_planners_box_keeps_the_joints_within_the_hands_limits():
+    from stages.robot.description import hand_joint_limits
+
+    limits = hand_joint_limits()[[0, 1, 4, 5, 8, 9, 12, 13]]
+    lower, upper = np.full(14, -5.0), np.full(14, 5.0)
+    narrowed = po.within_joint_limits(lower, upper)
+    np.testing.assert_array_equal(narrowed[0][6:], limits[:, 0])
+    np.testing.assert_array_equal(narrowed[1][6:], limits[:, 1])
+    np.testing.assert_array_equal(narrowed[0][:6], lower[:6])  # the palm pose is not a joint
+    inside = (limits[:, 0] + 0.1, limits[:, 1] - 0.1)
+    box = (np.r_[lower[:6], inside[0]], np.r_[upper[:6], inside[1]])
+    for kept, given in zip(po.within_joint_limits(*box), box, strict=True):
+        np.testing.assert_array_equal(kept, given)  # a box inside the limits, value for value
 
 
 def test_bad_inputs_are_refused(tiny_models, scene_run, tmp_path):

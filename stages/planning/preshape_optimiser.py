@@ -63,6 +63,20 @@ def pose_matrix(palm_pose: torch.Tensor) -> torch.Tensor:
     return T
 
 
+def within_joint_limits(lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The preshape box ``[lower, upper]`` (14,) (palm pose m / rad, then joints 0 and 1 of
+    each finger, rad) with its joint bounds narrowed to the hand's URDF limits: a box learned
+    from preshapes outside them (synthetic data, say) would let the planner command joints the
+    hand cannot take. A box inside the limits is returned unchanged, value for value."""
+    from stages.robot.description import hand_joint_limits
+
+    limits = hand_joint_limits()[[4 * f + j for f in range(4) for j in (0, 1)]]  # (8, 2)
+    lower, upper = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    lower[6:] = np.maximum(lower[6:], limits[:, 0])
+    upper[6:] = np.minimum(upper[6:], limits[:, 1])
+    return lower, upper
+
+
 def hand_joints(preshape_joints: torch.Tensor, distal: float = DISTAL_JOINTS) -> torch.Tensor:
     """(B, 16) hand joints from (B, 8) preshape joints (0 and 1 of each finger), distal fixed."""
     b = preshape_joints.shape[0]
@@ -94,6 +108,9 @@ class ObjectiveWeights:
 
     prior: float = 0.5
     """w on log g (paper: 0.5)."""
+    classifier: float = 1.0
+    """Weight on log h_p (paper: 1); 0 leaves the prior and the table terms alone (the
+    ablation of h_p's term)."""
     table_aware: bool = True
     table: float = 1e5
     """per m² of height violation (1 cm under the margin costs 10, as much as e^-10 in h_p)."""
@@ -176,7 +193,7 @@ class PreshapeObjective:
         xf = x.to(torch.float32)
         log_hp = self.h_p.log_probability(latent, size, xf[:, :6], xf[:, 6:]).to(x.dtype)
         log_g = self.g.log_prob(latent, size, xf).to(x.dtype)
-        total = log_hp + self.w.prior * log_g
+        total = self.w.classifier * log_hp + self.w.prior * log_g
         table = torch.zeros_like(total)
         box = torch.zeros_like(total)
         if self.w.table_aware:
