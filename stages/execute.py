@@ -255,6 +255,7 @@ def _execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     from stages.objects.checks import check_physics
     from stages.sim.config import load_sim_config
 
+    t_read = time.perf_counter()  # the stage's own time: from reading its inputs (as the planners)
     run_dir = Path(cfg.run)
     scene, preshape, contact = read_scene(run_dir), read_preshape(run_dir), read_contact(run_dir)
     check_plans(run_dir)  # the plans were made from this scene (a stale one: one line, exit 2)
@@ -280,7 +281,7 @@ def _execute_once(cfg: ExecuteConfig) -> dict[str, Any]:
     if reason is not None:
         outcome.update(status="not_executed", reason=reason)
     else:
-        outcome.update(_execute(cfg, sim, run_dir, scene, preshape, contact))
+        outcome.update(_execute(cfg, sim, run_dir, scene, preshape, contact, t_read))
     write_json_file(outcome_path, OUTCOME_SCHEMA, outcome)
     from stages.show import SHOW_FILE
 
@@ -417,8 +418,17 @@ def _write_pictures(
 
 
 def _execute(
-    cfg: ExecuteConfig, sim, run_dir: Path, scene: dict, preshape: dict, contact: dict
+    cfg: ExecuteConfig,
+    sim,
+    run_dir: Path,
+    scene: dict,
+    preshape: dict,
+    contact: dict,
+    t_read: float,
 ) -> dict[str, Any]:
+    """The episode of a usable plan and its files; ``t_read``: ``perf_counter`` when the stage
+    began reading its inputs (``timing.inputs``: reading and checking them; ``timing.total``:
+    everything from there to the pictures)."""
     from stages.io.episode import EPISODE_FILE, write_episode
 
     t_start = time.perf_counter()
@@ -453,5 +463,6 @@ def _execute(
         from stages.show import SHOW_FILE
 
         files.append(SHOW_FILE)  # drawn once outcome.json is written (_execute_once)
-    result["timing"]["total"] = time.perf_counter() - t_start
+    result["timing"]["inputs"] = t_start - t_read
+    result["timing"]["total"] = time.perf_counter() - t_read
     return result

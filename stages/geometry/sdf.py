@@ -15,15 +15,17 @@ mesh of baseline B4 (:mod:`stages.planning.visible_mesh`) plug into the planner 
 from __future__ import annotations
 
 import logging
-from typing import Literal, NamedTuple, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal, NamedTuple, Protocol, runtime_checkable
 
-import igl
 import numpy as np
-import trimesh
 
 # the exception tree sits below every floor (it imports nothing); see stages.geometry.rigid
 from stages.errors import InputError
 from stages.geometry.rigid import as_rigid_transform
+
+if TYPE_CHECKING:  # libigl and trimesh load with the first MeshSDF (PointSDF needs neither)
+    import igl
+    import trimesh
 
 __all__ = [
     "ON_SURFACE",
@@ -99,6 +101,9 @@ class MeshSDF:
         T_world_mesh: np.ndarray | None = None,
         sign: Literal["fast_winding_number", "winding_number"] = "fast_winding_number",
     ):
+        import igl
+        import trimesh
+
         if not isinstance(mesh, trimesh.Trimesh):
             raise InputError(f"MeshSDF needs a trimesh.Trimesh, got {type(mesh).__name__}")
         if len(mesh.faces) == 0:
@@ -150,6 +155,8 @@ class MeshSDF:
     def _winding(self, q_mesh: np.ndarray) -> np.ndarray:
         if self._fwn is not None:
             return self._fwn.winding_number(q_mesh)
+        import igl
+
         return igl.winding_number(self.vertices, self.faces, q_mesh)
 
     def query(self, points: np.ndarray) -> DistanceQuery:

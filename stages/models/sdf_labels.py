@@ -34,12 +34,15 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from stages.errors import InputError
 from stages.geometry.sdf import MeshSDF
+
+if TYPE_CHECKING:  # trimesh loads with the first labels made (PointSDF's queries need none)
+    import trimesh
 
 log = logging.getLogger(__name__)
 
@@ -184,6 +187,8 @@ def make_sdf_labels(
         :class:`SDFLabels`: cloud (1000, 3), queries (3072, 3), labels (3072,), surface
         (1024, 3), all normalised, plus the frame's ``centre`` (3,) m and ``scale`` (1/m).
     """
+    import trimesh
+
     if not isinstance(mesh, trimesh.Trimesh):
         raise InputError(f"make_sdf_labels needs a trimesh.Trimesh, got {type(mesh).__name__}")
     cloud, frame = normalise_cloud(cloud_world, rng)

@@ -223,7 +223,7 @@ class FitLimits:
 def fit_limits(sim: SimConfig | None = None) -> FitLimits:
     """The size limits of an object in the scene of ``sim`` (default: the built-in config)."""
     from stages.perception.cloud import Workspace
-    from stages.perception.perceive import PerceptionConfig
+    from stages.perception.segmentation import SegmentationConfig
     from stages.sim.config import SimConfig
 
     sim = SimConfig() if sim is None else sim
@@ -236,7 +236,7 @@ def fit_limits(sim: SimConfig | None = None) -> FitLimits:
     cx, cy = (float(v) for v in sim.table.center_xy)
     sx, sy = float(sim.table.size[0]), float(sim.table.size[1])
     edge = min(cx + sx / 2 - x, x - (cx - sx / 2), cy + sy / 2 - y, y - (cy - sy / 2))
-    seg = PerceptionConfig().segmentation
+    seg = SegmentationConfig()  # PerceptionConfig's default segmentation
     return FitLimits(
         min_height=float(seg.min_height),
         max_height=2.0 * min(below, above),  # the target sits at half the height
@@ -427,20 +427,22 @@ def check_contact_overrides(
     """InputError naming ``source`` when an ``object_contact.overrides`` entry (``names``)
     names no object of ``object_set`` nor of the built-in sets (a physics file may serve
     several sets, so an object of another set is not an error)."""
-    from stages.objects.registry import load_object_set
-    from stages.objects.train_set import DEFAULT_TRAIN, train_names
-    from stages.objects.ycb_like import ycb_like_names
+    from stages.objects.spec import load_spec  # the names alone (no meshes, no trimesh)
 
-    names = [name for name in names if name not in set(ycb_like_names())]
+    ycb_like = [spec.name for spec in load_spec("ycb_like.yaml")[1]]
+    names = [name for name in names if name not in set(ycb_like)]
     if not names:
         return  # (the built-in override, the foam brick's, is a ycb-like object)
+    from stages.objects.registry import load_object_set  # (the mesh sets: trimesh, scipy)
+    from stages.objects.train_set import DEFAULT_TRAIN, train_names
+
     in_use = list(load_object_set(object_set))
     known = set(in_use) | set(train_names(DEFAULT_TRAIN))
     unknown = [name for name in names if name not in known]
     if unknown:
         listed = _listing(in_use)
         if str(object_set) != "ycb-like":
-            listed += f"; in ycb-like: {_listing(ycb_like_names())}"
+            listed += f"; in ycb-like: {_listing(ycb_like)}"
         raise InputError(
             f"{source}: object_contact.overrides names unknown object {unknown[0]!r} "
             f"(names are exact); known in {object_set}: {listed}"
