@@ -150,6 +150,26 @@ def _execution_record(config: CollectConfig) -> dict:
     }
 
 
+def _canonical_execution(record: dict) -> dict:
+    """A file's recorded execution ``record`` as :func:`_execution_record` writes it now: its
+    episode settings read back through :class:`EpisodeConfig` (a field removed since is dropped
+    when it holds its old default, :func:`stages.config.config_from_record`), so that a file
+    collected before a removal that changed no behaviour still resumes. A record that does not
+    read back is returned as it is (and then differs)."""
+    from stages.collection.trial import TrialConfig
+    from stages.config import config_from_record
+    from stages.io.manifest import jsonable
+
+    episode = record.get("episode")
+    if not isinstance(episode, dict):
+        return record
+    try:
+        read = config_from_record(type(TrialConfig().episode), episode, where="episode")
+    except InputError:
+        return record
+    return {**record, "episode": jsonable(read)}
+
+
 def _validate(config: CollectConfig) -> tuple[float, ...]:
     """InputError (one line) for a bad count, back-off or executor; the back-offs."""
 
@@ -230,6 +250,7 @@ def run(config: CollectConfig, progress: Callable[[int, int, int], None] | None 
         _file_settings(config, len(names)),
         config.resume,
         execution=execution,
+        canonical=_canonical_execution,
     )
     try:  # workers = 0 runs the trials in this process (no pool to start)
         executor = TaskRunner(

@@ -168,3 +168,36 @@ def test_a_trial_whose_object_cannot_be_built_is_counted_not_raised(tmp_path):
     assert writer.n_grasps == 0 and writer.trials_done == 1
     assert int(writer.file.attrs["errors"]) == 1
     writer.close()
+
+
+def test_a_file_collected_before_a_field_was_removed_still_resumes(tmp_path):
+    """A file whose recorded episode settings hold a field removed since (the ``force``
+    squeeze's ``push``) at its old default resumes; at another value it is refused."""
+    import json
+
+    import h5py
+
+    from stages.collect import _canonical_execution, _execution_record, _file_settings
+    from stages.errors import InputError
+    from stages.io.grasp_dataset import GraspWriter
+
+    config = CollectConfig(objects="train", grasps=4, out=tmp_path / "g.h5", chunk=2)
+    execution, settings = _execution_record(config), _file_settings(config, 10)
+
+    def file_with(push: float):
+        out = tmp_path / f"push{push}.h5"
+        GraspWriter(out, "train", 0, settings, False, execution=execution).close()
+        old = json.loads(json.dumps(execution))
+        old["episode"]["squeeze"]["push"] = push  # as the code before the removal wrote it
+        with h5py.File(out, "a") as f:
+            f.attrs["execution"] = json.dumps(old)
+        return out
+
+    def resume(out):
+        GraspWriter(
+            out, "train", 0, settings, True, execution=execution, canonical=_canonical_execution
+        ).close()
+
+    resume(file_with(0.3))
+    with pytest.raises(InputError, match="other episode settings"):
+        resume(file_with(0.5))

@@ -41,6 +41,7 @@ import json
 import logging
 import os
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import h5py
@@ -145,6 +146,8 @@ class GraspWriter:
         resume: continue an existing file (else an existing file is refused).
         execution: how the trials execute (episode settings and physics, JSON-able); recorded
             in a new file, and a resumed file that records other settings is refused.
+        canonical: reads a file's recorded execution as this code writes it (e.g. without the
+            fields removed since, at their old defaults), before the comparison; None: as is.
     """
 
     def __init__(
@@ -155,8 +158,10 @@ class GraspWriter:
         config: dict,
         resume: bool,
         execution: dict | None = None,
+        canonical: Callable[[dict], dict] | None = None,
     ):
         self.path = Path(path)
+        self._canonical = canonical
         if self.path.exists() and not resume:
             raise InputError(_exists_message(self.path))
         self._lock = ArtifactLock(self.path).acquire()
@@ -216,7 +221,7 @@ class GraspWriter:
             _check_settings(self.path, file.attrs.get("config"), config)
             stored = file.attrs.get("execution")
             if execution is not None and stored is not None:
-                _check_execution(self.path, stored, execution)
+                _check_execution(self.path, stored, execution, self._canonical)
             committed, extra = _check_rows(file, self.path)
             trials_done = int(file.attrs.get("trials_done", 0))
         # validated: from here on the file is changed
@@ -332,14 +337,19 @@ def _check_settings(path: Path, stored, config: dict) -> None:
         )
 
 
-def _check_execution(path: Path, stored: str, execution: dict) -> None:
-    """InputError unless the ``execution`` attribute ``stored`` (JSON) equals ``execution``."""
+def _check_execution(
+    path: Path, stored: str, execution: dict, canonical: Callable[[dict], dict] | None = None
+) -> None:
+    """InputError unless the ``execution`` attribute ``stored`` (JSON), read through
+    ``canonical`` when given, equals ``execution``."""
     try:
         old = json.loads(stored)
     except (json.JSONDecodeError, TypeError):
         old = None
     if not isinstance(old, dict):
         raise InputError(f"{path} is damaged: its execution attribute is not a JSON object")
+    if canonical is not None:
+        old = canonical(old)
     changed = [k for k in execution if old.get(k) != execution[k]]
     if changed:
         raise InputError(
