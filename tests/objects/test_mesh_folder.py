@@ -149,3 +149,19 @@ def test_urdf_without_mass_or_collision(tmp_path):
     )
     with pytest.raises(InputError, match="gone.obj not found"):
         get_object(tmp_path, "thing")
+
+
+def test_a_mesh_folder_object_says_where_its_mass_and_category_came_from(tmp_path):
+    from stages.objects.ycb_like import ycb_like_object
+
+    can = trimesh.creation.cylinder(radius=0.051, height=0.139, sections=48)
+    can.apply_translation([0.0, 0.0, 0.0695])
+    _write_scan(tmp_path / "002_master_chef_can", can, ply=True)
+    _write_scan(tmp_path / "my_box", trimesh.creation.box(extents=(0.05, 0.06, 0.07)), ply=False)
+    chef = mesh_folder.provenance(get_object(tmp_path, "002_master_chef_can"))
+    assert chef.startswith("002_master_chef_can: mass 0.414 kg from YCB list (002_master_chef_can)")
+    assert chef.endswith("category tall from the YCB list")
+    mine = mesh_folder.provenance(get_object(tmp_path, "my_box"))
+    assert "from default density 500 kg/m^3 x hull volume (set <mass> in the folder's " in mine
+    assert "category low_profile from its height 7.0 cm (not a YCB object" in mine
+    assert mesh_folder.provenance(ycb_like_object("mustard")) is None  # a built-in set's
