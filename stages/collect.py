@@ -40,7 +40,7 @@ class CollectConfig:
     seed: int = 0
     """Seeds the trials: the order of the objects, and each trial's yaw and own seed."""
     workers: int = 2
-    """Worker processes (1 = run in this process)."""
+    """Worker processes (0 = run in this process)."""
     executor: str = "local"
     """``local`` (process pool) or ``ray``."""
     ray_address: str | None = None
