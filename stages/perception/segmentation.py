@@ -201,30 +201,46 @@ def segment_object(
     return Segmentation(object_indices, plane, len(inliers), n_clusters)
 
 
-def _inside_footprint(footprint: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
-    """(N,) bool: which of ``points_xy`` (N, 2) lie inside the convex hull of ``footprint``
-    (K, 2) (all False when the footprint is degenerate)."""
+def _footprint(points_xy: np.ndarray):
+    """The Delaunay triangulation of ``points_xy`` (K, 2), whose union is their convex hull;
+    None when they are degenerate (collinear, too few)."""
     from scipy.spatial import Delaunay, QhullError
 
     try:
-        return Delaunay(footprint).find_simplex(points_xy) >= 0
+        return Delaunay(points_xy)
     except (QhullError, ValueError):
+        return None
+
+
+def _inside(footprint, points_xy: np.ndarray) -> np.ndarray:
+    """(N,) bool: which of ``points_xy`` (N, 2) lie inside ``footprint`` (:func:`_footprint`;
+    all False for None)."""
+    if footprint is None:
         return np.zeros(len(points_xy), dtype=bool)
+    return footprint.find_simplex(points_xy) >= 0
+
+
+def _inside_footprint(footprint: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
+    """(N,) bool: which of ``points_xy`` (N, 2) lie inside the convex hull of ``footprint``
+    (K, 2) (all False when the footprint is degenerate)."""
+    return _inside(_footprint(footprint), points_xy)
 
 
 def _join_stacked(points: np.ndarray, labels: np.ndarray, best: int, overlap: float) -> np.ndarray:
     """(N,) bool: cluster ``best`` of ``points`` (N, 3) with ``labels`` (N,), and every other
     cluster at least ``overlap`` of whose points lie inside its horizontal footprint, or that
     holds ``overlap`` of its points inside its own (parts of one object stacked on one
-    footprint, the camera blind to what joins them)."""
+    footprint, the camera blind to what joins them). The best cluster's footprint is
+    triangulated once, not once per other cluster."""
     members = labels == best
     chosen_xy = points[members, :2]
+    chosen = _footprint(chosen_xy)
     for label in range(int(labels.max()) + 1):
         other = labels == label
         if label == best or not other.any():
             continue
         other_xy = points[other, :2]
-        over = _inside_footprint(chosen_xy, other_xy).mean() >= overlap
+        over = _inside(chosen, other_xy).mean() >= overlap
         under = _inside_footprint(other_xy, chosen_xy).mean() >= overlap
         if over or under:
             log.info("joined a cluster of %d points stacked on the object's footprint", other.sum())
