@@ -212,12 +212,23 @@ def _footprint(points_xy: np.ndarray):
         return None
 
 
+BOX_MARGIN = 1e-3
+"""m; points this far outside a footprint's bounding box are not asked of its triangulation
+(far beyond the tolerance of ``find_simplex``, which is of the order of 1e-13 of the
+footprint's size, so the answers are the same)."""
+
+
 def _inside(footprint, points_xy: np.ndarray) -> np.ndarray:
     """(N,) bool: which of ``points_xy`` (N, 2) lie inside ``footprint`` (:func:`_footprint`;
-    all False for None)."""
+    all False for None). Only the points within :data:`BOX_MARGIN` of its bounding box are
+    located in the triangulation."""
+    inside = np.zeros(len(points_xy), dtype=bool)
     if footprint is None:
-        return np.zeros(len(points_xy), dtype=bool)
-    return footprint.find_simplex(points_xy) >= 0
+        return inside
+    lo, hi = footprint.min_bound - BOX_MARGIN, footprint.max_bound + BOX_MARGIN
+    near = np.all((points_xy >= lo) & (points_xy <= hi), axis=1)
+    inside[near] = footprint.find_simplex(points_xy[near]) >= 0
+    return inside
 
 
 def _inside_footprint(footprint: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
@@ -241,8 +252,7 @@ def _join_stacked(points: np.ndarray, labels: np.ndarray, best: int, overlap: fl
             continue
         other_xy = points[other, :2]
         over = _inside(chosen, other_xy).mean() >= overlap
-        under = _inside_footprint(other_xy, chosen_xy).mean() >= overlap
-        if over or under:
+        if over or _inside_footprint(other_xy, chosen_xy).mean() >= overlap:
             log.info("joined a cluster of %d points stacked on the object's footprint", other.sum())
             members |= other
     return members
