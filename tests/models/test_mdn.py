@@ -29,7 +29,7 @@ def _draw_known(n: int, gen: torch.Generator) -> torch.Tensor:
 
 
 @pytest.fixture(scope="module")
-def fitted():
+def fitted(fit_mdn):
     """An MDN fitted to 4000 draws of the known mixture for one object (constant context)."""
     torch.set_num_threads(1)
     gen = torch.Generator().manual_seed(5)
@@ -37,14 +37,7 @@ def fitted():
     data = _draw_known(4000, gen)
     latent = torch.randn(1, 100, generator=gen)
     size = torch.tensor([[0.06, 0.08, 0.2]])
-    model = MixtureDensityNetwork()
-    model.fit_normaliser(data)
-    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    for _ in range(500):
-        idx = torch.randint(0, data.shape[0], (256,), generator=gen)
-        opt.zero_grad()
-        model.nll_loss(latent.expand(256, -1), size.expand(256, -1), data[idx]).backward()
-        opt.step()
+    model = fit_mdn(MixtureDensityNetwork(), latent, size, data, gen, steps=500, batch=256)
     return model, latent, size
 
 

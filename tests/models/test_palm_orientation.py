@@ -122,7 +122,7 @@ def _top_grasps_across_the_seam(n: int, gen: torch.Generator) -> torch.Tensor:
         ),
     ],
 )
-def test_exact_angles_do_not_collapse_g(orientation):
+def test_exact_angles_do_not_collapse_g(orientation, fit_mdn):
     """Fitted on exact pitch and yaw (with the yaw seam and a spin across it), g keeps its
     pitch and yaw stds at a width the arm can execute, and a preshape within the arm's
     rotation tolerance of a training one (a tilt of half a degree) costs under 2 nats."""
@@ -131,13 +131,7 @@ def test_exact_angles_do_not_collapse_g(orientation):
     data = _top_grasps_across_the_seam(2000, gen)
     latent, size = torch.randn(1, 100, generator=gen), torch.tensor([[0.06, 0.08, 0.2]])
     model = MixtureDensityNetwork(orientation=orientation)
-    model.fit_normaliser(data)
-    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    for _ in range(400):
-        idx = torch.randint(0, data.shape[0], (128,), generator=gen)
-        opt.zero_grad()
-        model.nll_loss(latent.expand(128, -1), size.expand(128, -1), data[idx]).backward()
-        opt.step()
+    fit_mdn(model, latent, size, data, gen, steps=400, batch=128)
     with torch.no_grad():
         logits, _, log_stds = model(latent, size)
         top = torch.argmax(logits[0])
