@@ -34,6 +34,7 @@ from stages.io.run_files import (
     CONTACT_FILE,
     CONTACT_SCHEMA,
     PRESHAPE_FILE,
+    read_contact,
     read_preshape,
     read_scene,
     write_json_file,
@@ -99,6 +100,26 @@ class PlanContactConfig:
     def uses_link_clearance(self) -> bool:
         """Whether the solves keep the links off SDF^."""
         return bool(self.link_clearance)
+
+
+def replan_config(first_run: Path, run: Path, models: Path | None, seed: int) -> PlanContactConfig:
+    """The config that plans contacts in run folder ``run`` with ``seed`` as they were planned
+    in ``first_run``: the config its ``contact.json`` manifest records, every option kept
+    (``models`` replaces the recorded folder when given); for a folder without a manifest
+    (older than manifests, or written by another stage), the SDF^ source ``contact.json``
+    names and the defaults otherwise."""
+    from stages.config import config_from_record
+    from stages.io.manifest import recorded_config
+
+    changes: dict = {"run": run, "seed": seed}
+    if models is not None:
+        changes["models"] = models
+    recorded = recorded_config(Path(first_run) / CONTACT_FILE, "plan-contact")
+    if recorded is not None:
+        config = config_from_record(PlanContactConfig, recorded, where="contact manifest")
+        return replace(config, **changes)
+    sdf = read_contact(first_run).get("sdf") or PlanContactConfig.sdf
+    return PlanContactConfig(sdf=sdf, **changes)
 
 
 def _validate(config: PlanContactConfig) -> None:

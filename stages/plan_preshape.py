@@ -372,13 +372,9 @@ def replan_config(
 def recorded_config(run_dir: Path) -> dict | None:
     """The config record of ``run_dir``'s ``preshape.json`` manifest, when plan-preshape
     wrote one (None: no manifest, or another stage's, e.g. the oracle's)."""
-    from stages.io.manifest import read_manifest
+    from stages.io.manifest import recorded_config as manifest_config
 
-    manifest = read_manifest(Path(run_dir) / PRESHAPE_FILE)
-    if manifest is None or manifest.get("stage") != "plan-preshape":
-        return None
-    config = manifest.get("config")
-    return config if isinstance(config, dict) else None
+    return manifest_config(Path(run_dir) / PRESHAPE_FILE, "plan-preshape")
 
 
 def _validate(config: PlanPreshapeConfig) -> None:

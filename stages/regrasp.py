@@ -5,8 +5,9 @@ stops there. With ``regrasp = N``, a rejected attempt is followed by up to N new
 each in its own run folder ``DIR/regrasp-k/`` holding a copy of the scene: a new preshape
 (``plan-preshape`` with seed ``seed + k`` and every other option of the first attempt's
 plan, as its ``preshape.json`` manifest records them: new draws, so a different optimum), a
-new contact plan on the same SDF^ source, and a fresh execution with the same settings (the
-world is rebuilt from the scene, as if the hand had opened and backed off). It stops at the
+new contact plan with every option of the first one (its ``contact.json`` manifest), and a
+fresh execution with the same settings (the world is rebuilt from the scene, as if the hand
+had opened and backed off). It stops at the
 first attempt that is not rejected. ``DIR/regrasp.json`` lists the attempts;
 ``DIR/outcome.json`` stays the first attempt's. A first preshape that no plan-preshape method
 made (the oracle's) is not replanned.
@@ -20,7 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from stages.io.atomic import write_text
-from stages.io.run_files import REGRASP_FILE, SCENE_FILES, read_contact, read_preshape
+from stages.io.run_files import REGRASP_FILE, SCENE_FILES, read_preshape
 
 
 def regrasp(config, first_outcome: dict) -> list[dict]:
@@ -37,7 +38,6 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
     from stages import execute, plan_contact, plan_preshape
 
     run = Path(config.run)
-    sdf_source = read_contact(run).get("sdf") or "pointsdf"
     first_preshape = read_preshape(run)
     recorded = plan_preshape.recorded_config(run)  # every plan-preshape option of the first
     history = [
@@ -63,11 +63,7 @@ def regrasp(config, first_outcome: dict) -> list[dict]:
         pre = plan_preshape.run(
             plan_preshape.replan_config(first_preshape, folder, config.models, seed, recorded)
         )
-        con = plan_contact.run(
-            plan_contact.PlanContactConfig(
-                run=folder, sdf=sdf_source, models=config.models, seed=seed
-            )
-        )
+        con = plan_contact.run(plan_contact.replan_config(run, folder, config.models, seed))
         outcome = execute.execute_once(replace(config, run=folder, seed=seed, regrasp=0))
         history.append(
             {

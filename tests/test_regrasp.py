@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 from stages import execute, plan_contact, plan_preshape
 from stages.regrasp import regrasp
@@ -75,3 +76,41 @@ def test_an_oracle_preshape_is_not_replanned(tmp_path, monkeypatch):
     monkeypatch.setattr(plan_preshape, "run", never)
     history = regrasp(execute.ExecuteConfig(run=run, regrasp=2), {"status": "rejected"})
     assert len(history) == 1 and (run / "regrasp.json").is_file()
+
+
+def test_a_regrasp_plans_contacts_with_every_option_of_the_first_plan(tmp_path, monkeypatch):
+    """The first contact plan's manifest records its options (here not the defaults): each new
+    attempt plans with them, on its own folder and seed, not with the defaults."""
+    from stages.io.manifest import write_manifest
+
+    run = _run_folder(tmp_path)
+    first = plan_contact.PlanContactConfig(
+        run=run,
+        sdf="visible-mesh",
+        alpha="zero",
+        polish=False,
+        table_clearance=None,
+        link_clearance=True,
+        seed=4,
+    )
+    write_manifest(run / "contact.json", "plan-contact", first, {}, first.seed)
+    configs = []
+    monkeypatch.setattr(plan_preshape, "run", lambda c: {"status": "ok"})
+    monkeypatch.setattr(plan_contact, "run", lambda c: configs.append(c) or {"status": "converged"})
+    monkeypatch.setattr(execute, "execute_once", lambda c: {"status": "rejected"})
+    regrasp(execute.ExecuteConfig(run=run, seed=4, regrasp=2), {"status": "rejected"})
+    assert configs == [replace(first, run=run / f"regrasp-{k}", seed=4 + k) for k in (1, 2)]
+
+
+def test_a_first_plan_without_a_manifest_keeps_its_sdf_source(tmp_path, monkeypatch):
+    run = _run_folder(tmp_path)
+    contact = json.loads((run / "contact.json").read_text())
+    (run / "contact.json").write_text(json.dumps({**contact, "sdf": "true-mesh"}))
+    configs = []
+    monkeypatch.setattr(plan_preshape, "run", lambda c: {"status": "ok"})
+    monkeypatch.setattr(plan_contact, "run", lambda c: configs.append(c) or {"status": "converged"})
+    monkeypatch.setattr(execute, "execute_once", lambda c: {"status": "lifted"})
+    regrasp(execute.ExecuteConfig(run=run, seed=0, regrasp=1), {"status": "rejected"})
+    assert configs == [
+        plan_contact.PlanContactConfig(run=run / "regrasp-1", sdf="true-mesh", seed=1)
+    ]

@@ -29,9 +29,15 @@ from stages.control.squeeze import (
 )
 from stages.errors import InputError
 
-SENSING_SEED = 0
-"""Seed of the BioTacs' contact-location noise drawn when the ``sensed`` grip takes over (one
-fixed stream per episode)."""
+SENSING_STREAM = 1
+"""The BioTacs' contact-location noise drawn when the ``sensed`` grip takes over comes from
+the stream ``(world seed, SENSING_STREAM)``: it varies with the episode's seed and is
+independent of the skins' pressure noise (seeded with the world seed alone)."""
+
+
+def sensing_rng(world_seed: int) -> np.random.Generator:
+    """The generator of the sensed contacts' noise in a world seeded with ``world_seed``."""
+    return np.random.default_rng([world_seed, SENSING_STREAM])
 
 
 # ----------------------------------------------------------------------------- commands
@@ -229,7 +235,7 @@ def _sensed(start: SqueezeStart) -> SqueezeDriver:
     world, T_world_palm = start.world, start.T_world_palm
     args = _grip_arguments(start)
     q_switch = world.hand_joint_positions()
-    rng = np.random.default_rng(SENSING_SEED)
+    rng = sensing_rng(world.seed)
     T_palm_world = np.linalg.inv(T_world_palm)
     sensed = sense_contacts(simulated_contacts(world, start.bodies), rng)
     sensed = sensed.in_frame(T_palm_world, "palm")

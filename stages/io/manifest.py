@@ -112,6 +112,16 @@ def read_manifest(artifact: str | Path) -> dict[str, Any] | None:
     return record
 
 
+def recorded_config(artifact: str | Path, stage: str) -> dict[str, Any] | None:
+    """The config record of ``artifact``'s manifest when ``stage`` wrote it (None: no
+    manifest, one of another stage, or one without a config table)."""
+    manifest = read_manifest(artifact)
+    if manifest is None or manifest.get("stage") != stage:
+        return None
+    config = manifest.get("config")
+    return config if isinstance(config, dict) else None
+
+
 def recorded_input_sha256(manifest: dict[str, Any], role: str) -> str | None:
     """The sha256 a manifest records for its input ``role`` (None when it records none)."""
     entry = manifest.get("inputs", {}).get(role)

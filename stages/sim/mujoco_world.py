@@ -223,6 +223,7 @@ class MujocoWorld(HandCommands):
 
         self._mj = mujoco
         self.config = config or SimConfig()
+        self.seed = seed
         if self.config.robot_contact.skin_contact_stiffness is not None:
             raise InputError(
                 "the MuJoCo engine does not model robot_contact.skin_contact_stiffness"
@@ -678,17 +679,17 @@ class MujocoWorld(HandCommands):
         self,
         q_hand: ArrayLike | None,
         q_arm: ArrayLike | None,
-        hand_efforts: ArrayLike | None,
         hand_torque: ArrayLike | None,
         hand_gains: tuple[ArrayLike, ArrayLike] | None,
         arm_next: ArrayLike | None,
     ) -> None:
         """As :meth:`stages.sim.world.World._command`: hand (16,) and arm (7,) position targets,
-        rad; ``hand_efforts`` (16,) N*m lower caps; with the joint PD a feedforward torque
+        rad, under the configured caps; with the joint PD a feedforward torque
         (16,) N*m and full gain matrices (16, 16); ``arm_next`` the arm's next command on a
         planned path."""
         if q_hand is not None:
-            caps = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
+            self._store_hand_command(q_hand, hand_torque, hand_gains)
+            caps = self.hand_efforts  # a cap set on hand_efforts holds from here
             if not np.array_equal(caps, self._hand_caps):
                 self._hand_caps = caps
                 self.model.actuator_forcerange[self._hand_act] = np.stack([-caps, caps], 1)

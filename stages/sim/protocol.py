@@ -62,6 +62,11 @@ class SimWorld(Protocol):
         ...
 
     @property
+    def seed(self) -> int:
+        """The seed of this world's sensor noise (the BioTacs' and the sensed contacts')."""
+        ...
+
+    @property
     def client(self) -> int | None:
         """The PyBullet client id the camera (:func:`stages.sim.camera.render`) draws from;
         None where the world is not PyBullet's (nothing can render it)."""

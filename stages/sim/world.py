@@ -73,7 +73,7 @@ def apply_skin_contact(rc: RobotContactConfig, client: int, body: int, link: int
 class HandCommands(abc.ABC):
     """The hand's command state shared by both engines' worlds: the position target (16,) rad,
     the feedforward torque (16,) N*m and full gain matrices (16, 16) of a joint-PD command, and
-    the effort caps (16,) N*m in force (``hand_efforts`` must hold the configured caps); the
+    the effort caps (16,) N*m in force (``hand_efforts``, the configured caps); the
     three drives' commands (:class:`stages.sim.protocol.SimWorld`), each a call of the world's
     ``_command``."""
 
@@ -95,14 +95,13 @@ class HandCommands(abc.ABC):
         self,
         q_hand: ArrayLike | None,
         q_arm: ArrayLike | None,
-        efforts: ArrayLike | None,
         torque: ArrayLike | None,
         gains: tuple[ArrayLike, ArrayLike] | None,
         arm_next: ArrayLike | None,
     ) -> None:
-        """The engine's command of the hand (``q_hand`` (16,) rad, None: none; ``efforts``
-        (16,) N*m lower caps or None; a joint-PD ``torque`` (16,) N*m and ``gains`` or None) and
-        the arm (``q_arm`` (7,) rad, ``arm_next`` (7,) rad or None)."""
+        """The engine's command of the hand (``q_hand`` (16,) rad, None: none; a joint-PD
+        ``torque`` (16,) N*m and ``gains`` or None) and the arm (``q_arm`` (7,) rad,
+        ``arm_next`` (7,) rad or None), under the configured caps."""
 
     def command_positions(
         self,
@@ -113,7 +112,7 @@ class HandCommands(abc.ABC):
     ) -> None:
         """As :meth:`stages.sim.protocol.SimWorld.command_positions`: position targets for
         the hand (16,) and/or the arm (7,) rad under the configured caps."""
-        self._command(q_hand, q_arm, None, None, None, arm_next)
+        self._command(q_hand, q_arm, None, None, arm_next)
 
     def command_torques(
         self,
@@ -129,7 +128,7 @@ class HandCommands(abc.ABC):
         configured diagonal ones; ValueError without the joint PD."""
         if not self._joint_pd:
             raise ValueError("a hand torque or gains need the joint PD (use_hand_joint_pd)")
-        self._command(q_hand, q_arm, None, torque, gains, arm_next)
+        self._command(q_hand, q_arm, torque, gains, arm_next)
 
     def hand_pd_gains(self) -> tuple[np.ndarray, np.ndarray]:
         """(16,) N*m/rad and (16,) N*m*s/rad, the joint PD's configured gains (Allegro order:
@@ -142,12 +141,10 @@ class HandCommands(abc.ABC):
     def _store_hand_command(
         self,
         q_hand: ArrayLike,
-        hand_efforts: ArrayLike | None,
         hand_torque: ArrayLike | None,
         hand_gains: tuple[ArrayLike, ArrayLike] | None,
-    ) -> np.ndarray:
-        """Keep a hand command (see :meth:`_command`); returns the caps (16,) N*m it runs
-        under."""
+    ) -> None:
+        """Keep a hand command (see :meth:`_command`)."""
         self._hand_torque = None if hand_torque is None else np.asarray(hand_torque, float)
         self._hand_stiffness, self._hand_damping = (
             (None, None)
@@ -155,10 +152,6 @@ class HandCommands(abc.ABC):
             else (np.asarray(hand_gains[0], float), np.asarray(hand_gains[1], float))
         )
         self._hand_target = np.asarray(q_hand, float).copy()
-        if hand_efforts is None:
-            return self.hand_efforts
-        caps: np.ndarray = np.minimum(np.asarray(hand_efforts, float), self.hand_efforts)
-        return caps
 
     def _make_setpoints(self) -> None:
         """The arm's and the hand's :class:`~stages.sim.setpoint.JointSetpoint` (the config's
@@ -241,6 +234,7 @@ class World(HandCommands):
         seed: int = 0,
     ):
         self.config = config or SimConfig()
+        self.seed = seed
         self.client = p.connect(p.DIRECT)
         c, phys = self.client, self.config.physics
         p.setGravity(0, 0, phys.gravity, physicsClientId=c)
@@ -535,14 +529,12 @@ class World(HandCommands):
         self,
         q_hand: ArrayLike | None,
         q_arm: ArrayLike | None,
-        hand_efforts: ArrayLike | None,
         hand_torque: ArrayLike | None,
         hand_gains: tuple[ArrayLike, ArrayLike] | None,
         arm_next: ArrayLike | None,
     ) -> None:
-        """Set position targets (rad) for the hand (16,) and/or arm (7,) motors; ``hand_efforts``
-        (16,) N*m caps the hand motors below their configured caps for this command (None:
-        the configured caps). Only with the joint PD: ``hand_torque`` (16,) N*m is added to its
+        """Set position targets (rad) for the hand (16,) and/or arm (7,) motors under their
+        configured caps. Only with the joint PD: ``hand_torque`` (16,) N*m is added to its
         torques before the caps (None: none), and ``hand_gains`` = (stiffness, damping), each
         (16, 16) N*m/rad and N*m*s/rad, replace its diagonal gains for this command (None: the
         configured gains). ``arm_next`` (7,) rad: the arm command after this one, when the arm
@@ -551,8 +543,8 @@ class World(HandCommands):
         (:meth:`command_positions`, :meth:`command_torques`) call it."""
         d = self.config.drive
         if q_hand is not None:
-            efforts = self._store_hand_command(q_hand, hand_efforts, hand_torque, hand_gains)
-            self._hand_caps = efforts
+            self._store_hand_command(q_hand, hand_torque, hand_gains)
+            self._hand_caps = self.hand_efforts  # a cap set on hand_efforts holds from here
             assert self._hand_target is not None
             self._hand_setpoint.command(self._hand_target)
             if not (self._joint_pd or d.smooth_targets):  # held servo target: set it once

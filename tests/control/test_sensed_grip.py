@@ -235,3 +235,19 @@ def test_the_mass_bound_is_the_volume_at_density_capped_by_the_payload():
     assert object_mass_bound(0.01, cfg) == cfg.payload
     assert object_mass_bound(float("nan"), cfg) == cfg.payload
     assert cfg.torque_grip and not cfg.needs_sdf
+
+
+def test_the_sensed_contacts_noise_follows_the_worlds_seed():
+    """Episodes with different seeds draw different location noise (one fixed stream for every
+    episode would correlate their errors), the same seed the same, and the stream is not the
+    skins' pressure-noise stream of the same world."""
+    from stages.control.squeezes import sensing_rng
+
+    def draws(seed):
+        return sensing_rng(seed).normal(size=8)
+
+    assert np.array_equal(draws(3), draws(3))
+    assert not np.allclose(draws(3), draws(4))
+    assert not np.allclose(draws(3), np.random.default_rng(3).normal(size=8))
+    with World(robot=None, seed=5) as world:
+        assert world.seed == 5
