@@ -45,6 +45,41 @@ def read_toml_config(path: str | Path) -> dict[str, Any]:
 def read_manifest_config(path: str | Path, stage: str) -> dict[str, Any]:
     """The ``config`` record of the manifest ``path`` (``<artifact>.manifest.json``) written by
     ``stage``; InputError (one line) when it is missing, not a manifest, or another stage's."""
+    return read_manifest_record(path, stage)["config"]
+
+
+def recorded_input(manifest: str | Path, role: str, option: str) -> Path | None:
+    """The file the manifest ``manifest`` records as its input ``role``, as it is here: the
+    recorded path (relative to the working directory, as written), else the file of that name
+    next to the manifest (checkpoints travel together); None when it records no such input.
+    InputError (one line, naming ``option``) when neither file is there or the file's sha256
+    is not the recorded one: a rerun ``--from`` the manifest would not be the same run."""
+    from stages.io.manifest import sha256_file
+
+    manifest = Path(manifest)
+    entry = json.loads(manifest.read_text()).get("inputs", {}).get(role)
+    if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
+        return None
+    recorded = Path(entry["path"])
+    candidates = [recorded, manifest.parent / recorded.name]
+    found = next((c for c in candidates if c.is_file()), None)
+    if found is None:
+        raise InputError(
+            f"--from {manifest}: its {role} {recorded} is not here; pass {option} FILE"
+        )
+    want = entry.get("sha256")
+    if want is not None and sha256_file(found) != want:
+        raise InputError(
+            f"--from {manifest}: {found} has changed since (its sha256 is not the recorded "
+            f"{want[:12]}...); pass {option} {found} to use it as it is"
+        )
+    return found
+
+
+def read_manifest_record(path: str | Path, stage: str) -> dict[str, Any]:
+    """The manifest ``path`` (``<artifact>.manifest.json``) written by ``stage``; InputError
+    (one line) when it is missing, not a manifest, has no config record or is another
+    stage's."""
     path = Path(path)
     if not path.name.endswith(MANIFEST_SUFFIX):
         raise InputError(f"--from {path}: not a manifest (<artifact>{MANIFEST_SUFFIX})")
@@ -58,7 +93,7 @@ def read_manifest_config(path: str | Path, stage: str) -> dict[str, Any]:
         raise InputError(f"--from {path}: no config record")
     if record.get("stage") != stage:
         raise InputError(f"--from {path}: written by {record.get('stage')!r}, not by {stage!r}")
-    return record["config"]
+    return record
 
 
 def manifest_artifact(path: str | Path) -> Path:

@@ -28,6 +28,7 @@ from stages.config import (
     nest,
     read_manifest_config,
     read_toml_config,
+    recorded_input,
 )
 from stages.errors import InputError
 from vtgrasp_cli.options import plain
@@ -84,6 +85,10 @@ class StageOptions:
     """``--from`` manifest -> the fields that say where the rerun writes."""
     not_fields: tuple[str, ...] = ()
     """Parameters that set no field (presets applied after, output switches)."""
+    recorded_inputs: Mapping[str, str] = field(default_factory=dict)
+    """Parameter name -> the manifest input role (``inputs`` of the manifest) that ``--from``
+    takes it from when neither the command line nor a ``--config`` file sets it: the file must
+    be the recorded one (its sha256), found at its recorded path or next to the manifest."""
 
 
 def given(ctx: typer.Context, name: str) -> bool:
@@ -111,21 +116,53 @@ def build_config(ctx: typer.Context, spec: StageOptions) -> Any:
     record: dict[str, Any] = {}
     source = "options"
     manifest = ctx.params.get("from_manifest")
+    files = [read_toml_config(f) for f in ctx.params.get("config_file") or ()]
+    cli = command_line_fields(ctx, spec)
     if manifest is not None:
         manifest = Path(manifest)
         record = deep_merge(
             read_manifest_config(manifest, spec.stage), nest(spec.location(manifest))
         )
+        record = deep_merge(record, nest(_manifest_inputs(ctx, spec, manifest, files, cli)))
         source = f"--from {manifest}"
-    for config_file in ctx.params.get("config_file") or ():
-        record = deep_merge(record, read_toml_config(config_file))
+    for config_file, table in zip(ctx.params.get("config_file") or (), files, strict=True):
+        record = deep_merge(record, table)
         source = f"--config {config_file}"
-    record = deep_merge(record, nest(command_line_fields(ctx, spec)))
+    record = deep_merge(record, nest(cli))
     _check_required(ctx, spec, record)
     config = config_from_record(spec.config_class, record, where=source)
     options = {p.name: p.opts[0] for p in ctx.command.params if p.opts}
     check_seeds(config, {path: options.get(param, path) for param, path in spec.fields.items()})
     return config
+
+
+def _manifest_inputs(
+    ctx: typer.Context,
+    spec: StageOptions,
+    manifest: Path,
+    files: list[dict[str, Any]],
+    cli: Mapping[str, Any],
+) -> dict[str, Any]:
+    """``{field path: file}`` of the inputs ``--from`` takes from the manifest: those of
+    :attr:`StageOptions.recorded_inputs` that no ``--config`` file or option sets."""
+    options = {p.name: p.opts[0] for p in ctx.command.params if p.opts}
+    found: dict[str, Any] = {}
+    for param, role in spec.recorded_inputs.items():
+        path = spec.fields[param]
+        if path in cli or any(_has_path(table, path) for table in files):
+            continue
+        recorded = recorded_input(manifest, role, options.get(param, param))
+        if recorded is not None:
+            found[path] = recorded
+    return found
+
+
+def _has_path(table: Mapping[str, Any], path: str) -> bool:
+    """Whether a nested ``table`` sets the dotted field ``path``."""
+    head, _, rest = path.partition(".")
+    if head not in table:
+        return False
+    return not rest or (isinstance(table[head], Mapping) and _has_path(table[head], rest))
 
 
 def _check_required(ctx: typer.Context, spec: StageOptions, record: Mapping[str, Any]) -> None:

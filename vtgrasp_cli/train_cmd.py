@@ -31,6 +31,7 @@ TRAIN_AUTOENCODER = StageOptions(
         for name in ("data", "out", "epochs", "batch_size", "val_fraction", "seed", "restart")
     },
     location=artifact_out,
+    recorded_inputs={"data": "data"},
 )
 TRAIN_CLASSIFIERS = StageOptions(
     stage="train-classifiers",
@@ -50,9 +51,10 @@ TRAIN_CLASSIFIERS = StageOptions(
         )
     },
     location=artifact_out,
+    recorded_inputs={"data": "data", "autoencoder": "autoencoder"},
 )
-"""Which option sets which field of the trainers' configs (their manifests record the
-training settings, not the data: ``--from`` a checkpoint's manifest needs ``--data``)."""
+"""Which option sets which field of the trainers' configs (``--from`` a checkpoint's manifest
+trains on the inputs it records, when those files are here unchanged)."""
 
 
 def epoch_progress(title: str, total: int, keys: tuple[str, ...]) -> tuple[Progress, Callable]:

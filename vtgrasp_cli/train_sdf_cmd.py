@@ -60,9 +60,10 @@ TRAIN_SDF = StageOptions(
         "query_embed": int,
     },
     location=artifact_out,
+    recorded_inputs={"data": "data"},
 )
-"""Which option sets which field of :class:`TrainSDFConfig` (its manifest records the
-training settings, not the data: ``--from`` a checkpoint's manifest needs ``--data``)."""
+"""Which option sets which field of :class:`TrainSDFConfig` (``--from`` a
+checkpoint's manifest trains on the data it records, when that file is here unchanged)."""
 EVAL_SDF = StageOptions(
     stage="eval-sdf",
     config_class=EvalSDFConfig,

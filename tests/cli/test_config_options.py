@@ -216,3 +216,69 @@ def test_a_nested_default_is_the_templates_not_its_class():
 
     value = field_default(EvaluateConfig, "execute.episode.hc_threshold")
     assert value == EvaluateConfig(out=Path("x")).execute.episode.hc_threshold == 0.0
+
+
+def _checkpoint_manifest(folder: Path, data: Path, autoencoder: Path) -> Path:
+    """A train-classifiers manifest as the trainers write it: its inputs recorded with their
+    sha256 (the autoencoder under another folder, as the shipped one is)."""
+    from stages.io.manifest import sha256_file
+
+    folder.mkdir(exist_ok=True)
+    path = folder / "classifiers.pt.manifest.json"
+    record = {
+        "stage": "train-classifiers",
+        "config": {"epochs": 3, "val_fraction": 0.2},
+        "inputs": {
+            "data": {"path": str(data), "sha256": sha256_file(data)},
+            "autoencoder": {
+                "path": str(Path("elsewhere") / autoencoder.name),
+                "sha256": sha256_file(autoencoder),
+            },
+        },
+    }
+    path.write_text(json.dumps(record))
+    return path
+
+
+@pytest.fixture
+def trained(monkeypatch):
+    """train-classifiers' stage replaced by one that records its config."""
+    from stages import train_classifiers
+
+    seen = []
+    monkeypatch.setattr(train_classifiers, "run", lambda c, **kw: seen.append(c) or c.out)
+    return seen
+
+
+def test_from_a_checkpoints_manifest_trains_on_the_inputs_it_records(tmp_path, trained):
+    """Without ``--data``: the recorded data file, and the autoencoder found next to the
+    manifest (its recorded folder is not here), both checked by sha256."""
+    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
+    data.write_bytes(b"grasps")
+    ckpt.mkdir()
+    (ckpt / "autoencoder.pt").write_bytes(b"weights")
+    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    assert main(["train-classifiers", "--from", str(manifest)]) == 0
+    (config,) = trained
+    assert (config.data, config.autoencoder) == (data, ckpt / "autoencoder.pt")
+    assert (config.epochs, config.out) == (3, ckpt / "classifiers.pt")
+
+
+def test_from_a_manifest_whose_data_changed_or_went_is_one_line(tmp_path, trained, capsys):
+    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
+    data.write_bytes(b"grasps")
+    ckpt.mkdir()
+    (ckpt / "autoencoder.pt").write_bytes(b"weights")
+    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    data.write_bytes(b"more grasps")  # recollected since
+    assert main(["train-classifiers", "--from", str(manifest)]) == 2
+    err = capsys.readouterr().err
+    assert "has changed since" in err and "--data" in err and len(err.strip().splitlines()) == 1
+    # the file as it is, named on the command line: no check
+    assert main(["train-classifiers", "--from", str(manifest), "--data", str(data)]) == 0
+    data.unlink()
+    other = tmp_path / "other.h5"
+    other.write_bytes(b"x")
+    assert main(["train-classifiers", "--from", str(manifest)]) == 2
+    assert "is not here; pass --data FILE" in capsys.readouterr().err
+    assert [c.data for c in trained] == [data]
