@@ -154,7 +154,12 @@ class TaskRunner:
         if self._pool is None or self.fresh_process:
             self.close()
             self._pool = self._new_pool()
-        return list(self._pool.map(self.fn, tasks))
+        # not ``pool.map``: on an interrupt its iterator cancels the unstarted futures from
+        # this thread, and when the workers are then stopped (:meth:`close`) CPython 3.11's
+        # manager thread sets an exception on those cancelled futures (InvalidStateError,
+        # printed as a traceback); left alone, they are cancelled by the pool's own shutdown
+        futures = [self._pool.submit(self.fn, task) for task in tasks]
+        return [future.result() for future in futures]
 
     def as_completed(self, tasks: Sequence[Any]) -> Iterator[tuple[int, Any, str | None]]:
         """``(index, result, None)`` as tasks finish, or ``(index, None, message)`` for a task

@@ -113,3 +113,42 @@ def test_pool_workers_import_pybullet_without_its_banner():
     )
     assert done.returncode == 0, done.stderr
     assert "pybullet build time" not in done.stderr
+
+
+def test_a_map_stopped_while_tasks_wait_ends_without_a_traceback(monkeypatch):
+    """Ctrl-C while ``map`` waits, with tasks not yet started: the pool stops at once, and its
+    manager thread raises nothing (``Executor.map`` cancelled the unstarted futures itself,
+    then the stopped workers' broken pool set an exception on them: an InvalidStateError
+    traceback from CPython 3.11's ``terminate_broken``)."""
+    import signal
+    import threading
+    import time
+
+    raised = []
+    monkeypatch.setattr(threading, "excepthook", lambda args: raised.append(args.exc_value))
+
+    class Stop(BaseException):
+        pass
+
+    def stop(signum, frame):
+        raise Stop
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    runner = TaskRunner(time.sleep, 1)
+    try:
+        runner.map([0.0])  # the pool is up
+        signal.setitimer(signal.ITIMER_REAL, 0.3)
+        try:
+            runner.map([5.0] * 6)  # one running, one queued, four not started
+        except Stop:
+            started = time.perf_counter()
+            runner.close()  # as the stages' ``finally`` does while the interrupt unwinds
+            assert time.perf_counter() - started < 4.0  # stopped, not computed
+        else:
+            raise AssertionError("the map was not interrupted")
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        runner.close()
+    time.sleep(0.5)  # the manager thread has ended
+    assert raised == []
