@@ -243,6 +243,10 @@ def _run(config: SceneConfig) -> SceneResult:
         "mass": model.mass,
         "settle_time": settle_time,
     }
+    from stages.objects.mesh_folder import provenance
+
+    if (origin := provenance(model)) is not None:  # an object of your own: where mass came from
+        truth["provenance"] = origin
     scene = _scene_record(config, model, frame, perception, warnings, truth, sim_config)
     scene_text = json.dumps(scene, indent=2) + "\n"
     _remove_downstream(run_dir, scene_text.encode("utf-8"))

@@ -165,3 +165,20 @@ def test_a_mesh_folder_object_says_where_its_mass_and_category_came_from(tmp_pat
     assert "from default density 500 kg/m^3 x hull volume (set <mass> in the folder's " in mine
     assert "category low_profile from its height 7.0 cm (not a YCB object" in mine
     assert mesh_folder.provenance(ycb_like_object("mustard")) is None  # a built-in set's
+
+
+def test_a_scene_of_an_own_object_records_where_its_mass_came_from(tmp_path):
+    """``scene.json``'s truth keeps the line the command prints; a built-in object has none."""
+    import json
+
+    from stages import scene
+
+    _write_scan(
+        tmp_path / "objs" / "my_box", trimesh.creation.box(extents=(0.05, 0.06, 0.07)), ply=False
+    )
+    result = scene.run(
+        scene.SceneConfig(object="my_box", objects=str(tmp_path / "objs"), run=tmp_path / "run")
+    )
+    truth = json.loads((tmp_path / "run" / "scene.json").read_text())["truth"]
+    assert truth["provenance"] == result.provenance
+    assert "default density" in truth["provenance"]
