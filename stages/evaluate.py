@@ -713,6 +713,11 @@ def _run(config, tasks, settings, out: Path, progress) -> EvaluateResult:
         run_scene, config.workers, config.executor, config.ray_address, fresh_process=True
     )
     pending = [tasks[i] for i in todo]
+    if config.workers == 0 and sum(len(t.methods) for t in pending) > 1:
+        log.warning(
+            "--workers 0 plans every scene in this process: OMPL is seeded once per process, so "
+            "the arm paths after the first plan differ from a run with workers (debugging only)"
+        )
     for j, rows, error in runner.as_completed(pending):
         rows = rows if error is None else error_rows(pending[j], error)
         rows_by_task[todo[j]] = rows

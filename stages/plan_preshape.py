@@ -51,6 +51,7 @@ from stages.io.run_files import (
     read_voxels,
     write_json_file,
 )
+from stages.planning.preshape_candidates import PRESHAPE_CLEARANCE
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +104,7 @@ class PlanPreshapeConfig:
     """Drop the table-aware term and check (the paper's objective)."""
     candidates: int = 32
     """Best-ranked preshapes tried for IK, collisions and an arm path (one batched IK)."""
-    clearance: float = 0.004
+    clearance: float = PRESHAPE_CLEARANCE
     """m the preshape's robot keeps from the table (and the hand's palm from the box)."""
     path_timeout: float = 60.0
     """s of wall time per candidate's arm path: a safety net only. The planner's budget is
@@ -436,22 +437,13 @@ class _Poses:
 def _candidate_poses(config: PlanPreshapeConfig, ranked: _Ranked, T_world_object, kin) -> _Poses:
     """The best-ranked preshapes' palm poses and hand joints, one batched arm IK of them and
     the lift from each IK solution."""
-    import torch
+    from stages.planning.preshape_candidates import candidate_poses
 
-    from stages.planning import preshape_optimiser as po
-    from stages.robot.arm_ik import ArmIK
-    from stages.robot.lift import plan_lift
-
-    x = ranked.x
     limit = HEURISTIC_CANDIDATES if config.method == "heuristic" else config.candidates
     order = ranked.order[:limit]
-    T_object_palm = po.pose_matrix(torch.as_tensor(x[order, :6])).numpy()
-    T_world_palm = T_world_object @ T_object_palm
-    q_hands = po.hand_joints(torch.as_tensor(x[order, 6:])).numpy()
-    ik = ArmIK(kin, restarts=12).solve(T_world_palm, seed=config.seed, q_preferred=np.zeros(7))
-    # the lift must be executable from the grasp configuration too (beyond the paper: 11 of 54
-    # executed grasps of the first full evaluation could not lift, a joint at its limit)
-    lift = plan_lift(ik.q_arm, config.lift_height, kin) if config.lift_height > 0 else None
+    T_object_palm, T_world_palm, q_hands, ik, lift = candidate_poses(
+        ranked.x[order], T_world_object, kin, config.seed, config.lift_height
+    )
     return _Poses(order, T_object_palm, T_world_palm, q_hands, ik, lift)
 
 

@@ -692,3 +692,14 @@ def test_a_rerun_from_the_results_manifest_repeats_the_evaluation(
     for config in configs:
         config.pop("out"), config.pop("command")
     assert configs[0] == configs[1] and configs[0]["preshape"]["prefer_opposed"] == 2
+
+
+def test_in_process_plans_say_their_arm_paths_differ_from_a_run_with_workers(
+    tmp_path, dummy_models, fake_stages, caplog
+):
+    """OMPL seeds once per process: ``--workers 0`` over more than one plan warns, once."""
+    with caplog.at_level("WARNING", logger="stages.evaluate"):
+        evaluate.run(_config(tmp_path / "two", dummy_models))
+        evaluate.run(_config(tmp_path / "one", dummy_models, methods=("ours",)))
+    warned = [r for r in caplog.records if "OMPL is seeded once per process" in r.getMessage()]
+    assert len(warned) == 1

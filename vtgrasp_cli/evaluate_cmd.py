@@ -93,7 +93,8 @@ WorkersOption = Annotated[
         "--workers",
         min=0,
         help="Worker processes, each scene in a fresh one (OMPL seeds once per process, so a "
-        "fresh one keeps arm paths reproducible); 0: in this process.",
+        "fresh one keeps arm paths reproducible); 0: in this process, for debugging (arm "
+        "paths after the first plan differ from a run with workers).",
     ),
 ]
 PhysicsOption = Annotated[

@@ -534,3 +534,35 @@ class _Screening:
         self.verdicts[id(candidate)] = verdict
         log.debug("no candidate passed every check; fallback rank %d: %s", candidate.rank, verdict)
         return chosen
+
+
+ARM_IK_RESTARTS = 12
+"""Starts of the one batched arm IK over a plan's candidate palm poses."""
+PRESHAPE_CLEARANCE = 0.004
+"""m a preshape's robot keeps from the table (and the hand's palm from the box): the default
+of ``plan-preshape``'s ``clearance``."""
+
+
+def candidate_poses(x: np.ndarray, T_world_object: np.ndarray, kin, seed: int, lift_height: float):
+    """The candidates of (C, 14) preshapes ``x`` (palm pose in the object frame, m and rad,
+    then 8 hand joints, rad): ``(T_object_palm, T_world_palm, q_hands, ik, lift)``, the palm
+    poses (C, 4, 4), the hand joints (C, 16) rad, one batched arm IK of the palm poses
+    (``seed``) and the lift of ``lift_height`` m from each IK solution (None when 0).
+    ``T_world_object`` (4, 4) the perceived box; ``kin`` a
+    :class:`stages.robot.kinematics.RobotKinematics`."""
+    import torch
+
+    from stages.planning import preshape_optimiser as po
+    from stages.robot.arm_ik import ArmIK
+    from stages.robot.lift import plan_lift
+
+    T_object_palm = po.pose_matrix(torch.as_tensor(x[:, :6])).numpy()
+    T_world_palm = T_world_object @ T_object_palm
+    q_hands = po.hand_joints(torch.as_tensor(x[:, 6:])).numpy()
+    ik = ArmIK(kin, restarts=ARM_IK_RESTARTS).solve(
+        T_world_palm, seed=seed, q_preferred=np.zeros(7)
+    )
+    # the lift must be executable from the grasp configuration too (beyond the paper: 11 of 54
+    # executed grasps of the first full evaluation could not lift, a joint at its limit)
+    lift = plan_lift(ik.q_arm, lift_height, kin) if lift_height > 0 else None
+    return T_object_palm, T_world_palm, q_hands, ik, lift
