@@ -79,6 +79,9 @@ class TrainClassifiersConfig:
     pose_encoding: str = "rpy"
     """Palm orientation as the classifiers read it: ``rotation`` (matrix) or ``rpy`` (Lu's);
     see :mod:`stages.models.grasp_classifier`."""
+    object_dropout: float = 0.0
+    """Beyond Lu (opt-in): dropout probability in [0, 1) on h_p's and h_c's object branch,
+    its input (latent and size) and its output, while training; 0: Lu's network."""
     g_orientation: str = "von_mises"
     """Palm orientation of the MDNs g and g_pos: ``von_mises`` or ``euler`` (Lu's, the older
     checkpoints'); see :mod:`stages.models.palm_orientation`."""
@@ -99,6 +102,8 @@ class TrainClassifiersConfig:
         record = self._resolved()
         if self.train_grasps is not None:  # (checkpoints trained on all rows keep their key)
             record["train_grasps"] = self.train_grasps
+        if self.object_dropout:  # (checkpoints of Lu's network keep their record)
+            record["object_dropout"] = self.object_dropout
         return record
 
     def _resolved(self) -> dict:
@@ -263,17 +268,21 @@ def mdn_config(g_orientation: str = "von_mises") -> dict:
 
 
 def build_models(
-    latent_dim: int, pose_encoding: str = "rpy", mdn: dict | None = None
+    latent_dim: int,
+    pose_encoding: str = "rpy",
+    mdn: dict | None = None,
+    object_dropout: float = 0.0,
 ) -> dict[str, torch.nn.Module]:
     """h_p, h_c, g and g_pos, untrained (the bundle loader rebuilds them the same way);
-    ``mdn``: g's and g_pos' keyword arguments (:func:`mdn_config`; None: the default)."""
+    ``mdn``: g's and g_pos' keyword arguments (:func:`mdn_config`; None: the default);
+    ``object_dropout``: the classifiers' (:class:`GraspClassifier`)."""
     from stages.models.grasp_classifier import ALL_JOINTS, PRESHAPE_JOINTS, GraspClassifier
     from stages.models.mdn import MixtureDensityNetwork
 
     mdn = mdn_config() if mdn is None else mdn
     return {
-        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, pose_encoding),
-        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, pose_encoding),
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, pose_encoding, object_dropout),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, pose_encoding, object_dropout),
         "g": MixtureDensityNetwork(latent_dim, **mdn),
         "g_pos": MixtureDensityNetwork(latent_dim, **mdn),
     }
@@ -400,6 +409,8 @@ def run(
     from stages.models.training import TrainingRun
 
     mdn = mdn_config(config.g_orientation)  # a bad name is refused before the data is read
+    if not 0.0 <= config.object_dropout < 1.0:
+        raise InputError(f"object_dropout must be in [0, 1), got {config.object_dropout}")
     table = load_table(Path(config.data))
     encoder, ae_record = load_encoder(Path(config.autoencoder))
     latent_dim = encoder.latent_dim
@@ -417,12 +428,13 @@ def run(
     data = {
         k: (_Inputs(table, latents, a), _Inputs(table, latents, b)) for k, (a, b) in subsets.items()
     }
-    models = build_models(latent_dim, config.pose_encoding, mdn)
+    models = build_models(latent_dim, config.pose_encoding, mdn, config.object_dropout)
     _fit_normalisers(models, data)
     preshape = data["g"][0].preshape.numpy()
     model_config = {
         "latent_dim": latent_dim,
         "pose_encoding": config.pose_encoding,
+        **({"object_dropout": config.object_dropout} if config.object_dropout else {}),
         "mdn": mdn,
         "bounds": {"lower": preshape.min(axis=0).tolist(), "upper": preshape.max(axis=0).tolist()},
         "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],

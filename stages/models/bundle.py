@@ -134,10 +134,11 @@ def load_planning_models(folder: str | Path, pointsdf: bool = False) -> Planning
     encoder.load_state_dict(ae["models"]["autoencoder"])
     latent_dim = int(clf["model_config"]["latent_dim"])
     encoding = clf["model_config"].get("pose_encoding", "rpy")
+    dropout = float(clf["model_config"].get("object_dropout", 0.0))  # inert once frozen
     mdn = mdn_kwargs(clf["model_config"])
     nets = {
-        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, encoding),
-        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, encoding),
+        "h_p": GraspClassifier(PRESHAPE_JOINTS, latent_dim, encoding, dropout),
+        "h_c": GraspClassifier(ALL_JOINTS, latent_dim, encoding, dropout),
         "g": MixtureDensityNetwork(latent_dim, **mdn),
         "g_pos": MixtureDensityNetwork(latent_dim, **mdn),
     }

@@ -15,6 +15,10 @@ encodings, and roll wraps at +-pi: nearby grasps can be far apart in that input.
 (continuous and unique; 12 numbers), computed inside the network so that callers still pass the
 6-number pose and gradients still flow to it. ``"rpy"`` is Lu's input.
 
+Beyond Lu (opt-in, ``object_dropout`` > 0): dropout on the object branch's input (latent and
+size) and on its output while training, against the 100-number latent's overfitting (measured
+on a selection split: docs/experiments/2026-12-25-recollection-midway.md).
+
 Every hidden layer is Linear -> LayerNorm -> ReLU. The inputs are standardised by
 :class:`AffineNormaliser` buffers (fitted once from the training set, saved in the state dict),
 so the preshape planner can pass raw metres and radians and differentiate through them.
@@ -117,12 +121,20 @@ class GraspClassifier(nn.Module):
         latent_dim: size of the voxel-encoder latent (100).
     """
 
-    def __init__(self, n_joints: int, latent_dim: int = LATENT_DIM, pose_encoding: str = "rpy"):
+    def __init__(
+        self,
+        n_joints: int,
+        latent_dim: int = LATENT_DIM,
+        pose_encoding: str = "rpy",
+        object_dropout: float = 0.0,
+    ):
         super().__init__()
         if n_joints not in (PRESHAPE_JOINTS, ALL_JOINTS):
             raise ValueError(f"n_joints must be {PRESHAPE_JOINTS} (h_p) or {ALL_JOINTS} (h_c)")
         if pose_encoding not in POSE_ENCODINGS:
             raise ValueError(f"pose_encoding must be one of {POSE_ENCODINGS}")
+        if not 0.0 <= object_dropout < 1.0:
+            raise ValueError(f"object_dropout must be in [0, 1), got {object_dropout}")
         self.n_joints = n_joints
         self.latent_dim = latent_dim
         self.pose_encoding = pose_encoding
@@ -133,6 +145,11 @@ class GraspClassifier(nn.Module):
         self.object_branch = nn.Sequential(
             mlp_layer(latent_dim + SIZE_DIM, 128), mlp_layer(128, 64)
         )
+        # beyond Lu (opt-in): dropout on the object branch's input and output while training;
+        # no parameters, so the state dict is Lu's either way, and 0 draws no random numbers
+        self.object_dropout = object_dropout
+        self.object_in = nn.Dropout(object_dropout) if object_dropout > 0 else nn.Identity()
+        self.object_out = nn.Dropout(object_dropout) if object_dropout > 0 else nn.Identity()
         self.config_branch = nn.Sequential(mlp_layer(self.config_dim, 14), mlp_layer(14, 8))
         self.head = nn.Sequential(mlp_layer(64 + 8, 64), mlp_layer(64, 32), nn.Linear(32, 1))
 
@@ -197,7 +214,8 @@ class GraspClassifier(nn.Module):
             (B,) logits; sigmoid is the success probability.
         """
         self._check(latent, size, palm_pose, joints)
-        obj = self.object_branch(torch.cat([latent, self.size_normaliser(size)], dim=1))
+        obj = torch.cat([latent, self.size_normaliser(size)], dim=1)
+        obj = self.object_out(self.object_branch(self.object_in(obj)))
         cfg = self.config_branch(self.config_normaliser(self._config_features(palm_pose, joints)))
         return self.head(torch.cat([obj, cfg], dim=1)).squeeze(1)
 

@@ -133,3 +133,34 @@ def test_rotation_encoding_sees_one_orientation_in_any_rpy_form():
     rpy_model = GraspClassifier(8, pose_encoding="rpy").double().eval()
     a_rpy = rpy_model(latent, size, torch.cat([xyz, rpy_a], 1), joints)
     assert not torch.allclose(a_rpy, rpy_model(latent, size, torch.cat([xyz, rpy_b], 1), joints))
+
+
+def test_no_object_dropout_is_lus_network_and_draws_no_random_numbers():
+    """``object_dropout = 0`` (the default) is Lu's network: the same state dict keys and, in
+    training mode, a forward pass that leaves the torch generator where it was."""
+    gen = torch.Generator().manual_seed(3)
+    inputs = _inputs(6, 8, gen)
+    torch.manual_seed(0)
+    lu = GraspClassifier(8)
+    torch.manual_seed(0)
+    kept = GraspClassifier(8, object_dropout=0.0)
+    assert list(lu.state_dict()) == list(kept.state_dict())
+    kept.train()
+    state = torch.get_rng_state()
+    torch.testing.assert_close(kept(*inputs), lu(*inputs), rtol=0, atol=0)
+    assert torch.equal(state, torch.get_rng_state())
+
+
+def test_object_dropout_acts_while_training_only():
+    gen = torch.Generator().manual_seed(4)
+    inputs = _inputs(6, 16, gen)
+    model = GraspClassifier(16, object_dropout=0.5)
+    model.train()
+    assert not torch.equal(model(*inputs), model(*inputs))
+    model.eval()
+    plain = GraspClassifier(16)
+    plain.load_state_dict(model.state_dict())  # no parameters of its own
+    plain.eval()
+    torch.testing.assert_close(model(*inputs), plain(*inputs), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="object_dropout"):
+        GraspClassifier(8, object_dropout=1.0)

@@ -147,3 +147,36 @@ def test_wrong_kind_and_garbage_checkpoints_are_refused(tmp_path, tiny_models):
     garbage.write_bytes(b"not a checkpoint")
     with pytest.raises(InputError, match="not a vtgrasp checkpoint"):
         load_checkpoint(garbage, "autoencoder")
+
+
+def test_object_dropout_is_recorded_only_when_used(tmp_path, synthetic_grasps, tiny_models):
+    """An opt-in dropout is in the checkpoint's config and model config (and the bundle loads
+    it); Lu's network keeps the records of the checkpoints before the option; 1 is refused."""
+    import torch
+
+    from stages import train_classifiers
+    from stages.models.bundle import load_planning_models
+
+    def train(folder, **kw):
+        folder.mkdir()
+        for name in ("autoencoder.pt", "autoencoder.pt.manifest.json"):
+            if (tiny_models / name).is_file():
+                (folder / name).write_bytes((tiny_models / name).read_bytes())
+        cfg = train_classifiers.TrainClassifiersConfig(
+            data=synthetic_grasps,
+            autoencoder=folder / "autoencoder.pt",
+            out=folder / "classifiers.pt",
+            epochs=1,
+            val_fraction=0.25,
+            **kw,
+        )
+        train_classifiers.run(cfg)
+        return torch.load(folder / "classifiers.pt", weights_only=False)
+
+    plain, dropped = train(tmp_path / "lu"), train(tmp_path / "drop", object_dropout=0.3)
+    assert "object_dropout" not in plain["config"] and "object_dropout" not in plain["model_config"]
+    assert dropped["config"]["object_dropout"] == 0.3
+    assert dropped["model_config"]["object_dropout"] == 0.3
+    assert load_planning_models(tmp_path / "drop").h_p.object_dropout == 0.3
+    with pytest.raises(InputError, match="object_dropout"):
+        train(tmp_path / "bad", object_dropout=1.0)
