@@ -70,6 +70,50 @@ def _seed_everything():
     yield
 
 
+def synthetic_box(rng: np.random.Generator):
+    """A box of random size standing on the table: ``(size (3,) m, partial grid, full grid,
+    T_world_object (4, 4))``; the grids (32, 32, 32) uint8, the partial one the camera-facing
+    half of the full one."""
+    size = rng.uniform([0.04, 0.04, 0.04], [0.10, 0.10, 0.22])
+    full = np.zeros((32, 32, 32), np.uint8)
+    half = np.round(size / size.max() * 13).astype(int)
+    lo, hi = 16 - half, 16 + half
+    full[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = 1
+    partial = full.copy()
+    partial[16:] = 0
+    T_wo = np.eye(4)
+    T_wo[:3, 3] = [0.62, 0.0, size[2] / 2]
+    return size, partial, full, T_wo
+
+
+def synthetic_record(index, name, T_wo, size, grids, T_op, q, label, rng) -> dict:
+    """One collection record of a synthetic grasp (``grids``: partial and full voxels; ``q``
+    (16,) rad the preshape; the cloud drawn from ``rng`` inside the box)."""
+    partial, full = grids
+    return {
+        "trial_index": index,
+        "object_name": name,
+        "yaw": 0.0,
+        "T_world_object_true": T_wo,
+        "T_world_object": T_wo,
+        "size": size,
+        "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
+        "voxels": partial,
+        "voxels_full": full,
+        "T_object_palm": T_op,
+        "q_preshape": q,
+        "q_contact": q + 0.3,
+        "q_final": q + 0.4 * label,
+        "q_arm": np.zeros(7),
+        "label": label,
+        "solver_status": "converged",
+        "status": "ok",
+        "lifted_height": 0.1 * label,
+        "solver_iterations": 3,
+        "timing": {"total": 1.0},
+    }
+
+
 def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6, seed: int = 0):
     """A small ``grasps.h5`` of synthetic boxes with a separable label, for trainer tests.
 
@@ -83,15 +127,7 @@ def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6,
     writer = GraspWriter(path, "synthetic", seed, {"synthetic": True}, resume=False)
     records, index = [], 0
     for o in range(n_objects):
-        size = rng.uniform([0.04, 0.04, 0.04], [0.10, 0.10, 0.22])
-        full = np.zeros((32, 32, 32), np.uint8)
-        half = np.round(size / size.max() * 13).astype(int)
-        lo, hi = 16 - half, 16 + half
-        full[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = 1
-        partial = full.copy()
-        partial[16:] = 0
-        T_wo = np.eye(4)
-        T_wo[:3, 3] = [0.62, 0.0, size[2] / 2]
+        size, partial, full, T_wo = synthetic_box(rng)
         for _ in range(per_object):
             top = rng.random() < 0.5
             T_op = np.eye(4)
@@ -103,28 +139,9 @@ def write_synthetic_grasps(path: Path, n_objects: int = 10, per_object: int = 6,
             label = int(top)
             q = rng.uniform(0.0, 0.5, 16)
             records.append(
-                {
-                    "trial_index": index,
-                    "object_name": f"box_{o:03d}",
-                    "yaw": 0.0,
-                    "T_world_object_true": T_wo,
-                    "T_world_object": T_wo,
-                    "size": size,
-                    "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
-                    "voxels": partial,
-                    "voxels_full": full,
-                    "T_object_palm": T_op,
-                    "q_preshape": q,
-                    "q_contact": q + 0.3,
-                    "q_final": q + 0.4 * label,
-                    "q_arm": np.zeros(7),
-                    "label": label,
-                    "solver_status": "converged",
-                    "status": "ok",
-                    "lifted_height": 0.1 * label,
-                    "solver_iterations": 3,
-                    "timing": {"total": 1.0},
-                }
+                synthetic_record(
+                    index, f"box_{o:03d}", T_wo, size, (partial, full), T_op, q, label, rng
+                )
             )
             index += 1
     writer.append(records)

@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from stages.evaluation import prior_coverage as pcov
 from stages.planning import preshape_candidates as pc
+from tests.conftest import synthetic_box, synthetic_record
 
 RPY = (0.3, 0.2, -0.4)
 """rad, the palm orientation of every grasp of the fabricated dataset (no gimbal lock)."""
@@ -45,45 +46,18 @@ def _grasps(path, rpy=RPY, n_objects: int = 12, per_object: int = 4, seed: int =
     records = []
     R = Rotation.from_euler("xyz", rpy).as_matrix()
     for o in range(n_objects):
-        size = rng.uniform([0.04, 0.04, 0.04], [0.10, 0.10, 0.22])
-        full = np.zeros((32, 32, 32), np.uint8)
-        half = np.round(size / size.max() * 13).astype(int)
-        full[
-            16 - half[0] : 16 + half[0], 16 - half[1] : 16 + half[1], 16 - half[2] : 16 + half[2]
-        ] = 1
-        partial = full.copy()
-        partial[16:] = 0
-        T_wo = np.eye(4)
-        T_wo[:3, 3] = [0.62, 0.0, size[2] / 2]
+        size, partial, full, T_wo = synthetic_box(rng)
         for _ in range(per_object):
             T_op = np.eye(4)
             T_op[:3, :3] = R
             T_op[:3, 3] = np.asarray(POSITION) + rng.normal(0, 0.01, 3)
             q = JOINT + rng.normal(0, 0.05, 16)
             label = int(len(records) % 2 == 0)
+            grids = (partial, full)
             records.append(
-                {
-                    "trial_index": len(records),
-                    "object_name": f"box_{o:03d}",
-                    "yaw": 0.0,
-                    "T_world_object_true": T_wo,
-                    "T_world_object": T_wo,
-                    "size": size,
-                    "cloud": rng.uniform(-0.5, 0.5, (1000, 3)) * size + T_wo[:3, 3],
-                    "voxels": partial,
-                    "voxels_full": full,
-                    "T_object_palm": T_op,
-                    "q_preshape": q,
-                    "q_contact": q + 0.3,
-                    "q_final": q + 0.4 * label,
-                    "q_arm": np.zeros(7),
-                    "label": label,
-                    "solver_status": "converged",
-                    "status": "ok",
-                    "lifted_height": 0.1 * label,
-                    "solver_iterations": 3,
-                    "timing": {"total": 1.0},
-                }
+                synthetic_record(
+                    len(records), f"box_{o:03d}", T_wo, size, grids, T_op, q, label, rng
+                )
             )
     writer.append(records)
     writer.close()
