@@ -57,7 +57,8 @@ def recorded_input(manifest: str | Path, role: str, option: str) -> Path | None:
     from stages.io.manifest import sha256_file
 
     manifest = Path(manifest)
-    entry = json.loads(manifest.read_text()).get("inputs", {}).get(role)
+    inputs = read_manifest_record(manifest, None).get("inputs")
+    entry = inputs.get(role) if isinstance(inputs, dict) else None
     if not isinstance(entry, dict) or not isinstance(entry.get("path"), str):
         return None
     recorded = Path(entry["path"])
@@ -76,10 +77,10 @@ def recorded_input(manifest: str | Path, role: str, option: str) -> Path | None:
     return found
 
 
-def read_manifest_record(path: str | Path, stage: str) -> dict[str, Any]:
-    """The manifest ``path`` (``<artifact>.manifest.json``) written by ``stage``; InputError
-    (one line) when it is missing, not a manifest, has no config record or is another
-    stage's."""
+def read_manifest_record(path: str | Path, stage: str | None) -> dict[str, Any]:
+    """The manifest ``path`` (``<artifact>.manifest.json``) written by ``stage`` (None: any);
+    InputError (one line) when it is missing, not a manifest, has no config record or is
+    another stage's."""
     path = Path(path)
     if not path.name.endswith(MANIFEST_SUFFIX):
         raise InputError(f"--from {path}: not a manifest (<artifact>{MANIFEST_SUFFIX})")
@@ -91,7 +92,7 @@ def read_manifest_record(path: str | Path, stage: str) -> dict[str, Any]:
         raise InputError(f"--from {path}: not a JSON manifest ({err})") from None
     if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
         raise InputError(f"--from {path}: no config record")
-    if record.get("stage") != stage:
+    if stage is not None and record.get("stage") != stage:
         raise InputError(f"--from {path}: written by {record.get('stage')!r}, not by {stage!r}")
     return record
 
