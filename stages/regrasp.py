@@ -7,10 +7,9 @@ each in its own run folder ``DIR/regrasp-k/`` holding a copy of the scene: a new
 plan, as its ``preshape.json`` manifest records them: new draws, so a different optimum), a
 new contact plan with every option of the first one (its ``contact.json`` manifest), and a
 fresh execution with the same settings (the world is rebuilt from the scene, as if the hand
-had opened and backed off). It stops at the
-first attempt that is not rejected. ``DIR/regrasp.json`` lists the attempts;
-``DIR/outcome.json`` stays the first attempt's. A first preshape that no plan-preshape method
-made (the oracle's) is not replanned.
+had opened and backed off). It stops at the first attempt that is not rejected.
+``DIR/regrasp.json`` lists the attempts; ``DIR/outcome.json`` stays the first attempt's. A
+first preshape that no plan-preshape method made (the oracle's) is not replanned.
 """
 
 from __future__ import annotations
