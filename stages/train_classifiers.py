@@ -24,7 +24,8 @@ preshapes, used as the L-BFGS-B bounds by ``plan-preshape``; ``model_config["mdn
 keyword arguments g and g_pos are built with, their orientation model among them), with
 ``classifiers.metrics.json``
 (accuracy at 0.5, ROC-AUC, average precision, precision and recall for h_p and h_c; validation
-NLL of the MDNs) and ``classifiers.curves.png``.
+NLL of the MDNs; ``validation``: the classifiers' validation predictions row by row) and
+``classifiers.curves.png``.
 """
 
 from __future__ import annotations
@@ -372,14 +373,23 @@ def _train_epochs(config, training, models, optimisers, data, model_config, spli
             progress(epoch + 1, config.epochs, row)
 
 
-def _final_metrics(models: dict, data: dict, ae_record: dict) -> dict:
-    """Validation metrics and training accuracy / NLL of every model."""
+def _final_metrics(models: dict, data: dict, ae_record: dict, names: np.ndarray) -> dict:
+    """Validation metrics and training accuracy / NLL of every model, and the classifiers'
+    validation predictions (``validation``: file rows, object names (``names`` of every
+    row), labels, h_p's and h_c's probabilities; what a paired comparison of two checkpoints
+    on the same rows needs)."""
     metrics: dict = {}
+    val = data["classifier"][1]
+    predictions = {
+        "rows": val.rows.tolist(),
+        "objects": [str(n) for n in names[val.rows]],
+        "label": val.label.numpy().astype(int).tolist(),
+    }
     for name in CLASSIFIERS:
-        val, train = data["classifier"][1], data["classifier"][0]
-        metrics[name] = classification_metrics(
-            _probabilities(models[name], val, name), val.label.numpy()
-        )
+        train = data["classifier"][0]
+        p_val = _probabilities(models[name], val, name)
+        predictions[name] = p_val.astype(float).tolist()
+        metrics[name] = classification_metrics(p_val, val.label.numpy())
         metrics[name]["train_accuracy"] = float(
             ((_probabilities(models[name], train, name) >= 0.5) == train.label.numpy()).mean()
         )
@@ -389,6 +399,7 @@ def _final_metrics(models: dict, data: dict, ae_record: dict) -> dict:
             "train_nll": _nll(models[name], data[name][0]),
         }
     metrics["autoencoder_val_iou"] = ae_record.get("metrics", {}).get("iou")
+    metrics["validation"] = predictions
     return metrics
 
 
@@ -452,5 +463,5 @@ def run(
         log.info("%s is already trained (%d epochs)", config.out, training.start_epoch)
         return Path(config.out)
     _train_epochs(config, training, models, optimisers, data, model_config, split, progress)
-    metrics = _final_metrics(models, data, ae_record)
+    metrics = _final_metrics(models, data, ae_record, table.names)
     return training.finish(metrics, models, model_config, split, TRAINING_CURVES)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from stages import train_classifiers
 from stages.evaluation.learning_curve import main
 
@@ -38,3 +40,51 @@ def test_a_folder_without_points_is_one_line_and_exit_2(tmp_path, capsys):
     assert main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "make curves" in err[0]
+
+
+def test_each_step_has_its_gain_and_a_paired_interval(tmp_path, synthetic_grasps, tiny_models):
+    for n in (30, 10):
+        train_classifiers.run(
+            train_classifiers.TrainClassifiersConfig(
+                data=synthetic_grasps,
+                autoencoder=tiny_models / "autoencoder.pt",
+                out=tmp_path / f"n{n}" / "classifiers.pt",
+                epochs=2,
+                val_fraction=0.25,
+                train_grasps=n,
+            )
+        )
+    metrics = json.loads((tmp_path / "n10" / "classifiers.metrics.json").read_text())["metrics"]
+    validation = metrics["validation"]
+    assert len(validation["rows"]) == len(validation["h_p"]) == len(validation["objects"])
+    assert main([str(tmp_path)]) == 0
+    first, second = json.loads((tmp_path / "curves.json").read_text())
+    assert "vs_previous" not in first
+    for name in ("h_p", "h_c"):
+        step = second["vs_previous"][name]
+        if step["gain"] is not None:
+            want = second[name]["roc_auc"] - first[name]["roc_auc"]
+            assert abs(step["gain"] - want) < 1e-9
+            assert step["ci95"][0] <= step["gain"] <= step["ci95"][1]
+
+
+def _validation(p, objects=12, per_object=5, seed=0):
+    rng = np.random.default_rng(seed)
+    label = rng.integers(0, 2, objects * per_object)
+    return {
+        "rows": list(range(len(label))),
+        "objects": [f"o{i // per_object}" for i in range(len(label))],
+        "label": label.tolist(),
+        "h_p": p(label, rng).tolist(),
+    }
+
+
+def test_a_step_to_a_perfect_classifier_rises_and_no_change_does_not():
+    from stages.evaluation.learning_curve import step_gain
+
+    chance = _validation(lambda y, rng: rng.random(len(y)))
+    perfect = {**chance, "h_p": [float(v) for v in chance["label"]]}
+    up = step_gain(chance, perfect, "h_p")
+    assert up["rising"] and up["ci95"][0] > 0.2 and 0.0 < up["gain"] <= 0.6
+    same = step_gain(chance, chance, "h_p")
+    assert same == {"gain": 0.0, "ci95": [0.0, 0.0], "rising": False}
