@@ -13,7 +13,7 @@ h_c, the ROC-AUC gain over the previous size (``gain``) with a 95 % interval (``
 a paired bootstrap that resamples the validation *objects* (their grasps are not
 independent; :data:`BOOTSTRAP` resamples, seeded), and ``rising``: the interval lies above 0.
 It needs the checkpoints' validation predictions (``validation`` in their metrics, written by
-``train-classifiers`` since 2026-12-25) on the same rows; without them the row has none.
+``train-classifiers``) on the same rows; older checkpoints have none, and then neither does the row.
 
 Run ``python -m stages.evaluation.learning_curve DIR``.
 """
