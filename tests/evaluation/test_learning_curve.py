@@ -10,20 +10,25 @@ from stages import train_classifiers
 from stages.evaluation.learning_curve import main
 
 
-def test_the_curve_gathers_each_size_on_the_same_unseen_objects(
-    tmp_path, synthetic_grasps, tiny_models
-):
-    for n in (30, 10):
+def _train_points(folder, data, models, epochs=1, sizes=(30, 10)):
+    """``make curves``' trainings: the first N grasps of ``data`` into ``folder/nN``."""
+    for n in sizes:
         train_classifiers.run(
             train_classifiers.TrainClassifiersConfig(
-                data=synthetic_grasps,
-                autoencoder=tiny_models / "autoencoder.pt",
-                out=tmp_path / f"n{n}" / "classifiers.pt",
-                epochs=1,
+                data=data,
+                autoencoder=models / "autoencoder.pt",
+                out=folder / f"n{n}" / "classifiers.pt",
+                epochs=epochs,
                 val_fraction=0.25,
                 train_grasps=n,
             )
         )
+
+
+def test_the_curve_gathers_each_size_on_the_same_unseen_objects(
+    tmp_path, synthetic_grasps, tiny_models
+):
+    _train_points(tmp_path, synthetic_grasps, tiny_models)
     assert main([str(tmp_path)]) == 0
     rows = json.loads((tmp_path / "curves.json").read_text())
     assert [r["grasps"] for r in rows] == [10, 30]
@@ -43,17 +48,7 @@ def test_a_folder_without_points_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_each_step_has_its_gain_and_a_paired_interval(tmp_path, synthetic_grasps, tiny_models):
-    for n in (30, 10):
-        train_classifiers.run(
-            train_classifiers.TrainClassifiersConfig(
-                data=synthetic_grasps,
-                autoencoder=tiny_models / "autoencoder.pt",
-                out=tmp_path / f"n{n}" / "classifiers.pt",
-                epochs=2,
-                val_fraction=0.25,
-                train_grasps=n,
-            )
-        )
+    _train_points(tmp_path, synthetic_grasps, tiny_models, epochs=2)
     metrics = json.loads((tmp_path / "n10" / "classifiers.metrics.json").read_text())["metrics"]
     validation = metrics["validation"]
     assert len(validation["rows"]) == len(validation["h_p"]) == len(validation["objects"])
