@@ -47,6 +47,7 @@ from stages.io.manifest import write_manifest
 from stages.io.run_files import (
     PRESHAPE_FILE,
     PRESHAPE_SCHEMA,
+    perceived_box,
     read_scene,
     read_voxels,
     write_json_file,
@@ -144,21 +145,6 @@ class PlanPreshapeConfig:
     lift_height: float = LIFT_HEIGHT
     """m; a candidate whose arm cannot then lift the palm this far straight up is rejected
     (``lift_unreachable``); 0 skips the check."""
-
-
-def _check_scene(scene: dict, run: Path) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        T = np.asarray(scene["perception"]["T_world_object"], dtype=float)
-        size = np.asarray(scene["perception"]["size"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{run}/scene.json: no perceived object frame and size") from None
-    if (
-        T.shape != (4, 4)
-        or size.shape != (3,)
-        or not (np.isfinite(T).all() and np.isfinite(size).all())
-    ):
-        raise InputError(f"{run}/scene.json: perceived object frame or size is malformed")
-    return T, size
 
 
 @dataclass
@@ -414,7 +400,7 @@ def _read_inputs(config: PlanPreshapeConfig) -> _Inputs:
     run_dir = Path(config.run)
     scene = read_scene(run_dir)
     voxels = read_voxels(run_dir)
-    T_world_object, size = _check_scene(scene, run_dir)
+    T_world_object, size = perceived_box(scene, run_dir)
     models_dir = Path(config.models) if config.models is not None else default_models_dir()
     models = load_planning_models(models_dir)
     return _Inputs(run_dir, scene, voxels, T_world_object, size, models_dir, models)

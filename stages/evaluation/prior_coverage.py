@@ -332,22 +332,6 @@ def prior_report(
 # plan-preshape's cheap filters on the draws of a prior
 
 
-def perceived_box(scene: dict, where: Path) -> tuple[np.ndarray, np.ndarray]:
-    """``(T_world_object (4, 4), size (3,) m)``, the perceived box of a ``scene.json``."""
-    try:
-        T = np.asarray(scene["perception"]["T_world_object"], dtype=float)
-        size = np.asarray(scene["perception"]["size"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{where}/scene.json: no perceived object frame and size") from None
-    if (
-        T.shape != (4, 4)
-        or size.shape != (3,)
-        or not (np.isfinite(T).all() and np.isfinite(size).all())
-    ):
-        raise InputError(f"{where}/scene.json: perceived object frame or size is malformed")
-    return T, size
-
-
 def draw_preshapes(
     models: PlanningModels, prior: MixtureDensityNetwork, voxels, size, draws: int, seed: int
 ) -> np.ndarray:
@@ -454,6 +438,8 @@ def read_scene_folder(folder: Path) -> Scene:
 
     folder = Path(folder)
     scene = read_scene(folder)
+    from stages.io.run_files import perceived_box
+
     T_world_object, size = perceived_box(scene, folder)
     return Scene(folder, read_voxels(folder), T_world_object, size)
 

@@ -98,6 +98,23 @@ def read_outcome(run: str | Path) -> dict[str, Any]:
     return read_json_file(path, OUTCOME_SCHEMA, "outcome (run vtgrasp execute)")
 
 
+def perceived_box(scene: dict, where: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(T_world_object (4, 4), size (3,) m)``, the perceived box of a ``scene.json`` read from
+    run folder ``where``; InputError (one line) when it is missing or malformed."""
+    try:
+        T = np.asarray(scene["perception"]["T_world_object"], dtype=float)
+        size = np.asarray(scene["perception"]["size"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{where}/scene.json: no perceived object frame and size") from None
+    if (
+        T.shape != (4, 4)
+        or size.shape != (3,)
+        or not (np.isfinite(T).all() and np.isfinite(size).all())
+    ):
+        raise InputError(f"{where}/scene.json: perceived object frame or size is malformed")
+    return T, size
+
+
 def read_scene(run: str | Path) -> dict[str, Any]:
     """``scene.json`` of a run folder (written by ``vtgrasp scene``)."""
     return read_json_file(Path(run) / SCENE_FILE, SCENE_SCHEMA, "scene (run vtgrasp scene)")
