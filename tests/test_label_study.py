@@ -59,6 +59,37 @@ def test_an_object_that_decides_leaves_the_preshape_nothing():
     assert result["preshape_auc"] < 0.65  # unseen objects: the preshape says nothing
 
 
+def test_a_label_decided_by_the_hidden_mass_shows_only_with_the_mass():
+    """Labels set by each object's mass (which no sensor sees): the preshape's trees cannot
+    tell them on unseen objects, the same trees given the mass can."""
+    arrays = _arrays("object")
+    names = arrays["object_name"]
+    mass = np.array([0.05 + 0.01 * int(name.split("_")[1]) for name in names])
+    arrays["label"] = (mass < np.median(mass)).astype(np.int8)
+    arrays["mass"] = mass
+    result = label_study.study(arrays)
+    assert result["preshape_auc"] < 0.65 and result["preshape_and_mass_auc"] > 0.9
+    assert "true mass" in label_study.summary_lines(result)[-1]
+    assert "preshape_and_mass_auc" not in label_study.study(_arrays("object"))
+
+
+def test_true_masses_are_the_registrys_once_per_object(monkeypatch):
+    from types import SimpleNamespace
+
+    from stages.objects import registry
+
+    asked = []
+
+    def get_object(object_set, name):
+        asked.append((object_set, name))
+        return SimpleNamespace(mass=len(name))
+
+    monkeypatch.setattr(registry, "get_object", get_object)
+    names = np.array(["ab", "abc", "ab"])
+    assert label_study.true_masses(names, "train").tolist() == [2, 3, 2]
+    assert sorted(asked) == [("train", "ab"), ("train", "abc")]
+
+
 def test_the_command_prints_writes_and_refuses_bad_input(synthetic_grasps, tmp_path, capsys):
     out = tmp_path / "study.json"
     assert label_study.main([str(synthetic_grasps), "--out", str(out)]) == 0

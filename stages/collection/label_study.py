@@ -18,10 +18,14 @@ From a ``grasps.h5`` (:mod:`stages.io.grasp_dataset`) it reports:
   ``HistGradientBoostingClassifier``, fixed seed) that see only the perceived size (3), the
   palm pose in the perceived object frame (position m, rotation matrix) and the 8 preshape
   joints, in 5 folds grouped by object (unseen objects, as h_p is validated). A reference for
-  what the preshape alone says about the label; h_p sees the voxel grid as well.
+  what the preshape alone says about the label; h_p sees the voxel grid as well;
+- with ``--with-mass``, ``preshape_and_mass_auc``: the same trees given each object's true
+  mass as well (kg, from the object set the file names; the density behind it is drawn per
+  object and no sensor sees it). What it adds over ``preshape_auc`` is label spread that the
+  hidden mass explains, which no classifier of the observations can.
 
-Run ``python -m stages.collection.label_study FILE [--out JSON]``; it prints the summary and
-writes it as JSON. Rates are ``{"rate": r, "n": n}`` (``rate`` None for an empty group).
+Run ``python -m stages.collection.label_study FILE [--with-mass] [--out JSON]``; it prints the
+summary and writes it as JSON. Rates are ``{"rate": r, "n": n}`` (``rate`` None for an empty group).
 """
 
 from __future__ import annotations
@@ -54,9 +58,10 @@ def _thirds(labels: np.ndarray, values: np.ndarray) -> list[dict[str, Any]]:
     return [_rate(labels, bins == k) for k in range(3)]
 
 
-def load(path: str | Path) -> dict[str, np.ndarray]:
+def load(path: str | Path, with_mass: bool = False) -> dict[str, np.ndarray]:
     """The committed rows' ``label``, ``T_object_palm``, ``size``, ``preshape_joints`` and
-    ``object_name`` of a ``grasps.h5``, plus its ``trials_done`` and ``no_preshape``."""
+    ``object_name`` of a ``grasps.h5``, plus its ``trials_done`` and ``no_preshape``; with
+    ``with_mass``, ``mass`` (N,) kg: each row's object's true mass."""
     from stages.io.grasp_dataset import open_grasps
 
     with open_grasps(path) as file:
@@ -70,14 +75,29 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
         )
         arrays["trials_done"] = np.array(int(file.attrs["trials_done"]))
         arrays["no_preshape"] = np.array(int(file.attrs.get("no_preshape", 0)))
+        object_set = str(file.attrs.get("object_set", "train"))
     if n == 0:
         raise InputError(f"{path}: no committed grasps")
+    if with_mass:
+        arrays["mass"] = true_masses(arrays["object_name"], object_set)
     return arrays
 
 
-def preshape_auc(arrays: dict[str, np.ndarray], seed: int = 0) -> float | None:
-    """Out-of-fold ROC-AUC of trees on size, palm pose and preshape joints, folds grouped by
-    object; None when the labels or the objects are too few for :data:`FOLDS` folds."""
+def true_masses(names: np.ndarray, object_set: str) -> np.ndarray:
+    """(N,) kg: the true mass of each row's object of ``object_set`` (as collected: the
+    registry's default seed)."""
+    from stages.objects import registry
+
+    mass = {name: registry.get_object(object_set, name).mass for name in sorted(set(names))}
+    return np.array([mass[name] for name in names])
+
+
+def preshape_auc(
+    arrays: dict[str, np.ndarray], seed: int = 0, extra: np.ndarray | None = None
+) -> float | None:
+    """Out-of-fold ROC-AUC of trees on size, palm pose and preshape joints (and ``extra``,
+    (N,) or (N, k) more features), folds grouped by object; None when the labels or the
+    objects are too few for :data:`FOLDS` folds."""
     from sklearn.ensemble import HistGradientBoostingClassifier
     from sklearn.metrics import roc_auc_score
     from sklearn.model_selection import GroupKFold
@@ -92,6 +112,7 @@ def preshape_auc(arrays: dict[str, np.ndarray], seed: int = 0) -> float | None:
             T[:, :3, 3],
             T[:, :3, :3].reshape(len(T), 9),
             arrays["preshape_joints"],
+            *([] if extra is None else [extra.reshape(len(T), -1)]),
         ],
         axis=1,
     )
@@ -138,6 +159,11 @@ def study(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
             "objects": len(repeated),
         },
         "preshape_auc": preshape_auc(arrays),
+        **(
+            {"preshape_and_mass_auc": preshape_auc(arrays, extra=arrays["mass"])}
+            if "mass" in arrays
+            else {}
+        ),
     }
 
 
@@ -161,8 +187,17 @@ def summary_lines(result: dict[str, Any]) -> list[str]:
         "thumb rotation thirds: " + ", ".join(_line(v) for v in result["by_thumb_rotation_thirds"]),
         f"objects with both outcomes: {'-' if mixed is None else f'{mixed:.2f}'} of "
         f"{result['mixed_objects']['objects']} with 2+ grasps",
-        f"preshape-only trees, ROC-AUC on unseen objects: {'-' if auc is None else f'{auc:.3f}'}",
+        f"preshape-only trees, ROC-AUC on unseen objects: {_auc(auc)}",
+        *(
+            [f"the same trees with the true mass: {_auc(result['preshape_and_mass_auc'])}"]
+            if "preshape_and_mass_auc" in result
+            else []
+        ),
     ]
+
+
+def _auc(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
 
 
 def main(argv: list[str]) -> int:
@@ -177,11 +212,16 @@ def main(argv: list[str]) -> int:
             return 2
         out = Path(args[k + 1])
         del args[k : k + 2]
+    with_mass = "--with-mass" in args
+    args = [a for a in args if a != "--with-mass"]
     if len(args) != 1:
-        print("usage: python -m stages.collection.label_study FILE [--out JSON]", file=sys.stderr)
+        print(
+            "usage: python -m stages.collection.label_study FILE [--with-mass] [--out JSON]",
+            file=sys.stderr,
+        )
         return 2
     try:
-        result = study(load(args[0]))
+        result = study(load(args[0], with_mass))
     except InputError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
