@@ -48,6 +48,16 @@ def read_manifest_config(path: str | Path, stage: str) -> dict[str, Any]:
     return read_manifest_record(path, stage)["config"]
 
 
+def with_record_defaults(cls: type, record: Mapping[str, Any]) -> dict[str, Any]:
+    """A manifest's ``config`` record with the values it ran with for the fields it leaves out:
+    ``cls.RECORD_DEFAULTS`` (name -> value) names the fields whose default changed after
+    records were written without them (a field added later, or one recorded only when it was
+    not the default). A ``--from`` rerun of an older checkpoint is then the same run, not one
+    with today's defaults. Keys the record has are kept."""
+    earlier: Mapping[str, Any] = getattr(cls, "RECORD_DEFAULTS", {})
+    return {**earlier, **record}
+
+
 def recorded_input(manifest: str | Path, role: str, option: str) -> Path | None:
     """The file the manifest ``manifest`` records as its input ``role``, as it is here: the
     recorded path (relative to the working directory, as written), else the file of that name

@@ -16,7 +16,8 @@ Rows whose lift was out of the arm's reach (``status`` ``lift_unreachable``) are
 classifiers' data: their label 0 says nothing about the grasp. Validation is split by object
 (:mod:`stages.io.splits`, same seed as the autoencoder's by default), so the metrics measure
 unseen objects. Training follows Lu's code: Adam, batch 128 (classifiers) / 64 (MDNs), lr 1e-3
-dropped x0.1 at 1/3 and 2/3 of the epochs.
+dropped x0.1 at 1/3 and 2/3 of the epochs; beyond Lu, the classifiers' object branch trains
+with dropout 0.3 by default (``object_dropout``; 0 is Lu's network).
 
 Output: ``classifiers.pt`` (kind ``classifiers``; ``models`` h_p, h_c, g, g_pos; the
 autoencoder's sha256 under ``inputs``; ``model_config["bounds"]``: the box of the training
@@ -31,10 +32,11 @@ NLL of the MDNs; ``validation``: the classifiers' validation predictions row by 
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from types import MappingProxyType
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -61,6 +63,12 @@ MDNS = ("g", "g_pos")
 class TrainClassifiersConfig:
     """One classifier + MDN training run."""
 
+    RECORD_DEFAULTS: ClassVar[Mapping[str, object]] = MappingProxyType(
+        {"g_orientation": "euler", "object_dropout": 0.0}
+    )
+    """What a manifest without these keys ran with (:func:`stages.config.with_record_defaults`):
+    the checkpoints before von Mises g's and before the object-branch dropout became defaults."""
+
     data: Path
     """``grasps.h5``."""
     autoencoder: Path
@@ -80,9 +88,11 @@ class TrainClassifiersConfig:
     pose_encoding: str = "rpy"
     """Palm orientation as the classifiers read it: ``rotation`` (matrix) or ``rpy`` (Lu's);
     see :mod:`stages.models.grasp_classifier`."""
-    object_dropout: float = 0.0
-    """Beyond Lu (opt-in): dropout probability in [0, 1) on h_p's and h_c's object branch,
-    its input (latent and size) and its output, while training; 0: Lu's network."""
+    object_dropout: float = 0.3
+    """Beyond Lu: dropout probability in [0, 1) on h_p's and h_c's object branch, its input
+    (latent and size) and its output, while training; 0: Lu's network. Chosen on the
+    selection split (``split_seed = 1``, never the reported one): h_p's ROC-AUC +0.024
+    [+0.005, +0.043] over Lu's on a 7,060-grasp snapshot (docs/experiments)."""
     g_orientation: str = "von_mises"
     """Palm orientation of the MDNs g and g_pos: ``von_mises`` or ``euler`` (Lu's, the older
     checkpoints'); see :mod:`stages.models.palm_orientation`."""
@@ -103,8 +113,6 @@ class TrainClassifiersConfig:
         record = self._resolved()
         if self.train_grasps is not None:  # (checkpoints trained on all rows keep their key)
             record["train_grasps"] = self.train_grasps
-        if self.object_dropout:  # (checkpoints of Lu's network keep their record)
-            record["object_dropout"] = self.object_dropout
         return record
 
     def _resolved(self) -> dict:
@@ -115,6 +123,7 @@ class TrainClassifiersConfig:
             "lr": self.lr,
             "weight_decay": self.weight_decay,
             "pose_encoding": self.pose_encoding,
+            "object_dropout": self.object_dropout,
             "g_orientation": self.g_orientation,
             "val_fraction": self.val_fraction,
             "split_seed": self.split_seed,
@@ -445,7 +454,7 @@ def run(
     model_config = {
         "latent_dim": latent_dim,
         "pose_encoding": config.pose_encoding,
-        **({"object_dropout": config.object_dropout} if config.object_dropout else {}),
+        "object_dropout": config.object_dropout,
         "mdn": mdn,
         "bounds": {"lower": preshape.min(axis=0).tolist(), "upper": preshape.max(axis=0).tolist()},
         "autoencoder_sha256": training.inputs["autoencoder"]["sha256"],

@@ -29,6 +29,7 @@ from stages.config import (
     read_manifest_config,
     read_toml_config,
     recorded_input,
+    with_record_defaults,
 )
 from stages.errors import InputError
 from vtgrasp_cli.options import plain
@@ -120,9 +121,10 @@ def build_config(ctx: typer.Context, spec: StageOptions) -> Any:
     cli = command_line_fields(ctx, spec)
     if manifest is not None:
         manifest = Path(manifest)
-        record = deep_merge(
-            read_manifest_config(manifest, spec.stage), nest(spec.location(manifest))
+        recorded = with_record_defaults(
+            spec.config_class, read_manifest_config(manifest, spec.stage)
         )
+        record = deep_merge(recorded, nest(spec.location(manifest)))
         record = deep_merge(record, nest(_manifest_inputs(ctx, spec, manifest, files, cli)))
         source = f"--from {manifest}"
     for config_file, table in zip(ctx.params.get("config_file") or (), files, strict=True):

@@ -15,9 +15,10 @@ encodings, and roll wraps at +-pi: nearby grasps can be far apart in that input.
 (continuous and unique; 12 numbers), computed inside the network so that callers still pass the
 6-number pose and gradients still flow to it. ``"rpy"`` is Lu's input.
 
-Beyond Lu (opt-in, ``object_dropout`` > 0): dropout on the object branch's input (latent and
-size) and on its output while training, against the 100-number latent's overfitting (measured
-on a selection split: docs/experiments/2026-12-25-recollection-midway.md).
+Beyond Lu (``object_dropout`` > 0; ``train-classifiers`` trains with 0.3 by default, this
+module's default 0 is Lu's network): dropout on the object branch's input (latent and size)
+and on its output while training, against the 100-number latent's overfitting (measured on a
+selection split: docs/experiments/2026-12-25-recollection-half.md).
 
 Every hidden layer is Linear -> LayerNorm -> ReLU. The inputs are standardised by
 :class:`AffineNormaliser` buffers (fitted once from the training set, saved in the state dict),

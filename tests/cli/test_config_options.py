@@ -264,6 +264,25 @@ def test_from_a_checkpoints_manifest_trains_on_the_inputs_it_records(tmp_path, t
     assert (config.epochs, config.out) == (3, ckpt / "classifiers.pt")
 
 
+def test_from_an_older_manifest_reruns_with_the_defaults_it_ran_with(tmp_path, trained):
+    """A checkpoint's manifest written before the von Mises g and the object-branch dropout
+    became defaults has neither key: ``--from`` reruns it with Lu's Euler g and no dropout,
+    not with today's defaults; a manifest that records them keeps its values."""
+    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
+    data.write_bytes(b"grasps")
+    ckpt.mkdir()
+    (ckpt / "autoencoder.pt").write_bytes(b"weights")
+    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    assert main(["train-classifiers", "--from", str(manifest)]) == 0
+    record = json.loads(manifest.read_text())
+    record["config"].update(g_orientation="von_mises", object_dropout=0.3)
+    manifest.write_text(json.dumps(record))
+    assert main(["train-classifiers", "--from", str(manifest)]) == 0
+    older, newer = trained
+    assert (older.g_orientation, older.object_dropout) == ("euler", 0.0)
+    assert (newer.g_orientation, newer.object_dropout) == ("von_mises", 0.3)
+
+
 def test_from_a_manifest_whose_data_changed_or_went_is_one_line(tmp_path, trained, capsys):
     data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
     data.write_bytes(b"grasps")

@@ -149,9 +149,12 @@ def test_wrong_kind_and_garbage_checkpoints_are_refused(tmp_path, tiny_models):
         load_checkpoint(garbage, "autoencoder")
 
 
-def test_object_dropout_is_recorded_only_when_used(tmp_path, synthetic_grasps, tiny_models):
-    """An opt-in dropout is in the checkpoint's config and model config (and the bundle loads
-    it); Lu's network keeps the records of the checkpoints before the option; 1 is refused."""
+def test_object_dropout_is_the_default_and_zero_is_lus_network(
+    tmp_path, synthetic_grasps, tiny_models
+):
+    """The default trains with the object-branch dropout and records it in the checkpoint's
+    config and model config (the bundle loads it); 0 is recorded as 0 and loads Lu's network;
+    1 is refused."""
     import torch
 
     from stages import train_classifiers
@@ -173,10 +176,10 @@ def test_object_dropout_is_recorded_only_when_used(tmp_path, synthetic_grasps, t
         train_classifiers.run(cfg)
         return torch.load(folder / "classifiers.pt", weights_only=False)
 
-    plain, dropped = train(tmp_path / "lu"), train(tmp_path / "drop", object_dropout=0.3)
-    assert "object_dropout" not in plain["config"] and "object_dropout" not in plain["model_config"]
-    assert dropped["config"]["object_dropout"] == 0.3
-    assert dropped["model_config"]["object_dropout"] == 0.3
-    assert load_planning_models(tmp_path / "drop").h_p.object_dropout == 0.3
+    default, lu = train(tmp_path / "default"), train(tmp_path / "lu", object_dropout=0.0)
+    assert default["config"]["object_dropout"] == default["model_config"]["object_dropout"] == 0.3
+    assert load_planning_models(tmp_path / "default").h_p.object_dropout == 0.3
+    assert lu["config"]["object_dropout"] == lu["model_config"]["object_dropout"] == 0.0
+    assert load_planning_models(tmp_path / "lu").h_p.object_dropout == 0.0
     with pytest.raises(InputError, match="object_dropout"):
         train(tmp_path / "bad", object_dropout=1.0)
