@@ -97,17 +97,22 @@ dataset: $(STAMP) ## collect (or resume) GRASPS grasps on the train set -> $(DAT
 	  --back-offs $(BACK_OFFS) --out $(DATA) $$(test -f $(DATA) && echo --resume)
 
 .PHONY: checkpoints checkpoints-classifiers checkpoints-sdf
-checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes; the two chains side by side)
+# RESTART=1: train from scratch where $(CKPT) holds checkpoints of other data or settings (the
+# trainers refuse to resume those)
+TRAIN_RESTART := $(if $(RESTART),--restart)
+
+checkpoints: $(STAMP) ## train autoencoder, classifiers and PointSDF on $(DATA) -> $(CKPT) (resumes; RESTART=1 from scratch)
 	$(MAKE) --no-print-directory -j$(WORKERS) checkpoints-classifiers checkpoints-sdf
 
 checkpoints-classifiers: $(STAMP) ## the autoencoder, then h_p, h_c and the MDNs -> $(CKPT)
-	$(VTG) train-autoencoder --data $(DATA) --out $(CKPT)/autoencoder.pt --epochs $(AE_EPOCHS)
+	$(VTG) train-autoencoder --data $(DATA) --out $(CKPT)/autoencoder.pt --epochs $(AE_EPOCHS) \
+	  $(TRAIN_RESTART)
 	$(VTG) train-classifiers --data $(DATA) --autoencoder $(CKPT)/autoencoder.pt \
-	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS)
+	  --out $(CKPT)/classifiers.pt --epochs $(CLF_EPOCHS) $(TRAIN_RESTART)
 
 checkpoints-sdf: $(STAMP) ## PointSDF and its real-YCB evaluation -> $(CKPT)
 	$(VTG) train-sdf --data $(DATA) --out $(CKPT)/pointsdf.pt --epochs $(SDF_EPOCHS) \
-	  $(if $(wildcard $(YCB)),--eval-objects $(YCB))
+	  $(if $(wildcard $(YCB)),--eval-objects $(YCB)) $(TRAIN_RESTART)
 	$(if $(wildcard $(YCB)),$(VTG) eval-sdf --model $(CKPT)/pointsdf.pt --objects $(YCB) \
 	  --out $(CKPT)/pointsdf.ycb.json)
 

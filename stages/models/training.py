@@ -110,7 +110,8 @@ class TrainingRun:
             if old != info["sha256"]:
                 raise InputError(
                     f"{self.out} was trained on another {role} ({str(old)[:12]}, now "
-                    f"{info['sha256'][:12]}); pass --restart to train from scratch"
+                    f"{info['sha256'][:12]}); pass --restart (make checkpoints: RESTART=1) "
+                    "to train from scratch"
                 )
         if record["config"] != self.config or int(record["seed"]) != self.seed:
             changed = sorted(
@@ -120,7 +121,7 @@ class TrainingRun:
             ) or ["seed"]
             raise InputError(
                 f"{self.out} was trained with other settings ({', '.join(changed)}); "
-                "pass --restart to train from scratch"
+                "pass --restart (make checkpoints: RESTART=1) to train from scratch"
             )
 
     def restore(
