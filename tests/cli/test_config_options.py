@@ -240,6 +240,16 @@ def _checkpoint_manifest(folder: Path, data: Path, autoencoder: Path) -> Path:
     return path
 
 
+def _checkpoint_run(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """A data file, a checkpoints folder with an autoencoder, and a classifiers manifest that
+    records both (its autoencoder under a folder that is not here): (data, folder, manifest)."""
+    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
+    data.write_bytes(b"grasps")
+    ckpt.mkdir()
+    (ckpt / "autoencoder.pt").write_bytes(b"weights")
+    return data, ckpt, _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+
+
 @pytest.fixture
 def trained(monkeypatch):
     """train-classifiers' stage replaced by one that records its config."""
@@ -253,11 +263,7 @@ def trained(monkeypatch):
 def test_from_a_checkpoints_manifest_trains_on_the_inputs_it_records(tmp_path, trained):
     """Without ``--data``: the recorded data file, and the autoencoder found next to the
     manifest (its recorded folder is not here), both checked by sha256."""
-    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
-    data.write_bytes(b"grasps")
-    ckpt.mkdir()
-    (ckpt / "autoencoder.pt").write_bytes(b"weights")
-    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    data, ckpt, manifest = _checkpoint_run(tmp_path)
     assert main(["train-classifiers", "--from", str(manifest)]) == 0
     (config,) = trained
     assert (config.data, config.autoencoder) == (data, ckpt / "autoencoder.pt")
@@ -268,11 +274,7 @@ def test_from_an_older_manifest_reruns_with_the_defaults_it_ran_with(tmp_path, t
     """A checkpoint's manifest written before the von Mises g and the object-branch dropout
     became defaults has neither key: ``--from`` reruns it with Lu's Euler g and no dropout,
     not with today's defaults; a manifest that records them keeps its values."""
-    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
-    data.write_bytes(b"grasps")
-    ckpt.mkdir()
-    (ckpt / "autoencoder.pt").write_bytes(b"weights")
-    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    data, ckpt, manifest = _checkpoint_run(tmp_path)
     assert main(["train-classifiers", "--from", str(manifest)]) == 0
     record = json.loads(manifest.read_text())
     record["config"].update(g_orientation="von_mises", object_dropout=0.3)
@@ -284,11 +286,7 @@ def test_from_an_older_manifest_reruns_with_the_defaults_it_ran_with(tmp_path, t
 
 
 def test_from_a_manifest_whose_data_changed_or_went_is_one_line(tmp_path, trained, capsys):
-    data, ckpt = tmp_path / "grasps.h5", tmp_path / "ckpt"
-    data.write_bytes(b"grasps")
-    ckpt.mkdir()
-    (ckpt / "autoencoder.pt").write_bytes(b"weights")
-    manifest = _checkpoint_manifest(ckpt, data, ckpt / "autoencoder.pt")
+    data, ckpt, manifest = _checkpoint_run(tmp_path)
     data.write_bytes(b"more grasps")  # recollected since
     assert main(["train-classifiers", "--from", str(manifest)]) == 2
     err = capsys.readouterr().err
